@@ -1,0 +1,323 @@
+"""Core throughput of ``crm`` against the published library (pyrewardmachines / ``pycrm``).
+
+Run by hand (not a test)::
+
+    pip install -e ".[bench]"
+    python benchmarks/bench_core.py            # --help for the knobs
+
+Both sides run the *same* task in *one* process: the LetterWorld ground env
+(:class:`gridworlds.letter.LetterWorld`, one instance class for both, so the dynamics and
+their random stream are identical), the LetterWorld labelling function and the published
+counting task "count the A's, see B, then see C one more time". Our side uses
+:class:`gridworlds.letter.LetterLF` and :class:`gridworlds.letter.LetterCountTask`; the
+published side's labelling function and machine are written below against the ``pycrm`` API
+with the same detectors, formulas, counter updates and rewards. Before timing, the script
+checks that the two sides agree: the same seeded rollout gives the same rewards, flags and
+counters, and every counterfactual batch has the same rows (observations, next observations,
+rewards, dones).
+
+Measurements (medians over ``--repeats``; the two sides alternate within each repeat):
+
+(a) cross-product ``step`` throughput, steps/s, seeded random actions, resets included;
+(b) counterfactual rows/s of ``generate_counterfactual_experience`` over a pool of recorded
+    ground transitions, on the CRM with 2 states x 6 counter values and 2 x 21. Published
+    side: ``sample_counter_configurations`` returns 6 / 21 counter tuples (crossed with
+    every state); our side: ``counter_bound`` 5 / 20 (reachable configurations), which is
+    the same set.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from importlib import metadata  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+try:
+    import crm  # noqa: F401
+except ImportError:  # run from a checkout without `pip install -e .`
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from crm.crossproduct import CrossProduct  # noqa: E402
+from gridworlds.letter import LetterCountTask, LetterEvent, LetterLF, LetterWorld  # noqa: E402
+
+try:
+    import pycrm.automaton as pub_automaton
+    import pycrm.crossproduct as pub_crossproduct
+    import pycrm.label as pub_label
+except ImportError:  # pragma: no cover - depends on the environment
+    sys.exit(
+        "bench_core.py compares against the published library: install it with\n"
+        '    pip install -e ".[bench]"        (pyrewardmachines==1.1.1, import name pycrm)'
+    )
+
+
+# ----------------------------------------------------------------- the published side
+
+
+class PublishedLetterLF(pub_label.LabellingFunction):
+    """LetterLF written against pycrm: same three detectors on ``s_prime``."""
+
+    @pub_label.LabellingFunction.event
+    def on_a(self, s, a, s_prime):
+        if s_prime[2] == 1 and s_prime[1] == 1 and s_prime[0] == 0:
+            return LetterEvent.A
+        return None
+
+    @pub_label.LabellingFunction.event
+    def on_b(self, s, a, s_prime):
+        if s_prime[2] == 1 and s_prime[1] == 1 and s_prime[0] == 1:
+            return LetterEvent.B
+        return None
+
+    @pub_label.LabellingFunction.event
+    def on_c(self, s, a, s_prime):
+        if s_prime[2] == 5 and s_prime[1] == 1:
+            return LetterEvent.C
+        return None
+
+
+class PublishedCountTask(pub_automaton.CountingRewardMachine):
+    """LetterCountTask written against pycrm; ``n_samples`` counter values 0..n-1."""
+
+    def __init__(self, n_samples: int) -> None:
+        self._samples = [(i,) for i in range(n_samples)]
+        super().__init__(env_prop_enum=LetterEvent)
+
+    @property
+    def u_0(self) -> int:
+        return 0
+
+    @property
+    def c_0(self) -> tuple[int, ...]:
+        return (0,)
+
+    def _get_state_transition_function(self) -> dict:
+        return {
+            0: {"A / (-)": 0, "B / (-)": 1, "C / (-)": 0, "/ (-)": 0},
+            1: {"A / (-)": 1, "B / (-)": 1, "C / (NZ)": 1, "C / (Z)": -1, "/ (-)": 1},
+        }
+
+    def _get_counter_transition_function(self) -> dict:
+        return {
+            0: {"A / (-)": (1,), "B / (-)": (0,), "C / (-)": (0,), "/ (-)": (0,)},
+            1: {
+                "A / (-)": (0,),
+                "B / (-)": (0,),
+                "C / (NZ)": (-1,),
+                "C / (Z)": (0,),
+                "/ (-)": (0,),
+            },
+        }
+
+    def _get_reward_transition_function(self) -> dict:
+        s = -0.1
+        return {
+            0: {"A / (-)": s, "B / (-)": s, "C / (-)": s, "/ (-)": s},
+            1: {"A / (-)": s, "B / (-)": s, "C / (NZ)": s, "C / (Z)": 1.0, "/ (-)": s},
+        }
+
+    def sample_counter_configurations(self) -> list[tuple[int, ...]]:
+        return self._samples
+
+
+# ----------------------------------------------------------------- builders
+
+
+def make_ours(n_counter_values: int, max_steps: int) -> CrossProduct:
+    machine = LetterCountTask(counter_bound=n_counter_values - 1)
+    return CrossProduct(LetterWorld(), machine, LetterLF(), max_steps=max_steps)
+
+
+def make_published(n_counter_values: int, max_steps: int):
+    return pub_crossproduct.CrossProduct(
+        LetterWorld(), PublishedCountTask(n_counter_values), PublishedLetterLF(), max_steps
+    )
+
+
+def reset(env, seed: int | None, published: bool):
+    if published:
+        # pycrm's reset does not forward the seed to the ground env: seed it directly
+        if seed is not None:
+            env.ground_env.reset(seed=seed)
+        return env.reset()
+    return env.reset(seed=seed)
+
+
+def run_steps(env, actions: np.ndarray, seed: int, published: bool, record: bool = False):
+    """Step through ``actions`` (resetting on episode end); return the record or None."""
+    reset(env, seed, published)
+    out = [] if record else None
+    step = env.step
+    for a in actions:
+        obs, reward, terminated, truncated, _ = step(a)
+        if record:
+            out.append((float(reward), bool(terminated), bool(truncated), float(obs[-1])))
+        if terminated or truncated:
+            reset(env, None, published)
+    return out
+
+
+def transition_pool(size: int, seed: int) -> list[tuple[np.ndarray, int, np.ndarray]]:
+    """Ground transitions of a seeded random walk (restarting every 60 steps)."""
+    env = LetterWorld()
+    rng = np.random.default_rng(seed)
+    s, _ = env.reset(seed=seed)
+    pool = []
+    while len(pool) < size:
+        a = int(rng.integers(4))
+        s_next, *_ = env.step(a)
+        pool.append((s, a, s_next))
+        s = s_next
+        if len(pool) % 60 == 0:
+            s, _ = env.reset()
+    return pool
+
+
+def run_counterfactuals(env, pool, calls: int) -> int:
+    gen = env.generate_counterfactual_experience
+    rows = 0
+    n = len(pool)
+    for k in range(calls):
+        s, a, s_next = pool[k % n]
+        rows += len(gen(s, a, s_next)[0])
+    return rows
+
+
+# ----------------------------------------------------------------- equivalence checks
+
+
+def check_equivalent(args) -> None:
+    rng = np.random.default_rng(args.seed)
+    actions = rng.integers(0, 4, size=3000)
+    ours = run_steps(make_ours(6, args.max_steps), actions, args.seed, False, record=True)
+    pub = run_steps(make_published(6, args.max_steps), actions, args.seed, True, record=True)
+    if ours != pub:
+        first = next(i for i, (x, y) in enumerate(zip(ours, pub, strict=True)) if x != y)
+        sys.exit(
+            f"the two sides diverge at step {first}: ours {ours[first]}, published {pub[first]}"
+        )
+    if not any(t for _, t, _, _ in ours):
+        sys.exit("the equivalence rollout never completed the task; use another --seed")
+    pool = transition_pool(400, args.seed)
+    for n_values in (6, 21):
+        cp_ours = make_ours(n_values, args.max_steps)
+        cp_pub = make_published(n_values, args.max_steps)
+        reset(cp_ours, args.seed, False)
+        reset(cp_pub, args.seed, True)
+        for s, a, s_next in pool:
+            x = cp_ours.generate_counterfactual_experience(s, a, s_next)
+            y = cp_pub.generate_counterfactual_experience(s, a, s_next)
+            if len(x[0]) != len(y[0]) or len(x[0]) != 2 * n_values:
+                sys.exit(f"row counts differ: ours {len(x[0])}, published {len(y[0])}")
+            for name, i in (("obs", 0), ("next_obs", 2), ("reward", 3), ("done", 4)):
+                if not np.allclose(np.asarray(x[i], float), np.asarray(y[i], float)):
+                    sys.exit(f"counterfactual {name} differ for transition {(s, a, s_next)}")
+
+
+# ----------------------------------------------------------------- timing
+
+
+def timed(fn) -> tuple[float, int]:
+    t0 = time.perf_counter()
+    work = fn()
+    return time.perf_counter() - t0, work
+
+
+def bench_steps(args) -> dict[str, float]:
+    rng = np.random.default_rng(args.seed)
+    actions = [int(a) for a in rng.integers(0, 4, size=args.steps)]
+    ground = LetterWorld()
+
+    def ground_only():
+        ground.reset(seed=args.seed)
+        for i, a in enumerate(actions):
+            ground.step(a)
+            if i % 100 == 99:
+                ground.reset()
+        return len(actions)
+
+    ours, pub = make_ours(6, args.max_steps), make_published(6, args.max_steps)
+    rates: dict[str, list[float]] = {"ground": [], "ours": [], "published": []}
+    for _ in range(args.repeats):
+        for key, fn in (
+            ("ground", ground_only),
+            ("ours", lambda: run_steps(ours, actions, args.seed, False) or len(actions)),
+            ("published", lambda: run_steps(pub, actions, args.seed, True) or len(actions)),
+        ):
+            dt, n = timed(fn)
+            rates[key].append(n / dt)
+    return {k: statistics.median(v) for k, v in rates.items()}
+
+
+def bench_counterfactuals(args, n_values: int) -> dict[str, float]:
+    pool = transition_pool(500, args.seed)
+    ours, pub = make_ours(n_values, args.max_steps), make_published(n_values, args.max_steps)
+    reset(ours, args.seed, False)
+    reset(pub, args.seed, True)
+    rates: dict[str, list[float]] = {"ours": [], "published": []}
+    for _ in range(args.repeats):
+        for key, env in (("ours", ours), ("published", pub)):
+            dt, rows = timed(lambda env=env: run_counterfactuals(env, pool, args.cf_calls))
+            rates[key].append(rows / dt)
+    return {k: statistics.median(v) for k, v in rates.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--steps", type=int, default=20_000, help="steps per step-throughput run")
+    parser.add_argument(
+        "--cf-calls",
+        type=int,
+        default=2_000,
+        help="generate_counterfactual_experience calls per run",
+    )
+    parser.add_argument("--repeats", type=int, default=5, help="runs per measurement (median)")
+    parser.add_argument("--max-steps", type=int, default=100, help="episode time limit")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    if min(args.steps, args.cf_calls, args.repeats, args.max_steps) < 1:
+        parser.error("--steps, --cf-calls, --repeats and --max-steps must be positive")
+
+    check_equivalent(args)
+    steps = bench_steps(args)
+    cf6 = bench_counterfactuals(args, 6)
+    cf21 = bench_counterfactuals(args, 21)
+
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, "
+        f"pyrewardmachines {metadata.version('pyrewardmachines')}, {platform.machine()}; "
+        f"medians of {args.repeats} runs; equivalence check passed"
+    )
+    print(f"ground LetterWorld alone: {steps['ground']:,.0f} steps/s (floor of both sides)")
+    rows = [
+        ("(a) cross-product step", "steps/s", steps, 3.0),
+        ("(b) counterfactuals, 2 x 6 configs", "rows/s", cf6, 10.0),
+        ("(b) counterfactuals, 2 x 21 configs", "rows/s", cf21, 10.0),
+    ]
+    header = (
+        f"| {'measurement':<36} | {'unit':<7} | {'ours':>12} | {'published':>12} "
+        "| ratio  | target |"
+    )
+    print(header)
+    print("|" + "|".join("-" * (len(c)) for c in header.split("|")[1:-1]) + "|")
+    for name, unit, r, target in rows:
+        ratio = r["ours"] / r["published"]
+        print(
+            f"| {name:<36} | {unit:<7} | {r['ours']:>12,.0f} | {r['published']:>12,.0f} "
+            f"| {ratio:5.1f}x | >= {target:.0f}x{'' if ratio >= target else ' MISSED'} |"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,465 @@
+"""Transition formulas: ``"<event formula> [/ (<counter conditions>)]"``.
+
+A formula is parsed once, by a tokenizer and a recursive-descent parser, into a small syntax
+tree. Nothing the user wrote is ever executed: event names are looked up in a set, never in a
+Python namespace. Grammar, loosest binding first::
+
+    formula  := [or] ["/" counters]
+    or       := and ("OR" and)*
+    and      := not ("AND" not)*
+    not      := "NOT" not | atom
+    atom     := EVENT | "TRUE" | "FALSE" | "(" or ")"
+    counters := "(" cond ("," cond)* ")"        cond := "Z" | "NZ" | "-"
+
+Operators and counter conditions are case-insensitive; event names are enum member names and
+case-sensitive. An empty event formula means TRUE, so ``"/ (-)"`` is a default edge.
+
+>>> f = parse_formula("(T_1 OR T_2) and not T_3 / (NZ, -)")
+>>> str(f)
+'(T_1 OR T_2) AND NOT T_3 / (NZ,-)'
+>>> sorted(f.events)
+['T_1', 'T_2', 'T_3']
+>>> f.evaluate({"T_1"}, counters=(2, 0))
+True
+>>> f.evaluate({"T_1", "T_3"}, counters=(2, 0))
+False
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from crm.errors import FormulaSyntaxError, UnknownEventError
+
+KEYWORDS = frozenset({"AND", "OR", "NOT", "TRUE", "FALSE"})
+COUNTER_CONDITIONS = ("Z", "NZ", "-")
+
+# ----------------------------------------------------------------------------- syntax tree
+
+
+class Node:
+    """A node of an event-formula syntax tree."""
+
+    precedence = 4  # atoms bind tightest
+
+    def evaluate(self, events: Collection[str]) -> bool:
+        """Truth value for a set of event names."""
+        raise NotImplementedError
+
+    def evaluate_bits(self, labels: np.ndarray, bit_of: Mapping[str, int]) -> np.ndarray:
+        """Truth values for many labels at once; ``labels`` are ints with one bit per event."""
+        raise NotImplementedError
+
+    def events(self) -> frozenset[str]:
+        """The event names this formula mentions."""
+        raise NotImplementedError
+
+    def _child_str(self, child: Node) -> str:
+        text = str(child)
+        return f"({text})" if child.precedence < self.precedence else text
+
+
+@dataclass(frozen=True)
+class Const(Node):
+    value: bool
+
+    def evaluate(self, events):
+        return self.value
+
+    def evaluate_bits(self, labels, bit_of):
+        return np.full(labels.shape, self.value, dtype=bool)
+
+    def events(self):
+        return frozenset()
+
+    def __str__(self):
+        return "TRUE" if self.value else "FALSE"
+
+
+@dataclass(frozen=True)
+class Event(Node):
+    name: str
+    position: int = field(default=0, compare=False)
+
+    def evaluate(self, events):
+        return self.name in events
+
+    def evaluate_bits(self, labels, bit_of):
+        return (labels >> bit_of[self.name]) & 1 == 1
+
+    def events(self):
+        return frozenset({self.name})
+
+    def __str__(self):
+        return self.name
+
+
+@dataclass(frozen=True)
+class Not(Node):
+    operand: Node
+    precedence = 3
+
+    def evaluate(self, events):
+        return not self.operand.evaluate(events)
+
+    def evaluate_bits(self, labels, bit_of):
+        return ~self.operand.evaluate_bits(labels, bit_of)
+
+    def events(self):
+        return self.operand.events()
+
+    def __str__(self):
+        return f"NOT {self._child_str(self.operand)}"
+
+
+@dataclass(frozen=True)
+class And(Node):
+    operands: tuple[Node, ...]
+    precedence = 2
+
+    def evaluate(self, events):
+        return all(op.evaluate(events) for op in self.operands)
+
+    def evaluate_bits(self, labels, bit_of):
+        out = np.ones(labels.shape, dtype=bool)
+        for op in self.operands:
+            out &= op.evaluate_bits(labels, bit_of)
+        return out
+
+    def events(self):
+        return frozenset().union(*(op.events() for op in self.operands))
+
+    def __str__(self):
+        return " AND ".join(self._child_str(op) for op in self.operands)
+
+
+@dataclass(frozen=True)
+class Or(Node):
+    operands: tuple[Node, ...]
+    precedence = 1
+
+    def evaluate(self, events):
+        return any(op.evaluate(events) for op in self.operands)
+
+    def evaluate_bits(self, labels, bit_of):
+        out = np.zeros(labels.shape, dtype=bool)
+        for op in self.operands:
+            out |= op.evaluate_bits(labels, bit_of)
+        return out
+
+    def events(self):
+        return frozenset().union(*(op.events() for op in self.operands))
+
+    def __str__(self):
+        return " OR ".join(self._child_str(op) for op in self.operands)
+
+
+# ----------------------------------------------------------------------------- tokenizer
+
+
+@dataclass(frozen=True)
+class Token:
+    kind: str  # "name", "(", ")", "/", ",", "-", "end"
+    text: str
+    position: int
+
+    @property
+    def keyword(self) -> str | None:
+        upper = self.text.upper()
+        return upper if self.kind == "name" and upper in KEYWORDS else None
+
+
+_SINGLE = {"(": "(", ")": ")", "/": "/", ",": ",", "-": "-"}
+
+
+def tokenize(text: str) -> list[Token]:
+    """Split a formula into tokens, ending with an ``end`` token."""
+    if not isinstance(text, str):
+        raise FormulaSyntaxError(
+            f"a formula must be a string, got {type(text).__name__} {text!r}", repr(text), 0
+        )
+    tokens: list[Token] = []
+    i, n = 0, len(text)
+    while i < n:
+        ch = text[i]
+        if ch.isspace():
+            i += 1
+        elif ch in _SINGLE:
+            tokens.append(Token(_SINGLE[ch], ch, i))
+            i += 1
+        elif ch.isascii() and (ch.isalpha() or ch == "_"):
+            j = i + 1
+            while j < n and text[j].isascii() and (text[j].isalnum() or text[j] == "_"):
+                j += 1
+            tokens.append(Token("name", text[i:j], i))
+            i = j
+        else:
+            hint = ""
+            if ch in "&|!~":
+                hint = "; write the operators as AND, OR, NOT"
+            raise FormulaSyntaxError(f"unexpected character {ch!r}{hint}", text, i)
+    tokens.append(Token("end", "", n))
+    return tokens
+
+
+# ----------------------------------------------------------------------------- parser
+
+
+class _Parser:
+    def __init__(self, text: str, tokens: list[Token]):
+        self.text = text
+        self.tokens = tokens
+        self.i = 0
+
+    @property
+    def tok(self) -> Token:
+        return self.tokens[self.i]
+
+    def error(self, message: str, token: Token | None = None) -> FormulaSyntaxError:
+        token = token or self.tok
+        return FormulaSyntaxError(message, self.text, token.position)
+
+    def describe(self, token: Token) -> str:
+        return "the end of the formula" if token.kind == "end" else repr(token.text)
+
+    def parse_or(self) -> Node:
+        operands = [self.parse_and()]
+        while self.tok.keyword == "OR":
+            self.i += 1
+            operands.append(self.parse_and())
+        return operands[0] if len(operands) == 1 else Or(tuple(operands))
+
+    def parse_and(self) -> Node:
+        operands = [self.parse_not()]
+        while self.tok.keyword == "AND":
+            self.i += 1
+            operands.append(self.parse_not())
+        return operands[0] if len(operands) == 1 else And(tuple(operands))
+
+    def parse_not(self) -> Node:
+        if self.tok.keyword == "NOT":
+            self.i += 1
+            return Not(self.parse_not())
+        return self.parse_atom()
+
+    def parse_atom(self) -> Node:
+        tok = self.tok
+        if tok.kind == "name":
+            kw = tok.keyword
+            if kw in ("TRUE", "FALSE"):
+                self.i += 1
+                return Const(kw == "TRUE")
+            if kw is not None:
+                raise self.error(f"expected an event, TRUE, FALSE, NOT or '(' before {kw}")
+            self.i += 1
+            return Event(tok.text, tok.position)
+        if tok.kind == "(":
+            self.i += 1
+            if self.tok.kind == ")":
+                raise self.error("empty parentheses: put a formula between '(' and ')'")
+            node = self.parse_or()
+            if self.tok.kind != ")":
+                raise self.error(
+                    f"expected ')' to close the '(' at position {tok.position}, "
+                    f"found {self.describe(self.tok)}"
+                )
+            self.i += 1
+            return node
+        raise self.error(
+            f"expected an event, TRUE, FALSE, NOT or '(' but found {self.describe(tok)}"
+        )
+
+    def parse_counters(self) -> tuple[str, ...]:
+        if self.tok.kind != "(":
+            raise self.error(
+                "expected '(' to open the counter conditions, e.g. '/ (Z, NZ, -)'"
+            )
+        self.i += 1
+        conditions = []
+        while True:
+            tok = self.tok
+            if tok.kind == "-":
+                conditions.append("-")
+            elif tok.kind == "name" and tok.text.upper() in ("Z", "NZ"):
+                conditions.append(tok.text.upper())
+            else:
+                raise self.error(
+                    f"a counter condition is Z, NZ or -, found {self.describe(tok)}"
+                )
+            self.i += 1
+            if self.tok.kind == ",":
+                self.i += 1
+                continue
+            if self.tok.kind == ")":
+                self.i += 1
+                return tuple(conditions)
+            raise self.error(
+                f"expected ',' or ')' in the counter conditions, found {self.describe(self.tok)}"
+            )
+
+
+@dataclass(frozen=True)
+class Formula:
+    """A parsed transition formula: an event condition and, for CRMs, counter conditions.
+
+    Attributes:
+        text: the formula as the user wrote it.
+        condition: the event condition's syntax tree.
+        counters: one of ``"Z"``, ``"NZ"``, ``"-"`` per counter, or ``None`` when the formula
+            has no counter part (no counter condition).
+    """
+
+    text: str = field(compare=False)
+    condition: Node
+    counters: tuple[str, ...] | None
+
+    @property
+    def events(self) -> frozenset[str]:
+        """The event names the formula mentions."""
+        return self.condition.events()
+
+    @property
+    def key(self) -> str:
+        """The formula with whitespace and keyword case normalised: how dict keys are matched."""
+        return normalise(self.text)
+
+    def evaluate(self, events: Collection[str], counters: Sequence[int] = ()) -> bool:
+        """Whether the formula holds for a set of event names and counter values."""
+        if self.counters is not None:
+            if len(counters) != len(self.counters):
+                raise ValueError(
+                    f"formula {self.text!r} has {len(self.counters)} counter conditions, "
+                    f"got {len(counters)} counter values"
+                )
+            for cond, value in zip(self.counters, counters):
+                if (cond == "Z" and value != 0) or (cond == "NZ" and value == 0):
+                    return False
+        return self.condition.evaluate(events)
+
+    def zero_mask(self, n_counters: int) -> np.ndarray:
+        """Which counter zero-patterns satisfy the counter part.
+
+        Pattern ``z`` has bit ``i`` set when counter ``i`` is non-zero.
+        """
+        patterns = np.arange(1 << n_counters)
+        ok = np.ones(patterns.shape, dtype=bool)
+        for i, cond in enumerate(self.counters or ()):
+            nonzero = (patterns >> i) & 1 == 1
+            if cond == "Z":
+                ok &= ~nonzero
+            elif cond == "NZ":
+                ok &= nonzero
+        return ok
+
+    def __str__(self) -> str:
+        if self.counters is None:
+            return str(self.condition)
+        head = "" if self.condition == Const(True) else f"{self.condition} "
+        return f"{head}/ ({','.join(self.counters)})"
+
+
+def parse_formula(
+    text: str,
+    n_counters: int | None = None,
+    known_events: Collection[str] | None = None,
+    state: object = None,
+) -> Formula:
+    """Parse a transition formula.
+
+    Args:
+        text: the formula, e.g. ``"T_1 AND NOT T_2 / (NZ, -)"``.
+        n_counters: if given, the number of counter conditions the formula must have when it
+            has a counter part.
+        known_events: if given, every event name must be one of these.
+        state: the machine state the formula belongs to, named in error messages.
+
+    Raises:
+        FormulaSyntaxError: the text does not follow the grammar (the message has a caret
+            line under the offending position).
+        UnknownEventError: an event is not among ``known_events``.
+
+    >>> parse_formula("A AND").condition
+    Traceback (most recent call last):
+        ...
+    crm.errors.FormulaSyntaxError: expected an event, TRUE, FALSE, NOT or '(' but found the end of the formula at position 5:
+        A AND
+             ^
+    """
+    try:
+        tokens = tokenize(text)
+        parser = _Parser(text, tokens)
+        if parser.tok.kind in ("/", "end"):
+            condition: Node = Const(True)
+        else:
+            condition = parser.parse_or()
+        counters = None
+        if parser.tok.kind == "/":
+            slash = parser.tok
+            parser.i += 1
+            counters = parser.parse_counters()
+            if n_counters is not None and len(counters) != n_counters:
+                raise FormulaSyntaxError(
+                    f"{len(counters)} counter condition(s) where the machine has "
+                    f"{n_counters} counter(s); write one of Z, NZ, - per counter",
+                    text,
+                    slash.position,
+                )
+        if parser.tok.kind != "end":
+            tok = parser.tok
+            what = "a second '/'" if tok.kind == "/" else repr(tok.text)
+            raise parser.error(
+                f"unexpected {what} after a complete formula; combine conditions with AND / OR"
+            )
+        formula = Formula(text, condition, counters)
+        if known_events is not None:
+            _check_events(formula.condition, text, known_events)
+        return formula
+    except FormulaSyntaxError as err:
+        raise (err.with_state(state) if state is not None else err) from None
+
+
+def _check_events(node: Node, text: str, known: Collection[str]) -> None:
+    if isinstance(node, Event):
+        if node.name not in known:
+            raise UnknownEventError(node.name, known, text, node.position)
+    elif isinstance(node, Not):
+        _check_events(node.operand, text, known)
+    elif isinstance(node, (And, Or)):
+        for op in node.operands:
+            _check_events(op, text, known)
+
+
+def event_positions(node: Node) -> list[Event]:
+    """Every event leaf of a tree, in textual order (used to point at unknown names)."""
+    if isinstance(node, Event):
+        return [node]
+    if isinstance(node, Not):
+        return event_positions(node.operand)
+    if isinstance(node, (And, Or)):
+        return [leaf for op in node.operands for leaf in event_positions(op)]
+    return []
+
+
+def normalise(text: str) -> str:
+    """A formula's dictionary key: tokens joined by single spaces, keywords upper-cased.
+
+    >>> normalise("t_1 and   not T_2/(z, -)")
+    't_1 AND NOT T_2 / ( Z , - )'
+    """
+    try:
+        tokens = tokenize(text)
+    except FormulaSyntaxError:
+        return " ".join(text.split())
+    after_slash = False
+    parts = []
+    for tok in tokens[:-1]:
+        if tok.kind == "/":
+            after_slash = True
+        if tok.keyword or (after_slash and tok.kind == "name"):
+            parts.append(tok.text.upper())
+        else:
+            parts.append(tok.text)
+    return " ".join(parts)

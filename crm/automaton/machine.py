@@ -1,0 +1,809 @@
+"""Reward machines and counting reward machines, compiled to lookup tables.
+
+A machine is written as dictionaries ``{state: {formula: value}}`` — by overriding
+``_get_state_transitions`` / ``_get_reward_transitions`` (and ``_get_counter_updates`` for a
+CRM), as in the paper, or by passing the dictionaries to the constructor. Construction parses
+every formula once and compiles the machine to a table ``state × label bits × counter
+zero-bits → edge``, so that one step, or a whole batch of counterfactual steps, is an array
+lookup. Everything that can be wrong with the dictionaries is reported at construction.
+"""
+
+from __future__ import annotations
+
+import enum
+import itertools
+import json
+import numbers
+from collections import deque
+from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from crm.automaton.formula import Formula, event_positions, normalise, parse_formula
+from crm.errors import CounterError, MachineDefinitionError, UnknownEventError, closest
+
+RewardFn = Callable[[Any, Any, Any], float]
+
+#: most table cells (states × 2**events × 2**counters) a machine may compile to.
+MAX_TABLE_CELLS = 1 << 24
+#: most configurations the default counterfactual search enumerates without a counter bound.
+MAX_CONFIGURATIONS = 10_000
+
+
+@dataclass(frozen=True)
+class Edge:
+    """One transition of a machine, as written by the user."""
+
+    source: int
+    formula: Formula
+    target: int
+    reward: float | RewardFn
+    update: tuple[int, ...]
+
+    @property
+    def reward_is_constant(self) -> bool:
+        return not callable(self.reward)
+
+
+class ConstantReward:
+    """A constant reward as a callable ``(s, a, s') -> float`` (the paper's "simple" form)."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value: float):
+        self.value = float(value)
+
+    def __call__(self, s: Any, a: Any, s_prime: Any) -> float:
+        return self.value
+
+    def __repr__(self) -> str:
+        return f"ConstantReward({self.value!r})"
+
+
+def _event_names(events: Any) -> list[str] | None:
+    if events is None:
+        return None
+    if isinstance(events, type) and issubclass(events, enum.Enum):
+        return [m.name for m in events]
+    return [e.name if isinstance(e, enum.Enum) else str(e) for e in events]
+
+
+class Machine:
+    """Shared machinery of :class:`RewardMachine` and :class:`CountingRewardMachine`.
+
+    Attributes:
+        states: every state id, non-terminal first (definition order), then terminal ones.
+        terminal_states: the terminal state ids (``-1`` and every target without an entry).
+        events: the event names the formulas mention, in order of first mention; bit ``i``
+            of a compiled label stands for ``events[i]``.
+        edges: ``edges[state]`` lists the state's :class:`Edge` objects in definition order.
+    """
+
+    #: initial machine state; override as a class attribute, a property or ``u_0=``.
+    u_0: int = 0
+    _counting = False
+
+    def __init__(
+        self,
+        events: Any = None,
+        *,
+        state_transitions: Mapping | None = None,
+        reward_transitions: Mapping | None = None,
+        counter_updates: Mapping | None = None,
+        u_0: int | None = None,
+        c_0: Sequence[int] | None = None,
+        counter_bound: int | None = None,
+        env_prop_enum: Any = None,
+    ) -> None:
+        self._known_events = _event_names(events if events is not None else env_prop_enum)
+        if u_0 is not None:
+            self._set("u_0", u_0, given=True)
+        if c_0 is not None:
+            self._set("c_0", tuple(c_0), given=True)
+        if counter_bound is not None:
+            self.counter_bound = counter_bound
+        delta_u = self._read("state_transitions", state_transitions)
+        delta_r = self._read("reward_transitions", reward_transitions)
+        delta_c = self._read("counter_updates", counter_updates) if self._counting else None
+        self._compile(delta_u, delta_r, delta_c)
+
+    def _set(self, name: str, value: Any, given: bool = False) -> None:
+        """Set ``u_0``/``c_0``, which a subclass may have declared as a read-only property."""
+        prop = getattr(type(self), name, None)
+        if isinstance(prop, property) and prop.fset is None:
+            if given:
+                raise MachineDefinitionError(
+                    f"{type(self).__name__}.{name} is a read-only property, so {name}= "
+                    "cannot also be passed to the constructor"
+                )
+            return
+        setattr(self, name, value)
+
+    # ------------------------------------------------------------------ reading the dicts
+
+    _SOURCES = {
+        "state_transitions": ("_get_state_transitions", "_get_state_transition_function"),
+        "reward_transitions": ("_get_reward_transitions", "_get_reward_transition_function"),
+        "counter_updates": ("_get_counter_updates", "_get_counter_transition_function"),
+    }
+
+    def _read(self, what: str, given: Mapping | None) -> dict:
+        if given is None:
+            for name in self._SOURCES[what]:
+                method = getattr(self, name, None)
+                if method is not None:
+                    given = method()
+                    break
+            else:
+                raise MachineDefinitionError(
+                    f"{type(self).__name__} has no {what.replace('_', ' ')}: define "
+                    f"{self._SOURCES[what][0]}() returning {{state: {{formula: value}}}}, "
+                    f"or pass {what}= to the constructor"
+                )
+        if not isinstance(given, Mapping):
+            raise MachineDefinitionError(
+                f"{what} must be a dict {{state: {{formula: value}}}}, got {type(given).__name__}"
+            )
+        out = {}
+        for u, row in given.items():
+            if isinstance(u, bool) or not isinstance(u, numbers.Integral):
+                raise MachineDefinitionError(
+                    f"{what}: state ids must be integers, got {u!r} ({type(u).__name__})"
+                )
+            if not isinstance(row, Mapping):
+                raise MachineDefinitionError(
+                    f"{what}[{u}] must be a dict {{formula: value}}, got {type(row).__name__}"
+                )
+            out[int(u)] = dict(row)
+        return out
+
+    # ------------------------------------------------------------------ compilation
+
+    def _compile(self, delta_u: dict, delta_r: dict, delta_c: dict | None) -> None:
+        name = type(self).__name__
+        if not delta_u:
+            raise MachineDefinitionError(f"{name} has no states: its state transitions are empty")
+        for what, other in (("reward transitions", delta_r), ("counter updates", delta_c)):
+            if other is not None and set(other) != set(delta_u):
+                missing = sorted(set(delta_u) - set(other))
+                extra = sorted(set(other) - set(delta_u))
+                raise MachineDefinitionError(
+                    f"{name}: the {what} must have the same states as the state transitions"
+                    + (f"; missing states {missing}" if missing else "")
+                    + (f"; states {extra} have no state transitions" if extra else "")
+                )
+        try:
+            u_0 = int(self.u_0)
+            c_0 = tuple(int(v) for v in self.c_0) if self._counting and self.c_0 is not None else ()
+        except AttributeError as err:
+            raise MachineDefinitionError(
+                f"{name}: u_0/c_0 could not be read during construction ({err}); set the "
+                "attributes they depend on before calling super().__init__()"
+            ) from err
+
+        # parse formulas; infer the counter count of a CRM
+        parsed: dict[int, list[Formula]] = {}
+        n_counters = len(c_0) if self._counting and self.c_0 is not None else None
+        for u, row in delta_u.items():
+            parsed[u] = []
+            for text in row:
+                f = parse_formula(text, n_counters, state=u)
+                if f.counters is not None:
+                    if not self._counting:
+                        raise MachineDefinitionError(
+                            f"{name}: formula {text!r} in state {u} has counter conditions, "
+                            "but a RewardMachine has no counters; use CountingRewardMachine"
+                        )
+                    n_counters = len(f.counters)
+                parsed[u].append(f)
+        n_counters = n_counters or 0
+        if self._counting and self.c_0 is None:
+            c_0 = (0,) * n_counters
+        self._set("c_0", c_0 if self._counting else ())
+        self.n_counters = n_counters
+        if self._counting and n_counters == 0:
+            raise MachineDefinitionError(
+                f"{name} has no counters: give formulas a counter part such as 'A / (NZ)' or "
+                "set c_0; a machine without counters is a RewardMachine"
+            )
+
+        # the three dicts must share formula keys, state by state
+        for what, other in (("reward transitions", delta_r), ("counter updates", delta_c)):
+            if other is None:
+                continue
+            for u, row in delta_u.items():
+                keys = {normalise(k): k for k in row}
+                other_keys = {normalise(k): k for k in other[u]}
+                if keys.keys() != other_keys.keys():
+                    missing = [keys[k] for k in keys if k not in other_keys]
+                    extra = [other_keys[k] for k in other_keys if k not in keys]
+                    raise MachineDefinitionError(
+                        f"{name}: state {u} has different formulas in its {what} than in its "
+                        "state transitions"
+                        + (f"; missing {missing}" if missing else "")
+                        + (f"; not in the state transitions {extra}" if extra else "")
+                    )
+
+        # states and edges
+        nonterminal = list(delta_u)
+        terminal: list[int] = []
+        edges: dict[int, list[Edge]] = {}
+        for u, row in delta_u.items():
+            rewards = {normalise(k): v for k, v in delta_r[u].items()}
+            updates = {normalise(k): v for k, v in delta_c[u].items()} if delta_c else {}
+            edges[u] = []
+            for f, (text, target) in zip(parsed[u], row.items()):
+                if isinstance(target, bool) or not isinstance(target, numbers.Integral):
+                    raise MachineDefinitionError(
+                        f"{name}: state {u}, formula {text!r}: the target state must be an "
+                        f"integer (use -1 for a terminal state), got {target!r}"
+                    )
+                target = int(target)
+                if target not in delta_u and target not in terminal:
+                    terminal.append(target)
+                reward = self._check_reward(rewards[normalise(text)], u, text)
+                update = self._check_update(updates.get(normalise(text)), u, f, n_counters)
+                edges[u].append(Edge(u, f, target, reward, update))
+        if u_0 not in delta_u:
+            raise MachineDefinitionError(
+                f"{name}: the initial state u_0={u_0} has no state transitions; "
+                f"states are {nonterminal}"
+            )
+
+        self.nonterminal_states = nonterminal
+        self.terminal_states = sorted(terminal, key=lambda t: (t == -1, t))
+        self.states = nonterminal + self.terminal_states
+        self.index = {u: i for i, u in enumerate(self.states)}
+        self.edges = edges
+        self._set("u_0", u_0)
+
+        # events, in order of first mention, and their bits
+        events: list[str] = []
+        for u in nonterminal:
+            for e in edges[u]:
+                for leaf in _leaves(e.formula):
+                    if leaf not in events:
+                        events.append(leaf)
+        self.events = events
+        self.bit_of = {ev: i for i, ev in enumerate(events)}
+        if self._known_events is not None:
+            self.check_events(self._known_events)
+
+        self._build_tables()
+
+    def _check_reward(self, reward: Any, u: int, text: str) -> float | RewardFn:
+        if callable(reward):
+            return reward
+        if isinstance(reward, numbers.Real) and not isinstance(reward, bool):
+            value = float(reward)
+            if np.isfinite(value):
+                return value
+        raise MachineDefinitionError(
+            f"{type(self).__name__}: state {u}, formula {text!r}: a reward must be a finite "
+            f"number or a callable (s, a, s_prime) -> float, got {reward!r}"
+        )
+
+    def _check_update(
+        self, update: Any, u: int, f: Formula, n_counters: int
+    ) -> tuple[int, ...]:
+        if not self._counting:
+            return ()
+        try:
+            values = tuple(update)
+        except TypeError:
+            values = None
+        if values is None or not all(
+            isinstance(v, numbers.Integral) and not isinstance(v, bool) for v in values
+        ):
+            raise CounterError(
+                f"{type(self).__name__}: state {u}, formula {f.text!r}: a counter update is a "
+                f"tuple of {n_counters} integer(s), got {update!r}"
+            )
+        if len(values) != n_counters:
+            raise CounterError(
+                f"{type(self).__name__}: state {u}, formula {f.text!r}: the counter update "
+                f"{update!r} has {len(values)} value(s) but the machine has {n_counters} "
+                "counter(s)"
+            )
+        conditions = f.counters or ("-",) * n_counters
+        for i, (delta, cond) in enumerate(zip(values, conditions)):
+            if delta < 0 and cond != "NZ":
+                raise CounterError(
+                    f"{type(self).__name__}: state {u}, formula {f.text!r} decrements counter "
+                    f"{i} without requiring it to be non-zero; write NZ at position {i} of its "
+                    "counter conditions"
+                )
+        return tuple(int(v) for v in values)
+
+    def _build_tables(self) -> None:
+        n_u = len(self.nonterminal_states)
+        n_labels, n_zero = 1 << len(self.events), 1 << self.n_counters
+        name = type(self).__name__
+        if n_u * n_labels * n_zero > MAX_TABLE_CELLS:
+            raise MachineDefinitionError(
+                f"{name} mentions {len(self.events)} events and has {self.n_counters} "
+                f"counters: its table of {n_u}x{n_labels}x{n_zero} cells is too large; "
+                "split events into fewer, coarser ones"
+            )
+        labels = np.arange(n_labels)
+        table = np.full((n_u, n_labels, n_zero), -1, dtype=np.int32)
+        flat: list[Edge] = []
+        for ui, u in enumerate(self.nonterminal_states):
+            for e in self.edges[u]:
+                hits = np.outer(
+                    e.formula.condition.evaluate_bits(labels, self.bit_of),
+                    e.formula.zero_mask(self.n_counters),
+                )
+                fresh = hits & (table[ui] < 0)
+                if not fresh.any():
+                    why = (
+                        "is never true"
+                        if not hits.any()
+                        else "is covered by the formulas before it (the first match wins)"
+                    )
+                    raise MachineDefinitionError(
+                        f"{name}: formula {e.formula.text!r} in state {u} {why}, so it can "
+                        "never fire; remove it or reorder the formulas"
+                    )
+                table[ui][fresh] = len(flat)
+                flat.append(e)
+        self.table = table
+        self._flat_edges = flat
+        self.edge_target = np.array([self.index[e.target] for e in flat], dtype=np.int64)
+        self.edge_update = np.array([e.update for e in flat], dtype=np.int64).reshape(
+            len(flat), self.n_counters
+        )
+        self.edge_terminal = self.edge_target >= n_u
+        # rewards: constants in an array, callables deduplicated so each runs once per step
+        self.edge_reward = np.array(
+            [0.0 if callable(e.reward) else e.reward for e in flat], dtype=np.float64
+        )
+        fns: list[RewardFn] = []
+        fn_id = []
+        for e in flat:
+            if callable(e.reward):
+                if e.reward not in fns:
+                    fns.append(e.reward)
+                fn_id.append(fns.index(e.reward))
+            else:
+                fn_id.append(-1)
+        self.reward_fns = fns
+        self.edge_fn = np.array(fn_id, dtype=np.int64)
+        self._zero_weights = 1 << np.arange(self.n_counters, dtype=np.int64)
+        # plain-list mirrors: a single step indexes Python lists, much cheaper than numpy scalars
+        self._py_table = table.tolist()
+        self._py_target = self.edge_target.tolist()
+        self._py_terminal = self.edge_terminal.tolist()
+        self._py_update = [tuple(row) for row in self.edge_update.tolist()]
+        self._py_reward = self.edge_reward.tolist()
+        self._py_fn = [fns[k] if k >= 0 else None for k in fn_id]
+        self._check_complete()
+
+    def _check_complete(self) -> None:
+        """Every label must have an edge in every (state, zero-pattern) the machine can reach."""
+        for ui, pattern in self._reachable_patterns():
+            missing = np.flatnonzero(self.table[ui, :, pattern] < 0)
+            if missing.size:
+                label = min(missing, key=lambda lab: (bin(lab).count("1"), lab))
+                events = [ev for ev, bit in self.bit_of.items() if label >> bit & 1]
+                zeros = tuple("NZ" if pattern >> i & 1 else "Z" for i in range(self.n_counters))
+                others = [ev for ev in self.events if ev not in events]
+                if events:
+                    formula = " AND ".join(events)
+                elif len(others) == 1:
+                    formula = f"NOT {others[0]}"
+                else:
+                    formula = "NOT (" + " OR ".join(others) + ")" if others else "TRUE"
+                where = f" with counters ({', '.join(zeros)})" if self.n_counters else ""
+                example = formula + (f" / ({','.join(zeros)})" if self.n_counters else "")
+                default = "TRUE" if not self.n_counters else "/ (" + ",".join("-" * self.n_counters) + ")"
+                raise MachineDefinitionError(
+                    f"{type(self).__name__}: state {self.states[ui]} has no formula for the "
+                    f"events {{{', '.join(events)}}}{where}; add an edge such as {example!r}, "
+                    f"or end the state with a default edge {default!r}"
+                )
+
+    def _reachable_patterns(self) -> list[tuple[int, int]]:
+        """(state index, counter zero-pattern) pairs reachable from (u_0, c_0).
+
+        An over-approximation: each counter is abstracted to zero / positive, and a
+        decrement of a positive counter may give either.
+        """
+        start = (self.index[self.u_0], self._pattern(self.c_0))
+        seen, queue = {start}, deque([start])
+        n_u = len(self.nonterminal_states)
+        while queue:
+            ui, pattern = queue.popleft()
+            for edge in np.unique(self.table[ui, :, pattern]):
+                if edge < 0 or self.edge_target[edge] >= n_u:
+                    continue
+                choices = []
+                for i, delta in enumerate(self.edge_update[edge]):
+                    positive = pattern >> i & 1
+                    if delta > 0 or (positive and delta == 0):
+                        choices.append((1,))
+                    elif delta == 0:
+                        choices.append((0,))
+                    else:
+                        choices.append((0, 1))
+                for bits in itertools.product(*choices):
+                    nxt = (int(self.edge_target[edge]), sum(b << i for i, b in enumerate(bits)))
+                    if nxt not in seen:
+                        seen.add(nxt)
+                        queue.append(nxt)
+        return sorted(seen)
+
+    def _pattern(self, counters: Sequence[int]) -> int:
+        return sum(1 << i for i, v in enumerate(counters) if v != 0)
+
+    # ------------------------------------------------------------------ checks against a vocabulary
+
+    def check_events(self, known: Collection[str]) -> None:
+        """Raise :class:`UnknownEventError` if a formula names an event not in ``known``."""
+        known = list(known)
+        for u in self.nonterminal_states:
+            for e in self.edges[u]:
+                parse_formula(e.formula.text, known_events=known, state=u)
+
+    # ------------------------------------------------------------------ stepping
+
+    def label_bits(self, events: Iterable[Any]) -> int:
+        """The compiled label of an event set (members or names); unmentioned events are ignored."""
+        bits = 0
+        for ev in events:
+            bit = self.bit_of.get(ev.name if isinstance(ev, enum.Enum) else ev)
+            if bit is not None:
+                bits |= 1 << bit
+        return bits
+
+    def edge_index(self, u: int, c: Sequence[int], label: int) -> int:
+        """Index of the edge taken from (u, c) on a compiled label."""
+        ui = self.index.get(u)
+        if ui is None or ui >= len(self.nonterminal_states):
+            if u in self.index:
+                raise MachineDefinitionError(
+                    f"state {u} is terminal: the episode is over, reset before stepping"
+                )
+            raise MachineDefinitionError(f"unknown machine state {u}; states are {self.states}")
+        if len(c) != self.n_counters:
+            raise CounterError(
+                f"{len(c)} counter value(s) given, the machine has {self.n_counters} counter(s)"
+            )
+        edge = int(self.table[ui, label, self._pattern(c)])
+        if edge < 0:
+            events = [ev for ev, bit in self.bit_of.items() if label >> bit & 1]
+            raise MachineDefinitionError(
+                f"no formula of state {u} matches events {{{', '.join(events)}}} with counters "
+                f"{tuple(c)}; this configuration was not reachable from (u_0, c_0) when the "
+                "machine was checked, so add an edge for it"
+            )
+        return edge
+
+    def transition(
+        self, u: int, c: Sequence[int], events: Iterable[Any]
+    ) -> tuple[int, tuple[int, ...], RewardFn]:
+        """One machine step: ``(u', c', reward function)`` for an event set.
+
+        Args:
+            u: current state id.
+            c: current counter values (``()`` for a reward machine).
+            events: the label, as enum members or names.
+        """
+        edge = self.edge_index(u, c, self.label_bits(events))
+        e = self._flat_edges[edge]
+        c_next = tuple(int(v) + int(d) for v, d in zip(c, self.edge_update[edge]))
+        if any(v < 0 for v in c_next):
+            raise CounterError(
+                f"state {u}, formula {e.formula.text!r}: counters {tuple(c)} + update "
+                f"{e.update} = {c_next} would be negative"
+            )
+        reward = e.reward if callable(e.reward) else ConstantReward(e.reward)
+        return e.target, c_next, reward
+
+    def is_terminal(self, u: int) -> bool:
+        """Whether ``u`` is a terminal state."""
+        return u in self.index and self.index[u] >= len(self.nonterminal_states)
+
+    def step_batch(
+        self, u_idx: np.ndarray, counters: np.ndarray, label: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Step many configurations on one label: ``(next state indices, next counters, edges)``.
+
+        ``u_idx`` are state *indices* (positions in :attr:`states`) of non-terminal states,
+        ``counters`` an ``(N, n_counters)`` integer array. Configurations without an edge get
+        edge ``-1`` and are left unchanged.
+        """
+        patterns = (counters != 0).astype(np.int64) @ self._zero_weights
+        edges = self.table[u_idx, label, patterns]
+        ok = edges >= 0
+        safe = np.where(ok, edges, 0)
+        next_u = np.where(ok, self.edge_target[safe], u_idx)
+        next_c = counters + self.edge_update[safe] * ok[:, None]
+        if (next_c < 0).any():
+            row = int(np.argmax((next_c < 0).any(axis=1)))
+            raise CounterError(
+                f"state {self.states[u_idx[row]]}: counters {tuple(counters[row])} would become "
+                f"{tuple(next_c[row])}, which is negative"
+            )
+        return next_u, next_c, edges
+
+    def rewards(self, edges: np.ndarray, s: Any, a: Any, s_prime: Any) -> np.ndarray:
+        """Rewards of many edges on one ground transition; each callable runs at most once."""
+        out = self.edge_reward[edges]
+        fn_ids = self.edge_fn[edges]
+        if (fn_ids >= 0).any():
+            for k in np.unique(fn_ids[fn_ids >= 0]):
+                out[fn_ids == k] = float(self.reward_fns[k](s, a, s_prime))
+        return out
+
+    def reward(self, edge: int, s: Any, a: Any, s_prime: Any) -> float:
+        """Reward of one edge on a ground transition."""
+        k = self.edge_fn[edge]
+        return float(self.edge_reward[edge]) if k < 0 else float(self.reward_fns[k](s, a, s_prime))
+
+    # ------------------------------------------------------------------ configurations
+
+    def counterfactual_configurations(self) -> list[tuple[int, tuple[int, ...]]]:
+        """The (state, counters) configurations counterfactual experience is generated for.
+
+        Reward machines: every non-terminal state. Counting reward machines: every
+        configuration reachable from (u_0, c_0), found by breadth-first search; counters above
+        :attr:`counter_bound` (when set) are not explored. Override to choose your own.
+        """
+        return [(u, ()) for u in self.nonterminal_states]
+
+    def configuration_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`counterfactual_configurations` as (state indices, counters) arrays, cached."""
+        cached = self.__dict__.get("_configuration_arrays")
+        if cached is None:
+            configs = list(self.counterfactual_configurations())
+            n_u = len(self.nonterminal_states)
+            u_idx, counters = [], []
+            for u, c in configs:
+                if u not in self.index or self.index[u] >= n_u:
+                    raise MachineDefinitionError(
+                        f"counterfactual configuration ({u}, {c}): {u} is not a non-terminal "
+                        f"state; non-terminal states are {self.nonterminal_states}"
+                    )
+                if len(tuple(c)) != self.n_counters:
+                    raise CounterError(
+                        f"counterfactual configuration ({u}, {c}) has {len(tuple(c))} counter "
+                        f"value(s), the machine has {self.n_counters}"
+                    )
+                u_idx.append(self.index[u])
+                counters.append(tuple(c))
+            cached = (
+                np.array(u_idx, dtype=np.int64),
+                np.array(counters, dtype=np.int64).reshape(len(configs), self.n_counters),
+            )
+            self._configuration_arrays = cached
+        return cached
+
+    # ------------------------------------------------------------------ export
+
+    def to_dict(self) -> dict:
+        """The machine as plain data (JSON-compatible); see :meth:`from_dict`.
+
+        Callable rewards are exported by name as ``{"callable": name}``; give the same
+        callables to :meth:`from_dict` as ``rewards={name: fn}``.
+        """
+        states = {}
+        for u in self.nonterminal_states:
+            rows = []
+            for e in self.edges[u]:
+                row: dict[str, Any] = {"formula": e.formula.text, "to": e.target}
+                if callable(e.reward):
+                    fn_name = getattr(e.reward, "__name__", None)
+                    if not fn_name or fn_name == "<lambda>":
+                        raise MachineDefinitionError(
+                            f"state {u}, formula {e.formula.text!r}: reward {e.reward!r} has no "
+                            "usable name; use a named function or method to export it"
+                        )
+                    row["reward"] = {"callable": fn_name}
+                else:
+                    row["reward"] = e.reward
+                if self._counting:
+                    row["update"] = list(e.update)
+                rows.append(row)
+            states[str(u)] = rows
+        data: dict[str, Any] = {
+            "kind": "crm" if self._counting else "rm",
+            "u_0": self.u_0,
+            "transitions": states,
+        }
+        if self._counting:
+            data["c_0"] = list(self.c_0)
+            if getattr(self, "counter_bound", None) is not None:
+                data["counter_bound"] = self.counter_bound
+        return data
+
+    def to_json(self, **kwargs: Any) -> str:
+        """:meth:`to_dict` as a JSON string."""
+        return json.dumps(self.to_dict(), **kwargs)
+
+    @classmethod
+    def from_dict(
+        cls, data: Mapping, rewards: Mapping[str, RewardFn] | None = None, events: Any = None
+    ) -> Machine:
+        """Build a machine from :meth:`to_dict` data.
+
+        Args:
+            data: the exported dictionary.
+            rewards: the callables of rewards exported by name.
+            events: optional vocabulary (an ``Enum`` or names) to check formulas against.
+        """
+        rewards = dict(rewards or {})
+        kind = data.get("kind")
+        target_cls = {"rm": RewardMachine, "crm": CountingRewardMachine}.get(kind)
+        if target_cls is None:
+            raise MachineDefinitionError(f"machine data has kind {kind!r}; expected 'rm' or 'crm'")
+        if cls not in (Machine, target_cls):
+            raise MachineDefinitionError(
+                f"data describes a {target_cls.__name__}, not a {cls.__name__}"
+            )
+        delta_u: dict = {}
+        delta_r: dict = {}
+        delta_c: dict = {}
+        for u, rows in data["transitions"].items():
+            u = int(u)
+            delta_u[u], delta_r[u], delta_c[u] = {}, {}, {}
+            for row in rows:
+                f = row["formula"]
+                delta_u[u][f] = row["to"]
+                reward = row["reward"]
+                if isinstance(reward, Mapping):
+                    fn_name = reward.get("callable")
+                    if fn_name not in rewards:
+                        hint = closest(str(fn_name), rewards)
+                        raise MachineDefinitionError(
+                            f"state {u}, formula {f!r}: reward callable {fn_name!r} was not "
+                            "given; pass rewards={name: function}"
+                            + (f" (given: {sorted(rewards)}; closest {hint!r})" if hint else "")
+                        )
+                    reward = rewards[fn_name]
+                delta_r[u][f] = reward
+                delta_c[u][f] = tuple(row.get("update", ()))
+        kwargs: dict[str, Any] = {
+            "state_transitions": delta_u,
+            "reward_transitions": delta_r,
+            "u_0": data.get("u_0", 0),
+        }
+        if target_cls is CountingRewardMachine:
+            kwargs.update(
+                counter_updates=delta_c,
+                c_0=data.get("c_0"),
+                counter_bound=data.get("counter_bound"),
+            )
+        return target_cls(events, **kwargs)
+
+    @classmethod
+    def from_json(cls, text: str, rewards: Mapping[str, RewardFn] | None = None) -> Machine:
+        """Build a machine from :meth:`to_json` text."""
+        return cls.from_dict(json.loads(text), rewards=rewards)
+
+    # ------------------------------------------------------------------ drawing
+
+    def to_dot(self) -> str:
+        """Graphviz DOT text of the machine (see :func:`crm.viz.to_dot`)."""
+        from crm.viz import to_dot
+
+        return to_dot(self)
+
+    def draw(self, ax: Any = None, **kwargs: Any) -> Any:
+        """Draw the machine with matplotlib (see :func:`crm.viz.draw`)."""
+        from crm.viz import draw
+
+        return draw(self, ax=ax, **kwargs)
+
+    def __repr__(self) -> str:
+        counters = f", c_0={self.c_0}" if self._counting else ""
+        return (
+            f"{type(self).__name__}(states={self.nonterminal_states}, "
+            f"terminal={self.terminal_states}, u_0={self.u_0}{counters}, events={self.events})"
+        )
+
+
+def _leaves(f: Formula) -> list[str]:
+    return [leaf.name for leaf in event_positions(f.condition)]
+
+
+class RewardMachine(Machine):
+    """A reward machine: states, and per state an ordered dict of formulas.
+
+    Subclass and define ``_get_state_transitions()`` and ``_get_reward_transitions()``, or
+    pass ``state_transitions=`` and ``reward_transitions=``.
+
+    Args:
+        events: optional vocabulary (an ``Enum`` class or names); formulas are then checked
+            against it at construction. ``env_prop_enum=`` is accepted as an alias.
+        u_0: initial state (default 0, or the class attribute).
+
+    >>> rm = RewardMachine(
+    ...     state_transitions={0: {"A": 1, "NOT A": 0}, 1: {"B": -1, "NOT B": 1}},
+    ...     reward_transitions={0: {"A": 0, "NOT A": 0}, 1: {"B": 1, "NOT B": 0}},
+    ... )
+    >>> rm.transition(0, (), {"A"})[0]
+    1
+    >>> u, c, reward = rm.transition(1, (), {"B"})
+    >>> u, reward(None, None, None)
+    (-1, 1.0)
+    """
+
+
+class CountingRewardMachine(Machine):
+    """A counting reward machine: a reward machine with integer counters.
+
+    Formulas take a counter part ``/ (Z, NZ, -)``; ``_get_counter_updates()`` (or
+    ``counter_updates=``) gives each edge's additive update. Counters start at ``c_0``
+    (default zeros; the count is inferred from the formulas).
+
+    Args:
+        events: optional vocabulary to check formulas against.
+        u_0: initial state.
+        c_0: initial counter values.
+        counter_bound: counters above this are not explored when enumerating
+            counterfactual configurations.
+
+    >>> crm = CountingRewardMachine(
+    ...     state_transitions={0: {"A / (-)": 0, "B / (NZ)": 0, "B / (Z)": -1, "/ (-)": 0}},
+    ...     counter_updates={0: {"A / (-)": (1,), "B / (NZ)": (-1,), "B / (Z)": (0,), "/ (-)": (0,)}},
+    ...     reward_transitions={0: {"A / (-)": 0, "B / (NZ)": 0, "B / (Z)": 1, "/ (-)": 0}},
+    ...     counter_bound=2,
+    ... )
+    >>> crm.transition(0, (0,), {"A"})[:2]
+    (0, (1,))
+    >>> crm.counterfactual_configurations()
+    [(0, (0,)), (0, (1,)), (0, (2,))]
+    """
+
+    _counting = True
+    #: initial counters; ``None`` means zeros.
+    c_0: tuple[int, ...] | None = None
+    #: counters above this are not explored by the default configuration search.
+    counter_bound: int | None = None
+
+    def counterfactual_configurations(self) -> list[tuple[int, tuple[int, ...]]]:
+        sampler = getattr(self, "sample_counter_configurations", None)
+        if sampler is not None:
+            return [(u, tuple(c)) for u in self.nonterminal_states for c in sampler()]
+        bound = self.counter_bound
+        n_u = len(self.nonterminal_states)
+        start = (self.u_0, tuple(self.c_0))
+        seen = {start}
+        order = [start]
+        queue = deque([start])
+        while queue:
+            u, c = queue.popleft()
+            ui = self.index[u]
+            for edge in np.unique(self.table[ui, :, self._pattern(c)]):
+                if edge < 0 or self.edge_target[edge] >= n_u:
+                    continue
+                c_next = tuple(int(v) for v in np.add(c, self.edge_update[edge]))
+                if bound is not None and max(c_next, default=0) > bound:
+                    continue
+                nxt = (self.states[self.edge_target[edge]], c_next)
+                if nxt in seen:
+                    continue
+                if bound is None and len(seen) >= MAX_CONFIGURATIONS:
+                    raise CounterError(
+                        f"{type(self).__name__}: more than {MAX_CONFIGURATIONS} counter "
+                        "configurations are reachable (the counters look unbounded); set "
+                        "counter_bound=N, or override counterfactual_configurations()"
+                    )
+                seen.add(nxt)
+                order.append(nxt)
+                queue.append(nxt)
+        return sorted(order, key=lambda uc: (self.index[uc[0]], uc[1]))
+
+
+# re-export for ``from crm.automaton.machine import UnknownEventError`` convenience
+__all__ = [
+    "ConstantReward",
+    "CountingRewardMachine",
+    "Edge",
+    "Machine",
+    "RewardMachine",
+    "UnknownEventError",
+]

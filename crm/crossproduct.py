@@ -1,0 +1,432 @@
+"""The cross-product of a ground environment and a machine, as a Gymnasium env.
+
+>>> import gymnasium as gym
+>>> from enum import Enum, auto
+>>> from crm.automaton import RewardMachine
+>>> from crm.label import LabellingFunction
+>>> class Ev(Enum):
+...     RIGHT_EDGE = auto()
+>>> class EdgeLF(LabellingFunction):
+...     @event
+...     def at_edge(self, s, a, s_prime) -> Ev | None:
+...         return Ev.RIGHT_EDGE if s_prime == 15 else None
+>>> rm = RewardMachine(
+...     state_transitions={0: {"RIGHT_EDGE": -1, "NOT RIGHT_EDGE": 0}},
+...     reward_transitions={0: {"RIGHT_EDGE": 1.0, "NOT RIGHT_EDGE": 0.0}},
+... )
+>>> env = CrossProduct(gym.make("FrozenLake-v1"), rm, EdgeLF(), max_steps=100)
+>>> obs, info = env.reset(seed=0)
+>>> obs.shape, info["machine_state"]          # 16 one-hot cells + 2 machine states
+((18,), 0)
+>>> cf = env.generate_counterfactual_experience(0, 1, 4)
+>>> len(cf[0])                                 # one row per non-terminal machine state
+1
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from crm.automaton.machine import Machine
+from crm.errors import LabellingError, ObservationError
+from crm.label import check_vocabulary, vocabulary
+
+
+class CounterfactualInfo(Sequence):
+    """Per-row info of a counterfactual batch, made on demand from arrays.
+
+    Attributes:
+        machine_state, counters, next_machine_state, next_counters: one entry per row.
+    """
+
+    def __init__(self, states, u, c, next_u, next_c):
+        self._states = states
+        self.machine_state = np.asarray(states)[u] if len(u) else np.zeros(0, dtype=np.int64)
+        self.counters = c
+        self.next_machine_state = (
+            np.asarray(states)[next_u] if len(next_u) else np.zeros(0, dtype=np.int64)
+        )
+        self.next_counters = next_c
+
+    def __len__(self) -> int:
+        return len(self.machine_state)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        return {
+            "machine_state": int(self.machine_state[i]),
+            "counters": tuple(int(v) for v in self.counters[i]),
+            "next_machine_state": int(self.next_machine_state[i]),
+            "next_counters": tuple(int(v) for v in self.next_counters[i]),
+        }
+
+
+def _same(x: Any, y: Any) -> bool:
+    """Whether two observations or actions are equal (cheaply, for small arrays)."""
+    if x is y:
+        return True
+    if isinstance(x, np.ndarray) and isinstance(y, np.ndarray):
+        if x.shape != y.shape:
+            return False
+        if x.dtype == y.dtype:
+            return x.tobytes() == y.tobytes()
+    try:
+        return bool(np.array_equal(x, y))
+    except Exception:
+        return False
+
+
+class CrossProduct(gym.Env):
+    """Ground env × machine: observations carry the machine configuration, rewards come
+    from the machine.
+
+    The default observation is ``flatten(ground obs) ⊕ one-hot(machine state) ⊕ counters``
+    as float32, in a ``Box`` built from the ground observation space. Override
+    ``_get_obs(ground_obs, u, c)`` and ``_to_ground_obs(obs)`` (and ``observation_space``) to
+    change the encoding.
+
+    Args:
+        ground_env: any Gymnasium env.
+        machine: a :class:`~crm.automaton.RewardMachine` or
+            :class:`~crm.automaton.CountingRewardMachine`.
+        lf: a :class:`~crm.label.LabellingFunction`, or any callable ``(s, a, s') -> set``
+            of enum members. It runs exactly once per step.
+        max_steps: truncate episodes after this many steps (``None``: never).
+
+    Raises:
+        TypeError: an argument has the wrong type.
+        UnknownEventError: a formula names an event the labelling function cannot emit.
+    """
+
+    def __init__(
+        self,
+        ground_env: gym.Env,
+        machine: Machine,
+        lf: Callable[[Any, Any, Any], set],
+        max_steps: int | None = None,
+    ) -> None:
+        if not (hasattr(ground_env, "reset") and hasattr(ground_env, "step")
+                and hasattr(ground_env, "observation_space")):
+            raise TypeError(
+                f"ground_env must be a gymnasium.Env, got {type(ground_env).__name__}"
+            )
+        if not isinstance(machine, Machine):
+            raise TypeError(
+                "machine must be a RewardMachine or CountingRewardMachine instance, got "
+                f"{type(machine).__name__}" + (" (did you pass the class? call it)"
+                                                if isinstance(machine, type) else "")
+            )
+        if not callable(lf):
+            raise TypeError(
+                f"lf must be a LabellingFunction instance or a callable (s, a, s') -> set, "
+                f"got {type(lf).__name__}" + (" (did you pass the class? call it)"
+                                               if isinstance(lf, type) else "")
+            )
+        if max_steps is not None and (isinstance(max_steps, bool) or int(max_steps) != max_steps
+                                      or max_steps < 1):
+            raise ValueError(f"max_steps must be a positive integer or None, got {max_steps!r}")
+
+        self.ground_env = ground_env
+        self.machine = machine
+        self.lf = lf
+        self.max_steps = None if max_steps is None else int(max_steps)
+
+        self._event_enum: type[enum.Enum] | None = None
+        self._member_bits: dict[enum.Enum, int] = {}
+        enum_cls = vocabulary(lf)
+        if enum_cls is not None:
+            self._adopt_vocabulary(enum_cls)
+
+        ground_space = ground_env.observation_space
+        self._ground_space = ground_space
+        self._box_ground = isinstance(ground_space, spaces.Box)
+        try:
+            flat = spaces.flatten_space(ground_space)
+        except NotImplementedError as err:
+            raise ObservationError(
+                f"cannot flatten a {type(ground_space).__name__} observation space; override "
+                "_get_obs, _to_ground_obs and observation_space"
+            ) from err
+        self._n_ground = int(np.prod(flat.shape))
+        self._n_states = len(machine.states)
+        self._n_counters = machine.n_counters
+        self._eye = np.eye(self._n_states, dtype=np.float32)
+        self._custom_obs = type(self)._get_obs is not CrossProduct._get_obs
+        if "observation_space" not in vars(self) and not any(
+            "observation_space" in vars(k) for k in type(self).__mro__[:-1]
+            if k not in (CrossProduct, gym.Env)
+        ):
+            if self._custom_obs:
+                self.observation_space = self._infer_custom_space()
+            else:
+                low = np.concatenate(
+                    [flat.low.astype(np.float32), np.zeros(self._n_states + self._n_counters)]
+                )
+                high = np.concatenate(
+                    [flat.high.astype(np.float32), np.ones(self._n_states),
+                     np.full(self._n_counters, np.finfo(np.float32).max)]
+                )
+                self.observation_space = spaces.Box(low.astype(np.float32),
+                                                    high.astype(np.float32), dtype=np.float32)
+        self.action_space = ground_env.action_space
+        self.metadata = dict(getattr(ground_env, "metadata", {}))
+        self.render_mode = getattr(ground_env, "render_mode", None)
+
+        self._cf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+        self._ground_obs: Any = None
+        self._last: tuple | None = None
+        self.u = machine.u_0
+        self.c = tuple(machine.c_0)
+        self.steps = 0
+        self._obs_tails: dict[tuple[int, tuple[int, ...]], np.ndarray] = {}
+        self._cf_by_label: dict[int, tuple] = {}
+
+    @property
+    def u(self) -> int:
+        """The current machine state (an id of ``machine.states``)."""
+        return self._u
+
+    @u.setter
+    def u(self, value: int) -> None:
+        self._ui = self.machine.index[value]
+        self._u = value
+
+    # ------------------------------------------------------------------ vocabulary
+
+    def _adopt_vocabulary(self, enum_cls: type[enum.Enum]) -> None:
+        check_vocabulary(enum_cls, type(self.lf).__name__)
+        self.machine.check_events([m.name for m in enum_cls])
+        self._event_enum = enum_cls
+        self._member_bits = {
+            m: 1 << self.machine.bit_of[m.name] if m.name in self.machine.bit_of else 0
+            for m in enum_cls
+        }
+
+    def _label(self, events: Any) -> int:
+        bits = 0
+        try:
+            for ev in events:
+                bits |= self._member_bits[ev]
+        except KeyError:
+            return self._label_slow(events)
+        except TypeError as err:
+            raise LabellingError(
+                f"the labelling function returned {events!r}; it must return a set of Enum "
+                "members"
+            ) from err
+        return bits
+
+    def _label_slow(self, events: Any) -> int:
+        for ev in events:
+            if not isinstance(ev, enum.Enum):
+                raise LabellingError(
+                    f"the labelling function returned {ev!r} among its events; events are "
+                    "Enum members"
+                )
+            if self._event_enum is None:
+                self._adopt_vocabulary(type(ev))
+            elif ev not in self._member_bits:
+                raise LabellingError(
+                    f"the labelling function returned {ev!r}, a member of "
+                    f"{type(ev).__name__}, but its events are {self._event_enum.__name__}"
+                )
+        return self._label(events)
+
+    # ------------------------------------------------------------------ observations
+
+    def _flatten(self, ground_obs: Any) -> np.ndarray:
+        if self._box_ground:
+            return np.asarray(ground_obs, dtype=np.float32).reshape(-1)
+        return np.asarray(spaces.flatten(self._ground_space, ground_obs), dtype=np.float32)
+
+    def _get_obs(self, ground_obs: Any, u: int, c: tuple[int, ...]) -> np.ndarray:
+        """Encode a ground observation and a machine configuration as one observation."""
+        tail = self._obs_tails.get((u, c))
+        if tail is None:
+            if len(self._obs_tails) > 4096:  # counters may be unbounded: keep the cache small
+                self._obs_tails.clear()
+            tail = np.concatenate([self._eye[self.machine.index[u]],
+                                   np.asarray(c, dtype=np.float32)])
+            self._obs_tails[(u, tuple(c))] = tail
+        return np.concatenate([self._flatten(ground_obs), tail])
+
+    def _to_ground_obs(self, obs: np.ndarray) -> Any:
+        """Invert the default encoding: the ground observation inside ``obs``."""
+        obs = np.asarray(obs)
+        expected = self._n_ground + self._n_states + self._n_counters
+        if obs.shape != (expected,):
+            raise ObservationError(
+                f"expected a cross-product observation of shape ({expected},), got shape "
+                f"{obs.shape}"
+            )
+        flat = obs[: self._n_ground]
+        if self._box_ground:
+            return flat.reshape(self._ground_space.shape).astype(self._ground_space.dtype)
+        return spaces.unflatten(self._ground_space, flat)
+
+    def to_ground_obs(self, obs: np.ndarray) -> Any:
+        """Public name of :meth:`_to_ground_obs` (the published library's spelling)."""
+        return self._to_ground_obs(obs)
+
+    def decode_obs(self, obs: np.ndarray) -> tuple[Any, int, tuple[int, ...]]:
+        """``(ground obs, machine state, counters)`` of a default-encoded observation."""
+        ground = self._to_ground_obs(obs)
+        part = np.asarray(obs)[self._n_ground:]
+        u = self.machine.states[int(np.argmax(part[: self._n_states]))]
+        c = tuple(int(round(float(v))) for v in part[self._n_states:])
+        return ground, u, c
+
+    def _infer_custom_space(self) -> spaces.Box:
+        sample = self.ground_env.observation_space.sample()
+        obs = np.asarray(self._get_obs(sample, self.machine.u_0, tuple(self.machine.c_0)))
+        return spaces.Box(-np.inf, np.inf, shape=obs.shape, dtype=np.float32)
+
+    # ------------------------------------------------------------------ Env API
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        ground_obs, info = self.ground_env.reset(seed=seed, options=options)
+        if not self._ground_space.contains(ground_obs):
+            raise ObservationError(
+                f"the ground env's reset returned {ground_obs!r}, which is outside its "
+                f"observation_space {self._ground_space}; fix the ground env or its space"
+            )
+        self._ground_obs = ground_obs
+        self._last = None
+        self.u, self.c = self.machine.u_0, tuple(self.machine.c_0)
+        self.steps = 0
+        info = dict(info)
+        info.update(events=frozenset(), machine_state=self.u, counters=self.c)
+        return self._get_obs(ground_obs, self.u, self.c), info
+
+    def step(self, action: Any):
+        if self._ground_obs is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        machine = self.machine
+        s = self._ground_obs
+        s_next, ground_reward, g_terminated, g_truncated, info = self.ground_env.step(action)
+        events = self.lf(s, action, s_next)
+        label = self._label(events)
+        c = self.c
+        pattern = 0
+        for i, v in enumerate(c):
+            if v:
+                pattern |= 1 << i
+        edge = machine._py_table[self._ui][label][pattern]
+        if edge < 0:
+            machine.edge_index(self.u, c, label)  # raises the descriptive error
+        fn = machine._py_fn[edge]
+        reward = machine._py_reward[edge] if fn is None else float(fn(s, action, s_next))
+        if c:
+            c = tuple(v + d for v, d in zip(c, machine._py_update[edge]))
+            if min(c) < 0:
+                machine.transition(self.u, self.c, events)  # raises the descriptive CounterError
+        self._ui = machine._py_target[edge]
+        self._u = machine.states[self._ui]
+        self.c = c
+        self._last = (s, action, s_next, label)
+        self._ground_obs = s_next
+        self.steps += 1
+        terminated = machine._py_terminal[edge] or bool(g_terminated)
+        truncated = bool(g_truncated) or (self.max_steps is not None
+                                          and self.steps >= self.max_steps)
+        info = dict(info)
+        info.update(
+            events=frozenset(events),
+            machine_state=self.u,
+            counters=self.c,
+            ground_reward=ground_reward,
+        )
+        if terminated or truncated:
+            self._ground_obs = None if terminated else s_next
+        return self._get_obs(s_next, self.u, self.c), reward, terminated, truncated, info
+
+    def render(self):
+        return self.ground_env.render()
+
+    def close(self):
+        self.ground_env.close()
+        super().close()
+
+    # ------------------------------------------------------------------ counterfactuals
+
+    def generate_counterfactual_experience(
+        self, ground_obs: Any, action: Any, next_ground_obs: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, CounterfactualInfo]:
+        """What this ground transition would have been in every counterfactual configuration.
+
+        The configurations are the machine's
+        :meth:`~crm.automaton.Machine.counterfactual_configurations` (every non-terminal state
+        for a reward machine). The label of the last real step is reused when the transition
+        is the same one; otherwise the labelling function runs once. Configurations with no
+        edge for this label are left out.
+
+        Returns:
+            ``(obs, actions, next_obs, rewards, dones, infos)``: arrays with one row per
+            configuration; ``dones`` is machine termination only (a time limit is not a
+            terminal); ``infos`` a :class:`CounterfactualInfo`.
+        """
+        last = self._last
+        if (last is not None and _same(ground_obs, last[0]) and _same(next_ground_obs, last[2])
+                and _same(action, last[1])):
+            label = last[3]
+        else:
+            label = self._label(self.lf(ground_obs, action, next_ground_obs))
+        batch = self._cf_by_label.get(label)
+        if batch is None:
+            batch = self._cf_batch(label)
+        keep, u_idx, c, next_u, next_c, machine_obs, next_machine_obs, rewards, fns, dones, infos = batch
+        n = len(dones)
+        rewards = rewards.copy()
+        for fn, rows in fns:  # each reward callable runs once: its value is the same on all rows
+            rewards[rows] = float(fn(ground_obs, action, next_ground_obs))
+        if self._custom_obs:
+            states = self.machine.states
+            obs = np.array([self._get_obs(ground_obs, states[i], tuple(ci))
+                            for i, ci in zip(u_idx, c.tolist())], dtype=np.float32)
+            next_obs = np.array([self._get_obs(next_ground_obs, states[i], tuple(ci))
+                                 for i, ci in zip(next_u, next_c.tolist())], dtype=np.float32)
+        else:
+            g = self._n_ground
+            obs = np.empty((n, g + machine_obs.shape[1]), dtype=np.float32)
+            obs[:, :g] = self._flatten(ground_obs)
+            obs[:, g:] = machine_obs
+            next_obs = np.empty_like(obs)
+            next_obs[:, :g] = self._flatten(next_ground_obs)
+            next_obs[:, g:] = next_machine_obs
+        actions = np.repeat(np.asarray(action)[None], n, axis=0)
+        return obs, actions, next_obs, rewards, dones.copy(), infos
+
+    def _cf_batch(self, label: int) -> tuple:
+        """Everything of a counterfactual batch that depends only on the label, cached."""
+        machine = self.machine
+        if self._cf is None:
+            cf_u, cf_c = machine.configuration_arrays()
+            self._cf = (cf_u, cf_c, np.concatenate([self._eye[cf_u], cf_c.astype(np.float32)], 1))
+        cf_u, cf_c, cf_machine_obs = self._cf
+        next_u, next_c, edges = machine.step_batch(cf_u, cf_c, label)
+        keep = edges >= 0
+        u_idx, c, machine_obs = cf_u[keep], cf_c[keep], cf_machine_obs[keep]
+        next_u, next_c, edges = next_u[keep], next_c[keep], edges[keep]
+        next_machine_obs = np.concatenate([self._eye[next_u], next_c.astype(np.float32)], 1)
+        rewards = machine.edge_reward[edges]
+        fn_ids = machine.edge_fn[edges]
+        fns = [(machine.reward_fns[k], np.flatnonzero(fn_ids == k))
+               for k in np.unique(fn_ids[fn_ids >= 0])]
+        infos = CounterfactualInfo(machine.states, u_idx, c, next_u, next_c)
+        batch = (keep, u_idx, c, next_u, next_c, machine_obs, next_machine_obs, rewards, fns,
+                 machine.edge_terminal[edges], infos)
+        if len(self._cf_by_label) < 1 << 12:
+            self._cf_by_label[label] = batch
+        return batch
+
+
+__all__ = ["CounterfactualInfo", "CrossProduct"]

@@ -1,0 +1,161 @@
+"""Labelling functions: ground transitions ``(s, a, s')`` to sets of high-level events.
+
+Subclass :class:`LabellingFunction` and decorate detector methods with ``@event`` (no import
+needed inside the class body; ``LabellingFunction.event`` and ``crm.label.event`` are the same
+decorator). Each detector returns a member of one ``Enum``, an iterable of members, or
+``None``. Detectors are collected once, when the class is created, in definition order.
+
+>>> from enum import Enum, auto
+>>> class Ev(Enum):
+...     HOT = auto()
+...     COLD = auto()
+>>> class Thermometer(LabellingFunction):
+...     @event
+...     def hot(self, s, a, s_prime) -> Ev | None:
+...         return Ev.HOT if s_prime > 30 else None
+...     @event
+...     def cold(self, s, a, s_prime) -> Ev | None:
+...         return Ev.COLD if s_prime < 5 else None
+>>> Thermometer()(20, 0, 35)
+{<Ev.HOT: 1>}
+>>> Thermometer.event_enum.__name__, Thermometer.detector_names
+('Ev', ('hot', 'cold'))
+"""
+
+from __future__ import annotations
+
+import enum
+import sys
+import types
+import typing
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from crm.automaton.formula import KEYWORDS
+from crm.errors import LabellingError
+
+
+def event(fn: Callable) -> Callable:
+    """Mark a method ``(self, s, a, s_prime) -> Enum member | iterable | None`` as a detector."""
+    if not callable(fn):
+        raise LabellingError(f"@event decorates a method, got {fn!r}")
+    fn._crm_event = True
+    return fn
+
+
+def _enums_in(annotation: Any) -> set[type[enum.Enum]]:
+    """Enum classes named by a return annotation (``E``, ``E | None``, ``set[E]``...)."""
+    if isinstance(annotation, type) and issubclass(annotation, enum.Enum):
+        return {annotation}
+    found: set[type[enum.Enum]] = set()
+    if isinstance(annotation, types.UnionType) or typing.get_origin(annotation) is not None:
+        for arg in typing.get_args(annotation):
+            found |= _enums_in(arg)
+    return found
+
+
+def check_vocabulary(enum_cls: type[enum.Enum], owner: str) -> None:
+    """Event names must not collide with formula keywords (they could not be written)."""
+    for member in enum_cls:
+        if member.name.upper() in KEYWORDS:
+            raise LabellingError(
+                f"{owner}: event {enum_cls.__name__}.{member.name} cannot be used in formulas "
+                f"because {member.name.upper()} is a formula keyword; rename the member"
+            )
+
+
+class _LabellingMeta(type):
+    """Makes ``@event`` usable bare in the class body and collects detectors once."""
+
+    @classmethod
+    def __prepare__(mcls, name: str, bases: tuple, **kwargs: Any) -> dict:
+        return {"event": event}
+
+    def __new__(mcls, name: str, bases: tuple, namespace: dict, **kwargs: Any):
+        if namespace.get("event") is event:
+            del namespace["event"]
+        cls = super().__new__(mcls, name, bases, namespace, **kwargs)
+        names: list[str] = []
+        for klass in reversed(cls.__mro__):
+            for attr, value in vars(klass).items():
+                if getattr(value, "_crm_event", False) and attr not in names:
+                    names.append(attr)
+        names = [n for n in names if getattr(getattr(cls, n), "_crm_event", False)]
+        cls.detector_names = tuple(names)
+        cls._detectors = tuple(getattr(cls, n) for n in names)
+        if namespace.get("event_enum") is None and cls._detectors:
+            found: set[type[enum.Enum]] = set()
+            # names visible where the class statement runs resolve string annotations
+            scope = {**sys._getframe(1).f_locals, **namespace}
+            for fn in cls._detectors:
+                try:
+                    hints = typing.get_type_hints(fn, localns=scope)
+                except Exception:  # unresolvable string annotations: infer nothing
+                    hints = {}
+                found |= _enums_in(hints.get("return"))
+            if len(found) > 1:
+                raise LabellingError(
+                    f"{name}: detectors return members of several enums "
+                    f"({', '.join(sorted(e.__name__ for e in found))}); one labelling function "
+                    "uses one Enum of events"
+                )
+            if found:
+                cls.event_enum = found.pop()
+        if cls.event_enum is not None:
+            if not (isinstance(cls.event_enum, type) and issubclass(cls.event_enum, enum.Enum)):
+                raise LabellingError(f"{name}.event_enum must be an Enum class, got {cls.event_enum!r}")
+            check_vocabulary(cls.event_enum, name)
+        return cls
+
+
+class LabellingFunction(metaclass=_LabellingMeta):
+    """Base class of labelling functions ``L(s, a, s') -> set of events``.
+
+    Attributes:
+        event_enum: the ``Enum`` of events; declared, or inferred from the detectors' return
+            annotations. ``None`` if neither: it is then learnt from the first label.
+        detector_names: the detector methods, in the order they run.
+    """
+
+    event_enum: type[enum.Enum] | None = None
+    detector_names: tuple[str, ...] = ()
+    _detectors: tuple[Callable, ...] = ()
+    event = staticmethod(event)
+
+    def __call__(self, s: Any, a: Any, s_prime: Any) -> set[enum.Enum]:
+        """The set of events of one ground transition."""
+        out: set[enum.Enum] = set()
+        for fn in self._detectors:
+            result = fn(self, s, a, s_prime)
+            if result is None:
+                continue
+            if isinstance(result, enum.Enum):
+                out.add(result)
+            else:
+                out.update(_members(result, fn))
+        return out
+
+
+def _members(result: Any, fn: Callable) -> Iterable[enum.Enum]:
+    if isinstance(result, (str, bytes)) or not isinstance(result, Iterable):
+        raise LabellingError(
+            f"detector {fn.__qualname__} returned {result!r}; a detector returns an Enum "
+            "member, an iterable of members, or None"
+        )
+    members = list(result)
+    for m in members:
+        if not isinstance(m, enum.Enum):
+            raise LabellingError(
+                f"detector {fn.__qualname__} returned {m!r} inside {result!r}; events are "
+                "Enum members"
+            )
+    return members
+
+
+def vocabulary(lf: Any) -> type[enum.Enum] | None:
+    """The event ``Enum`` of a labelling function or plain callable, if it is known."""
+    enum_cls = getattr(lf, "event_enum", None)
+    return enum_cls if isinstance(enum_cls, type) and issubclass(enum_cls, enum.Enum) else None
+
+
+__all__ = ["LabellingFunction", "event", "vocabulary"]

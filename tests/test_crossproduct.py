@@ -1,0 +1,288 @@
+"""The cross-product env: Gymnasium contract, semantics, counterfactual consistency."""
+
+from __future__ import annotations
+
+import copy
+import pickle
+from enum import Enum, auto
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from helpers import BounceCount, Corridor, CorridorEvent, CorridorLF, LeftThenRight
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+from crm.automaton import RewardMachine
+from crm.crossproduct import CrossProduct
+from crm.errors import LabellingError, ObservationError, UnknownEventError
+from crm.label import LabellingFunction
+
+
+def make(machine_cls=LeftThenRight, **kw):
+    return CrossProduct(Corridor(**kw), machine_cls(), CorridorLF(), max_steps=50)
+
+
+@pytest.mark.parametrize("machine_cls", [LeftThenRight, BounceCount])
+def test_passes_gymnasium_and_sb3_checkers(machine_cls):
+    gym_check_env(make(machine_cls), skip_render_check=True)
+    sb3_check_env(make(machine_cls), warn=False)
+
+
+def test_observation_encoding_and_space():
+    env = make(BounceCount)
+    obs, info = env.reset(seed=0)
+    assert obs.dtype == np.float32 and obs.shape == (1 + 3 + 1,)
+    assert list(obs) == [3, 1, 0, 0, 2]  # position 3, one-hot u_0 over (0, 1, -1), counter 2
+    assert env.observation_space.contains(obs)
+    assert info["machine_state"] == 0 and info["counters"] == (2,) and info["events"] == frozenset()
+    assert info["start"] == 3  # ground info is kept
+    assert env.decode_obs(obs) == (np.array([3]), 0, (2,))
+    assert env.to_ground_obs(obs).dtype == np.int64
+    with pytest.raises(ObservationError, match=r"shape \(5,\), got shape \(4,\)"):
+        env.to_ground_obs(obs[:4])
+
+
+def test_discrete_ground_space_is_flattened():
+    class AtGoal(Enum):
+        GOAL = auto()
+
+    machine = RewardMachine(state_transitions={0: {"GOAL": -1, "NOT GOAL": 0}},
+                            reward_transitions={0: {"GOAL": 1, "NOT GOAL": 0}})
+    env = CrossProduct(gym.make("FrozenLake-v1", is_slippery=True), machine,
+                       lambda s, a, sp: {AtGoal.GOAL} if sp == 15 else set())
+    gym_check_env(env)
+    obs, _ = env.reset(seed=1)
+    assert obs.shape == (18,) and env.to_ground_obs(obs) == 0
+
+
+def test_seeds_are_forwarded_and_runs_are_deterministic():
+    def rollout(seed):
+        env = make(BounceCount)
+        obs, _ = env.reset(seed=seed, options={"random": True})
+        env.action_space.seed(seed)
+        out = [obs]
+        for _ in range(40):
+            obs, r, term, trunc, _ = env.step(env.action_space.sample())
+            out.append(np.append(obs, r))
+            if term or trunc:
+                obs, _ = env.reset()
+                out.append(obs)
+        return np.concatenate(out)
+
+    assert np.array_equal(rollout(3), rollout(3))
+    assert not np.array_equal(rollout(3), rollout(4))
+
+
+def test_machine_reward_terminal_and_info():
+    env = make(LeftThenRight, slip=0.0)
+    env.reset(seed=0)
+    rewards = []
+    for _ in range(3):  # 3 -> 0
+        obs, r, term, trunc, info = env.step(0)
+        rewards.append(r)
+    assert info["machine_state"] == 1 and info["events"] == {CorridorEvent.LEFT_END}
+    assert info["ground_reward"] == 0.5 and info["pos"] == 0
+    assert rewards == [-0.2, -0.1, 1.0]
+    for _ in range(5):
+        obs, r, term, trunc, info = env.step(1)
+        assert not term
+    obs, r, term, trunc, info = env.step(1)
+    assert term and not trunc and r == 10.0 and info["machine_state"] == -1
+    assert list(obs[1:]) == [0, 0, 1]
+    with pytest.raises(gym.error.ResetNeeded):
+        env.step(0)
+
+
+def test_ground_termination_and_max_steps():
+    env = CrossProduct(Corridor(slip=0.0, terminal_at=4), LeftThenRight(), CorridorLF())
+    env.reset(seed=0)
+    _, _, term, trunc, info = env.step(1)
+    assert term and not trunc and info["machine_state"] == 0
+    env = make(LeftThenRight)
+    env.reset(seed=0)
+    for _ in range(50):
+        _, _, term, trunc, _ = env.step(2)
+    assert trunc and not term and env.steps == 50
+
+
+def test_labelling_runs_once_per_step_and_counterfactuals_reuse_it():
+    calls = []
+
+    class Counting(CorridorLF):
+        def __call__(self, s, a, s_prime):
+            calls.append(1)
+            return super().__call__(s, a, s_prime)
+
+    env = CrossProduct(Corridor(), BounceCount(), Counting())
+    obs, _ = env.reset(seed=0)
+    next_obs, *_ = env.step(0)
+    assert len(calls) == 1
+    env.generate_counterfactual_experience(env.to_ground_obs(obs), 0, env.to_ground_obs(next_obs))
+    assert len(calls) == 1
+    env.generate_counterfactual_experience(np.array([5]), 1, np.array([6]))
+    assert len(calls) == 2
+
+
+@pytest.mark.parametrize("machine_cls", [LeftThenRight, BounceCount])
+def test_counterfactual_rows_equal_real_steps(machine_cls):
+    """Every counterfactual row is what a real step from that configuration gives."""
+    env = make(machine_cls, slip=0.3)
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=1, options={"random": True})
+    checked = 0
+    for _ in range(120):
+        action = int(rng.integers(3))
+        before = copy.deepcopy(env)
+        next_obs, _, term, trunc, _ = env.step(action)
+        s, s_next = env.to_ground_obs(obs), env.to_ground_obs(next_obs)
+        cf_obs, cf_act, cf_next, cf_rew, cf_done, cf_info = env.generate_counterfactual_experience(
+            s, action, s_next)
+        configs = env.machine.counterfactual_configurations()
+        assert len(cf_obs) == len(configs)
+        for i, (u, c) in enumerate(configs):
+            replay = copy.deepcopy(before)
+            replay.u, replay.c = u, c
+            assert np.array_equal(replay._get_obs(s, u, c), cf_obs[i])
+            r_obs, r_rew, r_term, _, r_info = replay.step(action)
+            assert np.array_equal(r_obs, cf_next[i]), (u, c)
+            assert r_rew == pytest.approx(cf_rew[i])
+            assert env.machine.is_terminal(r_info["machine_state"]) == cf_done[i]
+            assert cf_act[i] == action
+            assert cf_info[i]["machine_state"] == u and cf_info[i]["counters"] == c
+            assert cf_info[i]["next_machine_state"] == r_info["machine_state"]
+            checked += 1
+        obs = next_obs
+        if term or trunc:
+            obs, _ = env.reset(options={"random": True})
+    assert checked > 200
+
+
+def test_custom_encoding_subclass_is_used_by_counterfactuals():
+    class ScaledCP(CrossProduct):
+        def _get_obs(self, ground_obs, u, c):
+            return np.array([ground_obs[0] / 6, self.machine.index[u], *c], dtype=np.float32)
+
+        def _to_ground_obs(self, obs):
+            return np.array([round(obs[0] * 6)])
+
+    env = ScaledCP(Corridor(), BounceCount(), CorridorLF())
+    assert env.observation_space.shape == (3,)
+    obs, _ = env.reset(seed=0)
+    nxt, *_ = env.step(1)
+    rows = env.generate_counterfactual_experience(env.to_ground_obs(obs), 1, env.to_ground_obs(nxt))
+    assert rows[0].shape == (4, 3)
+    assert set(rows[0][:, 1]) == {0.0, 1.0}
+
+
+class MyCP(CrossProduct):
+    pass
+
+
+def test_plain_subclass_and_pickling():
+    env = MyCP(Corridor(), LeftThenRight(), CorridorLF(), max_steps=10)
+    env.reset(seed=0)
+    env.step(0)
+    clone = pickle.loads(pickle.dumps(env))
+    assert [clone.step(1)[0].tolist() for _ in range(3)] == [env.step(1)[0].tolist() for _ in range(3)]
+
+
+def test_unknown_event_is_reported_when_the_cross_product_is_built():
+    typo = RewardMachine(state_transitions={0: {"LEFT_EDN": -1, "NOT LEFT_EDN": 0}},
+                         reward_transitions={0: {"LEFT_EDN": 1, "NOT LEFT_EDN": 0}})
+    with pytest.raises(UnknownEventError, match="did you mean 'LEFT_END'") as info:
+        CrossProduct(Corridor(), typo, CorridorLF())
+    assert info.value.state == 0 and info.value.position == 0
+
+
+def test_plain_callable_labelling_function_is_checked_on_its_first_label():
+    typo = RewardMachine(state_transitions={0: {"LEFT_EDN": -1, "NOT LEFT_EDN": 0}},
+                         reward_transitions={0: {"LEFT_EDN": 1, "NOT LEFT_EDN": 0}})
+    env = CrossProduct(Corridor(slip=0.0), typo, lambda s, a, sp: {CorridorEvent.MIDDLE})
+    env.reset(seed=0)
+    with pytest.raises(UnknownEventError, match="did you mean 'LEFT_END'"):
+        env.step(2)
+    bad = CrossProduct(Corridor(), LeftThenRight(), lambda s, a, sp: {"LEFT_END"})
+    bad.reset(seed=0)
+    with pytest.raises(LabellingError, match="events are Enum members"):
+        bad.step(0)
+
+
+def test_bad_arguments_are_explained():
+    with pytest.raises(TypeError, match="did you pass the class"):
+        CrossProduct(Corridor(), LeftThenRight, CorridorLF())
+    with pytest.raises(TypeError, match="ground_env must be a gymnasium.Env"):
+        CrossProduct(object(), LeftThenRight(), CorridorLF())
+    with pytest.raises(ValueError, match="max_steps must be a positive integer"):
+        CrossProduct(Corridor(), LeftThenRight(), CorridorLF(), max_steps=0)
+
+
+def test_ground_observation_outside_its_space_is_reported():
+    class Broken(Corridor):
+        def reset(self, *, seed=None, options=None):
+            obs, info = super().reset(seed=seed)
+            return np.array([99]), info
+
+    env = CrossProduct(Broken(), LeftThenRight(), CorridorLF())
+    with pytest.raises(ObservationError, match="outside its observation_space"):
+        env.reset(seed=0)
+
+
+def test_labelling_function_errors():
+    from crm.errors import LabellingError as LE
+
+    class Ev(Enum):
+        AND = auto()
+
+    with pytest.raises(LE, match="AND is a formula keyword"):
+        class Bad(LabellingFunction):
+            event_enum = Ev
+
+    class Wrong(LabellingFunction):
+        @event
+        def d(self, s, a, sp):
+            return "A"
+
+    with pytest.raises(LE, match="returned 'A'"):
+        Wrong()(0, 0, 0)
+
+    class E1(Enum):
+        X = auto()
+
+    class E2(Enum):
+        Y = auto()
+
+    with pytest.raises(LE, match="several enums"):
+        class Mixed(LabellingFunction):
+            @event
+            def a(self, s, a, sp) -> E1 | None:
+                return None
+
+            @event
+            def b(self, s, a, sp) -> E2 | None:
+                return None
+
+
+def test_detectors_are_collected_once_in_definition_order_with_inheritance():
+    class Base(LabellingFunction):
+        @event
+        def second(self, s, a, sp) -> CorridorEvent | None:
+            return CorridorEvent.MIDDLE
+
+        @LabellingFunction.event
+        def first(self, s, a, sp):
+            return [CorridorEvent.LEFT_END, CorridorEvent.RIGHT_END]
+
+    class Child(Base):
+        @event
+        def third(self, s, a, sp):
+            return None
+
+        def second(self, s, a, sp):  # overridden without @event: no longer a detector
+            return CorridorEvent.MIDDLE
+
+    assert Base.detector_names == ("second", "first")
+    assert Child.detector_names == ("first", "third")
+    assert Child()(0, 0, 0) == {CorridorEvent.LEFT_END, CorridorEvent.RIGHT_END}
+    assert Child.event_enum is CorridorEvent
+    assert not hasattr(Child, "event") or Child.event is LabellingFunction.event

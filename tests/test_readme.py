@@ -1,0 +1,29 @@
+"""The README's quickstart runs as written, and the error it shows is the real one."""
+
+import re
+from pathlib import Path
+
+import pytest
+
+README = (Path(__file__).parents[1] / "README.md").read_text()
+
+
+def test_quickstart_runs(capsys):
+    code = re.search(r"## Quickstart\n\n```python\n(.*?)```", README, re.S).group(1)
+    exec(compile(code, "README.md", "exec"), {"__name__": "readme"})
+    out = capsys.readouterr().out
+    assert "counterfactual rows" in out and "digraph ReachGoal" in out
+
+
+def test_shown_error_is_the_real_message():
+    from crm.automaton import RewardMachine
+    from crm.errors import UnknownEventError
+
+    shown = re.search(r"```text\nUnknownEventError: (.*?)```", README, re.S).group(1).rstrip()
+    with pytest.raises(UnknownEventError) as info:
+        RewardMachine(
+            state_transitions={0: {"GAOL": -1, "NOT GAOL": 0}},
+            reward_transitions={0: {"GAOL": 1, "NOT GAOL": 0}},
+            events=["GOAL", "HOLE"],
+        )
+    assert str(info.value) == shown
