@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -66,6 +66,19 @@ class CounterfactualInfo(Sequence):
             "next_machine_state": int(self.next_machine_state[i]),
             "next_counters": tuple(int(v) for v in self.next_counters[i]),
         }
+
+
+class CounterfactualRows(NamedTuple):
+    """The counterfactual rows of one step, as put in ``info["counterfactual"]``.
+
+    One row per configuration other than the real one; ``dones`` is machine termination or
+    ground termination (a time limit is not a terminal). Actions are the step's own.
+    """
+
+    obs: np.ndarray
+    next_obs: np.ndarray
+    rewards: np.ndarray
+    dones: np.ndarray
 
 
 def _same(x: Any, y: Any) -> bool:
@@ -186,6 +199,7 @@ class CrossProduct(gym.Env):
         self.u = machine.u_0
         self.c = tuple(machine.c_0)
         self.steps = 0
+        self.counterfactual_info = False
         self._obs_tails: dict[tuple[int, tuple[int, ...]], np.ndarray] = {}
         self._cf_by_label: dict[int, tuple] = {}
 
@@ -329,6 +343,10 @@ class CrossProduct(gym.Env):
             c = tuple(v + d for v, d in zip(c, machine._py_update[edge]))
             if min(c) < 0:
                 machine.transition(self.u, self.c, events)  # raises the descriptive CounterError
+        cf_rows = None
+        if self.counterfactual_info:
+            cf_rows = self._counterfactual_rows(s, action, s_next, label, self._ui, self.c,
+                                                g_terminated)
         self._ui = machine._py_target[edge]
         self._u = machine.states[self._ui]
         self.c = c
@@ -345,6 +363,8 @@ class CrossProduct(gym.Env):
             counters=self.c,
             ground_reward=ground_reward,
         )
+        if cf_rows is not None:
+            info["counterfactual"] = cf_rows
         if terminated or truncated:
             self._ground_obs = None if terminated else s_next
         return self._get_obs(s_next, self.u, self.c), reward, terminated, truncated, info
@@ -380,30 +400,53 @@ class CrossProduct(gym.Env):
             label = last[3]
         else:
             label = self._label(self.lf(ground_obs, action, next_ground_obs))
-        batch = self._cf_by_label.get(label)
-        if batch is None:
-            batch = self._cf_batch(label)
-        keep, u_idx, c, next_u, next_c, machine_obs, next_machine_obs, rewards, fns, dones, infos = batch
-        n = len(dones)
+        batch = self._cf_by_label.get(label) or self._cf_batch(label)
+        obs, next_obs, rewards = self._rows(batch, ground_obs, action, next_ground_obs)
+        actions = np.repeat(np.asarray(action)[None], len(rewards), axis=0)
+        return obs, actions, next_obs, rewards, batch[9].copy(), batch[10]
+
+    def _rows(self, batch: tuple, s: Any, a: Any, s_next: Any, rows: Any = None):
+        """Observations, next observations and rewards of a cached batch (or some of its rows)."""
+        _, u_idx, c, next_u, next_c, machine_obs, next_machine_obs, rewards, fns, _, _ = batch
         rewards = rewards.copy()
-        for fn, rows in fns:  # each reward callable runs once: its value is the same on all rows
-            rewards[rows] = float(fn(ground_obs, action, next_ground_obs))
+        for fn, where in fns:  # each reward callable runs once: its value is the same on all rows
+            rewards[where] = float(fn(s, a, s_next))
+        if rows is not None:
+            u_idx, c, next_u, next_c = u_idx[rows], c[rows], next_u[rows], next_c[rows]
+            machine_obs, next_machine_obs = machine_obs[rows], next_machine_obs[rows]
+            rewards = rewards[rows]
+        n = len(u_idx)
         if self._custom_obs:
             states = self.machine.states
-            obs = np.array([self._get_obs(ground_obs, states[i], tuple(ci))
+            obs = np.array([self._get_obs(s, states[i], tuple(ci))
                             for i, ci in zip(u_idx, c.tolist())], dtype=np.float32)
-            next_obs = np.array([self._get_obs(next_ground_obs, states[i], tuple(ci))
+            next_obs = np.array([self._get_obs(s_next, states[i], tuple(ci))
                                  for i, ci in zip(next_u, next_c.tolist())], dtype=np.float32)
-        else:
-            g = self._n_ground
-            obs = np.empty((n, g + machine_obs.shape[1]), dtype=np.float32)
-            obs[:, :g] = self._flatten(ground_obs)
-            obs[:, g:] = machine_obs
-            next_obs = np.empty_like(obs)
-            next_obs[:, :g] = self._flatten(next_ground_obs)
-            next_obs[:, g:] = next_machine_obs
-        actions = np.repeat(np.asarray(action)[None], n, axis=0)
-        return obs, actions, next_obs, rewards, dones.copy(), infos
+            return obs.reshape(n, -1), next_obs.reshape(n, -1), rewards
+        g = self._n_ground
+        obs = np.empty((n, g + machine_obs.shape[1]), dtype=np.float32)
+        obs[:, :g] = self._flatten(s)
+        obs[:, g:] = machine_obs
+        next_obs = np.empty_like(obs)
+        next_obs[:, :g] = self._flatten(s_next)
+        next_obs[:, g:] = next_machine_obs
+        return obs, next_obs, rewards
+
+    def set_counterfactual_info(self, enabled: bool = True) -> None:
+        """Put each step's counterfactual rows into ``info["counterfactual"]``.
+
+        The rows are computed here, in the env's own process (a ``SubprocVecEnv`` worker),
+        for every configuration except the real one, whose transition is the step itself.
+        Counterfactual agents switch this on; see :class:`CounterfactualRows`.
+        """
+        self.counterfactual_info = bool(enabled)
+
+    def _counterfactual_rows(self, s, a, s_next, label, ui, c, ground_terminated):
+        batch = self._cf_by_label.get(label) or self._cf_batch(label)
+        other = ~((batch[1] == ui) & (batch[2] == c).all(axis=1))
+        obs, next_obs, rewards = self._rows(batch, s, a, s_next, rows=other)
+        dones = batch[9][other] | bool(ground_terminated)
+        return CounterfactualRows(obs, next_obs, rewards, dones)
 
     def _cf_batch(self, label: int) -> tuple:
         """Everything of a counterfactual batch that depends only on the label, cached."""
@@ -429,4 +472,4 @@ class CrossProduct(gym.Env):
         return batch
 
 
-__all__ = ["CounterfactualInfo", "CrossProduct"]
+__all__ = ["CounterfactualInfo", "CounterfactualRows", "CrossProduct"]

@@ -466,12 +466,15 @@ class PuckWorld(gym.Env):
                 raw[o + 3] *= k
                 self._targets[i].velocity = (raw[o + 2], raw[o + 3])
 
-        x, y = raw[0], raw[1]
-        terminated = math.hypot(x - raw[16], y - raw[17]) < self.adversary_distance
+        # Decide on the float32 observation, with the labelling function's arithmetic, so that
+        # "terminated" <=> event A and "relocated next step" <=> event T_i hold exactly.
+        ol = obs.tolist()
+        x, y = ol[0], ol[1]
+        terminated = math.hypot(x - ol[16], y - ol[17]) < self.adversary_distance
         if self.respawn_targets:
             r = self.tracking_distance
             self._pending_respawn = [
-                i for i, o in enumerate(OBS_TARGETS) if math.hypot(x - raw[o], y - raw[o + 1]) < r
+                i for i, o in enumerate(OBS_TARGETS) if math.hypot(x - ol[o], y - ol[o + 1]) < r
             ]
         return obs, 0.0, terminated, False, {}
 

@@ -99,3 +99,61 @@ class BounceCount(CountingRewardMachine):
             0: {"LEFT_END / (NZ)": 1, "LEFT_END / (Z)": 2, "/ (-)": distance_to_left},
             1: {"RIGHT_END / (-)": 10, "/ (-)": 0},
         }
+
+
+class Slider(gym.Env):
+    """A point on [-1, 1]; the Box action in [-2, 2] moves it by ``0.1 * a`` (so scaling matters)."""
+
+    def __init__(self, max_steps: int = 12):
+        self.observation_space = spaces.Box(-1, 1, shape=(1,), dtype=np.float32)
+        self.action_space = spaces.Box(-2, 2, shape=(1,), dtype=np.float32)
+        self.max_steps = max_steps
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = np.float32(self.np_random.uniform(-0.3, 0.3))
+        self.t = 0
+        return np.array([self.x], dtype=np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        self.x = np.float32(np.clip(self.x + 0.1 * float(np.asarray(action).reshape(-1)[0]), -1, 1))
+        return np.array([self.x], dtype=np.float32), 0.0, False, self.t >= self.max_steps, {}
+
+
+class SliderLF(LabellingFunction):
+    @event
+    def left(self, s, a, s_prime) -> CorridorEvent | None:
+        return CorridorEvent.LEFT_END if s_prime[0] < -0.2 else None
+
+    @event
+    def right(self, s, a, s_prime) -> CorridorEvent | None:
+        return CorridorEvent.RIGHT_END if s_prime[0] > 0.2 else None
+
+
+def action_value(s, a, s_prime) -> float:
+    """A reward that is the action itself: shows whether rewards see the env's action."""
+    return float(np.asarray(a).reshape(-1)[0])
+
+
+class LeftRightAction(RewardMachine):
+    def _get_state_transitions(self):
+        return {0: {"LEFT_END": 1, "NOT LEFT_END": 0}, 1: {"RIGHT_END": 2, "NOT RIGHT_END": 1},
+                2: {"LEFT_END": -1, "NOT LEFT_END": 2}}
+
+    def _get_reward_transitions(self):
+        return {0: {"LEFT_END": 1, "NOT LEFT_END": action_value},
+                1: {"RIGHT_END": 1, "NOT RIGHT_END": action_value},
+                2: {"LEFT_END": 5, "NOT LEFT_END": action_value}}
+
+
+def make_corridor_cp():
+    from crm.crossproduct import CrossProduct
+
+    return CrossProduct(Corridor(slip=0.1, terminal_at=None), BounceCount(), CorridorLF(), max_steps=15)
+
+
+def make_slider_cp():
+    from crm.crossproduct import CrossProduct
+
+    return CrossProduct(Slider(), LeftRightAction(), SliderLF())

@@ -208,6 +208,22 @@ def test_entering_the_proximity_zone_terminates():
     assert terminated and A in lf(s, 0, s2)  # 0.12 - 0.0475 - 0.01 < 0.1
 
 
+def test_termination_coincides_with_the_adversary_event():
+    lf = PuckWorldLF()
+    env = PuckWorld(adversary_speed=0.3, velocity_noise=0.05)
+    s, _ = env.reset(seed=21)
+    rng = np.random.default_rng(3)
+    episodes = 0
+    for _ in range(4000):
+        s2, _, terminated, _, _ = env.step(int(rng.integers(5)))
+        assert terminated == (A in lf(s, 0, s2))
+        s = s2
+        if terminated:
+            episodes += 1
+            s, _ = env.reset()
+    assert episodes >= 10
+
+
 def test_ground_termination_ends_the_cross_product_episode():
     cp = puck.make_sequence_env()
     cp.reset(seed=0, options={"agent_pos": (0, 0), "adversary_pos": (0.05, 0.05)})

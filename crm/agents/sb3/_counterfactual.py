@@ -1,0 +1,186 @@
+"""The one mechanism behind every counterfactual SB3 agent: a replay buffer that stores, with
+each real transition, the counterfactual rows its env computed in ``info["counterfactual"]``.
+
+The cross-product env computes the rows in its own process (a ``SubprocVecEnv`` worker, or
+the main process for a ``DummyVecEnv``), for every machine configuration except the real one,
+on the action as the env received it (un-scaled). The buffer writes the real transitions and
+all counterfactual rows of a step as one block; the rows take the step's *buffer* action
+(scaled, as SB3 stores it), so what is learnt matches what is acted.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+from crm.errors import CRMError
+
+
+class CounterfactualReplayBuffer(ReplayBuffer):
+    """A ``ReplayBuffer`` that also stores each step's counterfactual rows, in one batch.
+
+    Storage is flat (one row per slot, whatever the number of envs), so a step with ``n``
+    envs and ``k`` counterfactual rows each fills ``n * (k + 1)`` consecutive slots; sampling
+    is uniform over rows. ``buffer_size`` counts rows.
+
+    Raises:
+        CRMError: ``optimize_memory_usage=True`` (next observations are stored explicitly,
+            since a counterfactual row's successor is not the next slot), or a non-``Box``
+            observation space.
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: Any = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+    ):
+        if optimize_memory_usage:
+            raise CRMError(
+                "optimize_memory_usage=True cannot be used with counterfactual agents: a "
+                "counterfactual row's next observation is not the next slot of the buffer; "
+                "leave optimize_memory_usage=False"
+            )
+        if not isinstance(observation_space, spaces.Box):
+            raise CRMError(
+                "counterfactual agents need a Box observation space (the cross-product's "
+                f"default encoding), got {type(observation_space).__name__}"
+            )
+        self.env_count = n_envs
+        super().__init__(
+            buffer_size,
+            observation_space,
+            action_space,
+            device=device,
+            n_envs=1,
+            optimize_memory_usage=False,
+            handle_timeout_termination=handle_timeout_termination,
+        )
+        self.counterfactual_rows_added = 0
+
+    def add(
+        self,
+        obs: np.ndarray,
+        next_obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        n = self.env_count
+        action = np.asarray(action).reshape(n, self.action_dim)
+        timeouts = np.array([info.get("TimeLimit.truncated", False) for info in infos])
+        blocks_obs = [np.asarray(obs).reshape(n, *self.obs_shape)]
+        blocks_next = [np.asarray(next_obs).reshape(n, *self.obs_shape)]
+        blocks_act = [action]
+        blocks_rew = [np.asarray(reward, dtype=np.float32).reshape(n)]
+        blocks_done = [np.asarray(done, dtype=np.float32).reshape(n)]
+        blocks_timeout = [timeouts.astype(np.float32)]
+        for i, info in enumerate(infos):
+            rows = info.get("counterfactual")
+            if rows is None:
+                raise CRMError(
+                    f"env {i} gave no counterfactual rows in its info; counterfactual agents "
+                    "need crm.crossproduct.CrossProduct envs (switched on with "
+                    "set_counterfactual_info), and wrappers that keep the info"
+                )
+            k = len(rows.rewards)
+            if k == 0:
+                continue
+            blocks_obs.append(rows.obs.reshape(k, *self.obs_shape))
+            blocks_next.append(rows.next_obs.reshape(k, *self.obs_shape))
+            blocks_act.append(np.repeat(action[i][None], k, axis=0))
+            blocks_rew.append(rows.rewards.astype(np.float32))
+            blocks_done.append(rows.dones.astype(np.float32))
+            blocks_timeout.append(np.zeros(k, dtype=np.float32))
+            self.counterfactual_rows_added += k
+        self._write(
+            np.concatenate(blocks_obs),
+            np.concatenate(blocks_next),
+            np.concatenate(blocks_act),
+            np.concatenate(blocks_rew),
+            np.concatenate(blocks_done),
+            np.concatenate(blocks_timeout),
+        )
+
+    def _write(self, obs, next_obs, action, reward, done, timeout) -> None:
+        count = len(reward)
+        if count > self.buffer_size:  # keep the newest rows
+            obs, next_obs, action = obs[-self.buffer_size:], next_obs[-self.buffer_size:], action[-self.buffer_size:]
+            reward, done, timeout = reward[-self.buffer_size:], done[-self.buffer_size:], timeout[-self.buffer_size:]
+            count = self.buffer_size
+        slots = (self.pos + np.arange(count)) % self.buffer_size
+        self.observations[slots, 0] = obs
+        self.next_observations[slots, 0] = next_obs
+        self.actions[slots, 0] = action
+        self.rewards[slots, 0] = reward
+        self.dones[slots, 0] = done
+        if self.handle_timeout_termination:
+            self.timeouts[slots, 0] = timeout
+        end = self.pos + count
+        if end >= self.buffer_size:
+            self.full = True
+        self.pos = end % self.buffer_size
+
+
+def enable_counterfactuals(env: VecEnv, owner: str) -> None:
+    """Switch every env of ``env`` to put its counterfactual rows in the step info."""
+    # asked first, so that a worker process never dies on a missing attribute
+    if not all(env.env_method("has_wrapper_attr", "set_counterfactual_info")):
+        raise TypeError(
+            f"{owner} needs cross-product envs (crm.crossproduct.CrossProduct, possibly "
+            "wrapped) that compute counterfactual experience; this env has no "
+            "set_counterfactual_info"
+        )
+    env.env_method("set_counterfactual_info", True)
+    inner = env
+    while isinstance(inner, VecEnvWrapper):
+        if type(inner).__name__ in ("VecFrameStack", "VecTransposeImage"):
+            raise CRMError(
+                f"{owner} cannot use {type(inner).__name__}: it changes observations after the "
+                "env computed its counterfactual rows; stack or transpose inside the env"
+            )
+        inner = inner.venv
+
+
+class CounterfactualMixin:
+    """Turns an SB3 off-policy algorithm into its counterfactual version.
+
+    The constructor is the algorithm's own; only ``replay_buffer_class`` is fixed to
+    :class:`CounterfactualReplayBuffer` (a subclass of it is accepted), and the envs are
+    switched to put their counterfactual rows into the step info.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        buffer_cls = kwargs.get("replay_buffer_class")
+        if buffer_cls is None:
+            kwargs["replay_buffer_class"] = CounterfactualReplayBuffer
+        elif not (isinstance(buffer_cls, type) and issubclass(buffer_cls, CounterfactualReplayBuffer)):
+            raise CRMError(
+                f"{type(self).__name__} stores counterfactual rows through its own replay "
+                f"buffer; replay_buffer_class={getattr(buffer_cls, '__name__', buffer_cls)} "
+                "must be CounterfactualReplayBuffer or a subclass of it"
+            )
+        if kwargs.get("optimize_memory_usage"):
+            raise CRMError(
+                f"{type(self).__name__} does not support optimize_memory_usage=True: a "
+                "counterfactual row's next observation is not the next slot of the buffer"
+            )
+        super().__init__(*args, **kwargs)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if self.env is not None:
+            enable_counterfactuals(self.env, type(self).__name__)
+
+    def set_env(self, env: Any, force_reset: bool = True) -> None:
+        super().set_env(env, force_reset=force_reset)
+        enable_counterfactuals(self.env, type(self).__name__)

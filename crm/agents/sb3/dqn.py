@@ -1,0 +1,23 @@
+"""``CounterfactualDQN``: SB3's DQN, also learning from counterfactual experience."""
+
+from stable_baselines3 import DQN
+
+from crm.agents.sb3._counterfactual import CounterfactualMixin, CounterfactualReplayBuffer
+
+
+class CounterfactualDQN(CounterfactualMixin, DQN):
+    """Drop-in replacement of :class:`stable_baselines3.DQN` for cross-product envs.
+
+    Same constructor, ``learn``, ``save``/``load``, callbacks and ``progress_bar``; each
+    step also stores the transition as seen from every other machine configuration.
+
+    >>> import gymnasium as gym, gridworlds
+    >>> env = gym.make("gridworlds/Letter-Sequence-v0")
+    >>> agent = CounterfactualDQN("MlpPolicy", env, learning_starts=16, batch_size=16, seed=0)
+    >>> _ = agent.learn(total_timesteps=32)
+    >>> agent.replay_buffer.counterfactual_rows_added > 0
+    True
+    """
+
+
+__all__ = ["CounterfactualDQN", "CounterfactualReplayBuffer"]

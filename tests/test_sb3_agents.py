@@ -1,0 +1,159 @@
+"""Counterfactual SB3 agents: rows stored per step, vec envs, scaling, save/load, learning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
+from crm.agents.sb3 import (
+    CounterfactualDDPG,
+    CounterfactualDQN,
+    CounterfactualReplayBuffer,
+    CounterfactualSAC,
+    CounterfactualTD3,
+    DispatchSubprocVecEnv,
+)
+from crm.errors import CRMError
+from helpers import Corridor, make_corridor_cp, make_slider_cp
+
+torch.set_num_threads(1)
+
+AGENTS = {
+    "dqn": (CounterfactualDQN, make_corridor_cp),
+    "ddpg": (CounterfactualDDPG, make_slider_cp),
+    "td3": (CounterfactualTD3, make_slider_cp),
+    "sac": (CounterfactualSAC, make_slider_cp),
+}
+
+
+def vec_env(kind: str, make):
+    if kind == "dummy1":
+        return DummyVecEnv([make])
+    if kind == "dummy3":
+        return DummyVecEnv([make] * 3)
+    if kind == "subproc2":
+        return SubprocVecEnv([make] * 2, start_method="fork")
+    if kind == "dispatch2":
+        return DispatchSubprocVecEnv([make] * 2, start_method="fork")
+    if kind == "vecmonitor":
+        return VecMonitor(DummyVecEnv([make] * 2))
+    raise ValueError(kind)
+
+
+def small(cls, env, **kw):
+    kw.setdefault("learning_starts", 10_000)  # collect only: the buffer is what we check
+    return cls("MlpPolicy", env, buffer_size=50_000, batch_size=16, seed=0, device="cpu", **kw)
+
+
+def env_action(agent, buffer_action):
+    """What the env received for a stored (possibly scaled) buffer action."""
+    space = agent.action_space
+    if hasattr(space, "n"):
+        return int(buffer_action[0])
+    return agent.policy.unscale_action(buffer_action)
+
+
+@pytest.mark.parametrize("kind", ["dummy1", "dummy3", "subproc2", "dispatch2", "vecmonitor"])
+@pytest.mark.parametrize("name", list(AGENTS))
+def test_rows_per_step_are_exact_and_each_envs_own(name, kind):
+    cls, make = AGENTS[name]
+    env = vec_env(kind, make)
+    agent = small(cls, env)
+    steps = 24
+    agent.learn(total_timesteps=steps * env.num_envs)
+    buf = agent.replay_buffer
+    assert isinstance(buf, CounterfactualReplayBuffer)
+
+    ref = make()  # a local twin, to recompute what every stored row should be
+    machine = ref.machine
+    configs = machine.counterfactual_configurations()
+    n_envs, pos = env.num_envs, buf.pos
+    obs, nxt, act = buf.observations[:pos, 0], buf.next_observations[:pos, 0], buf.actions[:pos, 0]
+    rew, done = buf.rewards[:pos, 0], buf.dones[:pos, 0]
+    i = 0
+    for _ in range(steps):
+        real = list(range(i, i + n_envs))
+        i += n_envs
+        for r in real:  # the env's counterfactual rows follow, in env order
+            s, u, c = ref.decode_obs(obs[r])
+            s_next, _, _ = ref.decode_obs(nxt[r])
+            seen = {(u, c)}
+            k = len(configs) - ((u, c) in configs)
+            rows = list(range(i, i + k))
+            i += k
+            for j in [r] + rows:
+                sj, uj, cj = ref.decode_obs(obs[j])
+                sj_next, uj_next, cj_next = ref.decode_obs(nxt[j])
+                assert np.allclose(sj, s) and np.allclose(sj_next, s_next), "rows of another env"
+                assert np.array_equal(act[j], act[r])
+                a = env_action(agent, act[j])
+                u2, c2, reward_fn = machine.transition(uj, cj, ref.lf(sj, a, sj_next))
+                assert (u2, c2) == (uj_next, cj_next)
+                assert rew[j] == pytest.approx(reward_fn(sj, a, sj_next), abs=1e-5)
+                if j != r:
+                    seen.add((uj, cj))
+                    assert bool(done[j]) == machine.is_terminal(u2)
+            assert seen == set(configs) | {(u, c)}, "a configuration is missing or duplicated"
+    assert i == pos
+    env.close()
+
+
+def test_counterfactual_rewards_use_the_unscaled_action():
+    env = DummyVecEnv([make_slider_cp])
+    agent = small(CounterfactualSAC, env)
+    agent.learn(total_timesteps=30)
+    buf = agent.replay_buffer
+    ref = make_slider_cp()
+    shaped = 0
+    for j in range(buf.pos):
+        _, u, _ = ref.decode_obs(buf.observations[j, 0])
+        s_next, u_next, _ = ref.decode_obs(buf.next_observations[j, 0])
+        if u_next == u:  # the self-loops pay the action the env received, in [-2, 2]
+            scaled = float(buf.actions[j, 0, 0])
+            assert buf.rewards[j, 0] == pytest.approx(2 * scaled, abs=1e-5)
+            shaped += 1
+    assert shaped > 30
+
+
+def test_terminal_observations_are_the_ones_before_the_reset():
+    env = DummyVecEnv([make_corridor_cp])
+    agent = small(CounterfactualDQN, env)
+    agent.learn(total_timesteps=60)  # several 15-step episodes
+    buf = agent.replay_buffer
+    ref = make_corridor_cp()
+    for j in range(buf.pos):
+        s, _, _ = ref.decode_obs(buf.observations[j, 0])
+        s_next, _, _ = ref.decode_obs(buf.next_observations[j, 0])
+        assert abs(int(s_next[0]) - int(s[0])) <= 1  # a corridor step, never a jump to a reset
+
+
+@pytest.mark.parametrize("name", list(AGENTS))
+def test_learn_save_load_round_trip(name, tmp_path):
+    cls, make = AGENTS[name]
+    agent = small(cls, DummyVecEnv([make]), learning_starts=20)
+    agent.learn(total_timesteps=60, progress_bar=False)
+    path = tmp_path / f"{name}.zip"
+    agent.save(path)
+    loaded = cls.load(path, env=DummyVecEnv([make]), device="cpu")
+    obs = DummyVecEnv([make]).reset()
+    assert np.allclose(agent.predict(obs, deterministic=True)[0],
+                       loaded.predict(obs, deterministic=True)[0])
+    loaded.learn(total_timesteps=10)
+    assert isinstance(loaded.replay_buffer, CounterfactualReplayBuffer)
+    assert loaded.replay_buffer.counterfactual_rows_added > 0
+
+
+def test_settings_that_cannot_work_are_refused():
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    with pytest.raises(CRMError, match="optimize_memory_usage"):
+        CounterfactualDQN("MlpPolicy", make_corridor_cp(), optimize_memory_usage=True,
+                          replay_buffer_kwargs={"handle_timeout_termination": False})
+    with pytest.raises(CRMError, match="must be CounterfactualReplayBuffer"):
+        CounterfactualDQN("MlpPolicy", make_corridor_cp(), replay_buffer_class=ReplayBuffer)
+    with pytest.raises(TypeError, match="needs cross-product envs"):
+        CounterfactualDQN("MlpPolicy", Corridor())
+    with pytest.raises(TypeError, match="DispatchSubprocVecEnv needs cross-product envs"):
+        DispatchSubprocVecEnv([Corridor], start_method="fork")
