@@ -20,6 +20,16 @@ import numpy as np
 from crm.automaton.machine import Edge, Machine
 
 
+def state_label(machine: Machine, u: int, tex: bool = False) -> str:
+    """A state's name in drawings: ``machine.state_names[u]`` if given, else ``u_<id>``."""
+    names = getattr(machine, "state_names", None) or {}
+    if u in names:
+        return str(names[u])
+    if u == -1:
+        return "u_F"
+    return f"$u_{{{u}}}$" if tex else f"u_{u}"
+
+
 def _reward_text(edge: Edge) -> str:
     if callable(edge.reward):
         return getattr(edge.reward, "__name__", type(edge.reward).__name__)
@@ -50,8 +60,7 @@ def to_dot(machine: Machine) -> str:
              '  __start [shape=point, label=""];']
     for u in machine.states:
         shape = "doublecircle" if machine.is_terminal(u) else "circle"
-        name = "u_F" if u == -1 else f"u_{u}"
-        lines.append(f'  "{u}" [label="{name}", shape={shape}];')
+        lines.append(f'  "{u}" [label="{state_label(machine, u)}", shape={shape}];')
     lines.append(f'  __start -> "{machine.u_0}";')
     for (u, v), edges in _grouped(machine).items():
         label = "\\n".join(edge_label(e).replace('"', '\\"') for e in edges)
@@ -112,7 +121,7 @@ def draw(machine: Machine, ax: Any = None, fontsize: float = 8.0, figsize=None) 
         if terminal:
             ax.add_patch(Circle((x, y), radius * 0.8, fill=False, edgecolor="black", lw=1.0,
                                 zorder=4))
-        ax.text(x, y, "u_F" if u == -1 else f"$u_{{{u}}}$", ha="center", va="center",
+        ax.text(x, y, state_label(machine, u, tex=True), ha="center", va="center",
                 fontsize=fontsize + 3, zorder=5)
     x0, y0 = pos[machine.u_0]
     ax.add_patch(FancyArrowPatch((x0 - 1.2, y0), (x0 - radius, y0), arrowstyle="-|>",
@@ -155,4 +164,4 @@ def draw(machine: Machine, ax: Any = None, fontsize: float = 8.0, figsize=None) 
     return ax
 
 
-__all__ = ["draw", "edge_label", "layout", "to_dot"]
+__all__ = ["draw", "edge_label", "layout", "state_label", "to_dot"]

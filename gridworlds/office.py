@@ -125,6 +125,7 @@ __all__ = [
     "OfficeAction",
     "OfficeEvent",
     "OfficeLF",
+    "OfficeTask",
     "OfficeWorld",
     "PatrolTask",
     "ascii_map",
@@ -532,7 +533,13 @@ SUCCESS = -1
 FAILURE = -2
 
 
-class CoffeeTask(RewardMachine):
+class OfficeTask(RewardMachine):
+    """Base of the office tasks: names the two terminals in drawings."""
+
+    state_names = {SUCCESS: "done", FAILURE: "fail"}
+
+
+class CoffeeTask(OfficeTask):
     """Deliver coffee: ``COFFEE``, then ``OFFICE``; never touch a decoration."""
 
     def _get_state_transitions(self) -> dict:
@@ -564,7 +571,7 @@ class CoffeeTask(RewardMachine):
         }
 
 
-class MailTask(RewardMachine):
+class MailTask(OfficeTask):
     """Deliver mail: ``MAIL``, then ``OFFICE``; never touch a decoration."""
 
     def _get_state_transitions(self) -> dict:
@@ -596,7 +603,7 @@ class MailTask(RewardMachine):
         }
 
 
-class CoffeeMailTask(RewardMachine):
+class CoffeeMailTask(OfficeTask):
     """``COFFEE`` and ``MAIL`` in either order, then ``OFFICE``; never touch a decoration.
 
     States: 0 = carrying nothing, 1 = coffee, 2 = mail, 3 = both.
@@ -636,7 +643,7 @@ class CoffeeMailTask(RewardMachine):
         return rewards
 
 
-class PatrolTask(RewardMachine):
+class PatrolTask(OfficeTask):
     """Patrol the corners: ``A``, ``B``, ``C``, ``D`` in that order; never touch a decoration."""
 
     _ORDER = ("A", "B", "C", "D")

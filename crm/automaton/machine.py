@@ -83,6 +83,8 @@ class Machine:
 
     #: initial machine state; override as a class attribute, a property or ``u_0=``.
     u_0: int = 0
+    #: optional display names of states for drawings, e.g. ``{-1: "done", -2: "fail"}``.
+    state_names: Mapping[int, str] = {}
     _counting = False
 
     def __init__(

@@ -1,0 +1,399 @@
+"""Tabular Q-learning on a cross-product, with and without counterfactual experience.
+
+The Q table is a dense array ``Q[ground index, configuration id, action]``. The ground index
+comes from the ground env's ``obs_to_index`` when it has one (memoised), from the observation
+itself for a ``Discrete`` ground space, and otherwise from a dictionary that numbers ground
+observations on first sight. Machine configurations ``(u, c)`` are numbered on first sight
+too, and the table grows when a new one appears: the counters of a counting reward machine
+may be unbounded.
+
+:class:`CounterfactualQLearningAgent` updates, on every real step, each row of
+``env.generate_counterfactual_experience(s, a, s')`` (the real transition included) in one
+vectorised numpy update.
+
+>>> from gridworlds.office import make_office_task
+>>> env = make_office_task("Coffee")
+>>> agent = CounterfactualQLearningAgent(env, seed=0)
+>>> history = agent.learn(total_steps=3000, progress_bar=False)
+>>> int(history.steps[-1]) <= 3000 and len(history.returns) == len(history.lengths)
+True
+>>> obs, info = env.reset(seed=0)
+>>> agent.predict(obs, info) in range(4)
+True
+>>> agent.evaluate(3, seed=0).lengths.tolist()      # the greedy policy: 15 steps to the office
+[15, 15, 15]
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Hashable
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from tqdm.auto import tqdm
+
+from crm.crossproduct import CrossProduct
+from crm.errors import ObservationError
+
+__all__ = ["CounterfactualQLearningAgent", "History", "QLearningAgent"]
+
+_INTEGER_SPACES = (spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)
+
+
+@dataclass(frozen=True)
+class History:
+    """What one :meth:`QLearningAgent.learn` (or :meth:`~QLearningAgent.evaluate`) call saw.
+
+    Attributes:
+        returns: undiscounted return of each finished episode.
+        lengths: number of steps of each finished episode.
+        steps: steps taken in this call when each episode finished (cumulative lengths).
+        rewards: the reward of every step of this call, in order (an episode cut off by
+            ``total_steps`` contributes steps here but no entry to the per-episode arrays).
+
+    >>> h = History(np.array([1.0, 0.0]), np.array([2, 3]), np.array([2, 5]),
+    ...             np.array([0.0, 1.0, 0.0, 0.0, 0.0]))
+    >>> h.curve(every=2)
+    (array([2, 4]), array([0.5, 0. ]))
+    """
+
+    returns: np.ndarray
+    lengths: np.ndarray
+    steps: np.ndarray
+    rewards: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.returns)
+
+    def curve(self, every: int = 1000, window: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Reward per step over the last ``window`` steps (default ``every``), every ``every`` steps.
+
+        Returns:
+            ``(steps, reward per step)`` arrays, one point per multiple of ``every``.
+        """
+        window = every if window is None else window
+        if every < 1 or window < 1:
+            raise ValueError(f"every and window must be positive, got {every} and {window}")
+        total = np.concatenate([[0.0], np.cumsum(self.rewards)])
+        at = np.arange(every, len(self.rewards) + 1, every)
+        start = np.maximum(at - window, 0)
+        return at, (total[at] - total[start]) / (at - start)
+
+
+def _ground_of(env: gym.Env) -> gym.Env:
+    """The ground env of a (possibly wrapped) cross-product, itself unwrapped."""
+    return env.unwrapped.ground_env.unwrapped
+
+
+class QLearningAgent:
+    """Epsilon-greedy tabular Q-learning on a (possibly wrapped) :class:`CrossProduct`.
+
+    Args:
+        env: a :class:`~crm.crossproduct.CrossProduct`, or a wrapper of one, with a
+            ``Discrete`` action space and a finitely encodable ground observation (the ground
+            env has ``obs_to_index``, or its observation space is ``Discrete``,
+            ``MultiDiscrete``, ``MultiBinary`` or an integer ``Box``).
+        epsilon: exploration rate of the epsilon-greedy behaviour policy.
+        learning_rate: step size of the temporal-difference update.
+        discount_factor: discount of future rewards, in ``[0, 1]``.
+        initial_q: value of every Q entry before its first update (optimistic when above the
+            best return, which drives exploration).
+        seed: seed of the agent's ``numpy`` Generator; it also seeds the env's first reset.
+
+    The defaults are the published tabular hyper-parameters of the office experiments
+    (Toro Icarte et al., JAIR 2022). Ties between greedy actions are broken at random.
+    Episodes end on ``terminated`` (no bootstrap) or ``truncated`` (bootstrapped: a time
+    limit is not a terminal state).
+
+    Raises:
+        TypeError: ``env`` is not a cross-product, or its action space is not ``Discrete``.
+        ObservationError: the ground observations cannot be numbered.
+        ValueError: a hyper-parameter is out of range.
+
+    >>> from gridworlds.letter import make_letter_task
+    >>> agent = QLearningAgent(make_letter_task("count"), seed=1)
+    >>> agent.learn(total_episodes=5, progress_bar=False).lengths.shape
+    (5,)
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        epsilon: float = 0.1,
+        learning_rate: float = 0.5,
+        discount_factor: float = 0.9,
+        *,
+        initial_q: float = 2.0,
+        seed: int | None = None,
+    ) -> None:
+        cp = getattr(env, "unwrapped", None)
+        if not isinstance(cp, CrossProduct):
+            raise TypeError(
+                f"{type(self).__name__} learns on a crm CrossProduct (possibly wrapped), got "
+                f"{type(env).__name__}; build one with CrossProduct(ground_env, machine, lf)"
+            )
+        if not isinstance(env.action_space, spaces.Discrete):
+            raise TypeError(
+                f"{type(self).__name__} needs a Discrete action space, got {env.action_space}; "
+                "use a deep agent (crm.agents.sb3) for continuous actions"
+            )
+        for name, value, low, high in (
+            ("epsilon", epsilon, 0.0, 1.0),
+            ("learning_rate", learning_rate, 0.0, 1.0),
+            ("discount_factor", discount_factor, 0.0, 1.0),
+        ):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+                low <= value <= high
+            ):
+                raise ValueError(f"{name} must be a number in [{low}, {high}], got {value!r}")
+        if isinstance(initial_q, bool) or not isinstance(initial_q, numbers.Real) or not (
+            np.isfinite(initial_q)
+        ):
+            raise ValueError(f"initial_q must be a finite number, got {initial_q!r}")
+        self.env = env
+        self.cp: CrossProduct = cp
+        self.epsilon = float(epsilon)
+        self.learning_rate = float(learning_rate)
+        self.discount_factor = float(discount_factor)
+        self.initial_q = float(initial_q)
+        self.rng = np.random.default_rng(seed)
+        self.num_timesteps = 0
+        self.n_actions = int(env.action_space.n)
+        self._action_start = int(env.action_space.start)
+
+        ground = _ground_of(env)
+        space = cp.ground_env.observation_space
+        self._obs_to_index = getattr(ground, "obs_to_index", None)
+        if self._obs_to_index is None and not (
+            isinstance(space, _INTEGER_SPACES)
+            or (isinstance(space, spaces.Box) and np.issubdtype(space.dtype, np.integer))
+        ):
+            raise ObservationError(
+                f"{type(self).__name__} cannot number the ground observations of a {space}: "
+                "tabular agents need a finite observation; give the ground env an "
+                "obs_to_index(obs) -> int method, or use a deep agent (crm.agents.sb3)"
+            )
+        self._discrete_start = int(space.start) if isinstance(space, spaces.Discrete) else None
+        n_ground = getattr(ground, "n_states", None) if self._obs_to_index is not None else None
+        if self._discrete_start is not None:
+            n_ground = int(space.n)
+        self._ground_ids: dict[Hashable, int] = {}
+        self._config_ids: dict[tuple[int, tuple[int, ...]], int] = {}
+        self._cf_cache: dict[bytes, tuple[np.ndarray, np.ndarray, frozenset]] = {}
+        self.q = np.full((int(n_ground or 16), 4, self.n_actions), self.initial_q)
+        self._reset_seed = None if seed is None else int(self.rng.integers(2**31))
+
+    # ------------------------------------------------------------------ indices
+
+    @property
+    def configurations(self) -> list[tuple[int, tuple[int, ...]]]:
+        """Machine configurations ``(u, c)`` seen so far, in the order of their ids."""
+        return list(self._config_ids)
+
+    def _ground_index(self, ground_obs: Any) -> int:
+        """Dense index of a ground observation (numbered on first sight when needed)."""
+        if self._discrete_start is not None:
+            return int(ground_obs) - self._discrete_start
+        key = np.asarray(ground_obs).tobytes()
+        i = self._ground_ids.get(key)
+        if i is None:
+            i = len(self._ground_ids)
+            if self._obs_to_index is not None:
+                i = int(self._obs_to_index(ground_obs))
+            self._ground_ids[key] = i
+            self._grow(i, 0)
+        return i
+
+    def _config_id(self, u: int, c: tuple[int, ...]) -> int:
+        """Dense id of a machine configuration (numbered on first sight)."""
+        key = (u, c)
+        k = self._config_ids.get(key)
+        if k is None:
+            k = self._config_ids[key] = len(self._config_ids)
+            self._grow(0, k)
+        return k
+
+    def _grow(self, i: int, k: int) -> None:
+        """Make room in the Q table for ground index ``i`` and configuration id ``k``."""
+        n_g, n_k, _ = self.q.shape
+        if i < n_g and k < n_k:
+            return
+        grown = np.full((max(n_g, 2 * i + 1) if i >= n_g else n_g,
+                         max(n_k, 2 * k + 1) if k >= n_k else n_k, self.n_actions),
+                        self.initial_q)
+        grown[:n_g, :n_k] = self.q
+        self.q = grown
+
+    def _indices(self, obs: Any, info: dict | None) -> tuple[Any, int, int]:
+        """``(ground obs, ground index, configuration id)`` of a cross-product observation."""
+        if info is not None and "machine_state" in info:
+            ground, u, c = self.cp.to_ground_obs(obs), info["machine_state"], info["counters"]
+        else:
+            ground, u, c = self.cp.decode_obs(obs)
+        return ground, self._ground_index(ground), self._config_id(int(u), tuple(c))
+
+    # ------------------------------------------------------------------ acting
+
+    def _greedy(self, g: int, k: int) -> int:
+        row = self.q[g, k].tolist()
+        best = max(row)
+        ties = [a for a, v in enumerate(row) if v == best]
+        return ties[0] if len(ties) == 1 else ties[int(self.rng.random() * len(ties))]
+
+    def _act(self, g: int, k: int, epsilon: float) -> int:
+        if epsilon and self.rng.random() < epsilon:
+            return int(self.rng.random() * self.n_actions)
+        return self._greedy(g, k)
+
+    def predict(self, obs: Any, info: dict | None = None) -> int:
+        """The greedy action for a cross-product observation (ties broken at random).
+
+        Args:
+            obs: an observation of the env.
+            info: its info dict; needed when the env uses a custom observation encoding
+                (the machine configuration is read from ``info``), optional otherwise.
+        """
+        _, g, k = self._indices(obs, info)
+        return self._greedy(g, k) + self._action_start
+
+    # ------------------------------------------------------------------ learning
+
+    def _update(self, g: int, k: Any, a: int, r: Any, g2: int, k2: Any, done: Any) -> None:
+        """TD update of ``Q[g, k, a]`` towards ``r + discount * max Q[g2, k2]`` (not if done).
+
+        ``k``, ``r``, ``k2`` and ``done`` are scalars or equally long arrays; ids in ``k`` are
+        distinct, so every row is updated from the same (pre-update) table.
+        """
+        q = self.q
+        bootstrap = np.where(done, 0.0, q[g2, k2].max(axis=-1))
+        q[g, k, a] += self.learning_rate * (r + self.discount_factor * bootstrap - q[g, k, a])
+
+    def _learn_step(self, s, g, k, a, r, s2, g2, k2, terminated, info) -> None:
+        self._update(g, k, a, r, g2, k2, terminated)
+
+    def _episode(self, learn: bool, budget: int | None, rewards: list) -> tuple[float, int, bool]:
+        """Run one episode (at most ``budget`` steps); ``(return, length, finished)``."""
+        obs, info = self.env.reset(seed=self._reset_seed)
+        self._reset_seed = None
+        s, g, k = self._indices(obs, info)
+        epsilon = self.epsilon if learn else 0.0
+        start, step, n, ret = self._action_start, self.env.step, 0, 0.0
+        while budget is None or n < budget:
+            a = self._act(g, k, epsilon)
+            obs, r, terminated, truncated, info = step(a + start)
+            r = float(r)
+            s2, g2, k2 = self._indices(obs, info)
+            if learn:
+                self._learn_step(s, g, k, a, r, s2, g2, k2, bool(terminated), info)
+            rewards.append(r)
+            ret += r
+            n += 1
+            if terminated or truncated:
+                return ret, n, True
+            s, g, k = s2, g2, k2
+        return ret, n, False
+
+    def _run(self, learn: bool, episodes: int | None, steps: int | None, bar: bool) -> History:
+        for name, value in (("total_episodes", episodes), ("total_steps", steps)):
+            if value is not None and (isinstance(value, bool) or not isinstance(
+                    value, numbers.Integral) or value < 1):
+                raise ValueError(f"{name} must be a positive integer or None, got {value!r}")
+        if episodes is None and steps is None:
+            raise ValueError("give total_episodes, total_steps or both")
+        returns, lengths, rewards = [], [], []
+        t = 0
+        with tqdm(total=steps if steps is not None else episodes, disable=not bar,
+                  unit="step" if steps is not None else "episode", leave=False,
+                  desc=type(self).__name__) as progress:
+            while (episodes is None or len(returns) < episodes) and (steps is None or t < steps):
+                ret, n, finished = self._episode(learn, None if steps is None else steps - t,
+                                                 rewards)
+                t += n
+                if finished:
+                    returns.append(ret)
+                    lengths.append(n)
+                progress.update(n if steps is not None else 1)
+        if learn:
+            self.num_timesteps += t
+        lengths = np.array(lengths, dtype=np.int64)
+        return History(np.array(returns, dtype=np.float64), lengths, np.cumsum(lengths),
+                       np.array(rewards, dtype=np.float64))
+
+    def learn(
+        self,
+        total_episodes: int | None = None,
+        total_steps: int | None = None,
+        progress_bar: bool = True,
+    ) -> History:
+        """Train for ``total_episodes`` episodes and/or ``total_steps`` steps (first reached).
+
+        Each call starts a new episode; an episode cut off by ``total_steps`` is not continued
+        by the next call.
+
+        Returns:
+            a :class:`History` of the call.
+        """
+        return self._run(True, total_episodes, total_steps, progress_bar)
+
+    def evaluate(self, n_episodes: int = 10, seed: int | None = None,
+                 max_steps: int | None = None) -> History:
+        """Run the greedy policy (no exploration, no learning) for ``n_episodes`` episodes.
+
+        Args:
+            n_episodes: number of episodes.
+            seed: seed of the first reset (default: the env's stream continues).
+            max_steps: stop after this many steps in all (guards against a greedy policy that
+                never ends on an env without a time limit).
+        """
+        if seed is not None:
+            self._reset_seed = int(seed)
+        return self._run(False, n_episodes, max_steps, False)
+
+
+class CounterfactualQLearningAgent(QLearningAgent):
+    """Q-learning that also learns from every counterfactual machine configuration.
+
+    Each real step ``(s, a, s')`` updates every row of
+    ``env.generate_counterfactual_experience(s, a, s')`` at once; the real configuration is
+    added when it is not among the counterfactual ones (e.g. a counter above the machine's
+    ``counter_bound``). Rows are terminal where the machine terminates, and all of them when
+    the ground env terminated. Counterfactual rewards are the machine's: a reward-changing
+    wrapper around the cross-product affects the real row only when it is added.
+
+    Same arguments as :class:`QLearningAgent`.
+
+    >>> from gridworlds.letter import make_letter_task
+    >>> agent = CounterfactualQLearningAgent(make_letter_task("count"), seed=0)
+    >>> _ = agent.learn(total_steps=2000, progress_bar=False)
+    >>> len(agent.configurations) >= 22            # 2 states x counters 0..10, and more
+    True
+    """
+
+    def _cf_ids(self, infos: Any) -> tuple[np.ndarray, np.ndarray, frozenset]:
+        """Configuration ids of a batch's rows and next rows, cached by the batch's content."""
+        arrays = (infos.machine_state, infos.counters, infos.next_machine_state,
+                  infos.next_counters)
+        key = b"|".join(np.ascontiguousarray(x).tobytes() for x in arrays)
+        ids = self._cf_cache.get(key)
+        if ids is None:
+            k, k2 = (np.array([self._config_id(int(u), tuple(int(v) for v in c))
+                               for u, c in zip(us, cs)], dtype=np.int64).reshape(len(us))
+                     for us, cs in (arrays[:2], arrays[2:]))
+            ids = self._cf_cache[key] = (k, k2, frozenset(k.tolist()))
+        return ids
+
+    def _learn_step(self, s, g, k, a, r, s2, g2, k2, terminated, info) -> None:
+        cp = self.cp
+        _, _, _, rewards, dones, infos = cp.generate_counterfactual_experience(
+            s, a + self._action_start, s2)
+        ks, k2s, members = self._cf_ids(infos)
+        if terminated and not cp.machine.is_terminal(info["machine_state"]):
+            dones = np.ones_like(dones)  # the ground env ended the episode, in every configuration
+        if k not in members:
+            ks, k2s = np.append(ks, k), np.append(k2s, k2)
+            rewards, dones = np.append(rewards, r), np.append(dones, terminated)
+        self._update(g, ks, a, rewards, g2, k2s, dones)
