@@ -101,30 +101,15 @@ class PublishedCountTask(pub_automaton.CountingRewardMachine):
     def c_0(self) -> tuple[int, ...]:
         return (0,)
 
+    # the same dictionaries as ours (gridworlds.letter.LetterCountTask): only the library differs
     def _get_state_transition_function(self) -> dict:
-        return {
-            0: {"A / (-)": 0, "B / (-)": 1, "C / (-)": 0, "/ (-)": 0},
-            1: {"A / (-)": 1, "B / (-)": 1, "C / (NZ)": 1, "C / (Z)": -1, "/ (-)": 1},
-        }
+        return LetterCountTask._get_state_transitions(self)
 
     def _get_counter_transition_function(self) -> dict:
-        return {
-            0: {"A / (-)": (1,), "B / (-)": (0,), "C / (-)": (0,), "/ (-)": (0,)},
-            1: {
-                "A / (-)": (0,),
-                "B / (-)": (0,),
-                "C / (NZ)": (-1,),
-                "C / (Z)": (0,),
-                "/ (-)": (0,),
-            },
-        }
+        return LetterCountTask._get_counter_updates(self)
 
     def _get_reward_transition_function(self) -> dict:
-        s = -0.1
-        return {
-            0: {"A / (-)": s, "B / (-)": s, "C / (-)": s, "/ (-)": s},
-            1: {"A / (-)": s, "B / (-)": s, "C / (NZ)": s, "C / (Z)": 1.0, "/ (-)": s},
-        }
+        return LetterCountTask._get_reward_transitions(self)
 
     def sample_counter_configurations(self) -> list[tuple[int, ...]]:
         return self._samples
