@@ -257,9 +257,12 @@ class CrossProduct(gym.Env):
     # ------------------------------------------------------------------ observations
 
     def _flatten(self, ground_obs: Any) -> np.ndarray:
+        """The ground observation as a 1-D array (any dtype; callers cast once)."""
         if self._box_ground:
-            return np.asarray(ground_obs, dtype=np.float32).reshape(-1)
-        return np.asarray(spaces.flatten(self._ground_space, ground_obs), dtype=np.float32)
+            if not isinstance(ground_obs, np.ndarray):
+                ground_obs = np.asarray(ground_obs)
+            return ground_obs if ground_obs.ndim == 1 else ground_obs.reshape(-1)
+        return spaces.flatten(self._ground_space, ground_obs)
 
     def _get_obs(self, ground_obs: Any, u: int, c: tuple[int, ...]) -> np.ndarray:
         """Encode a ground observation and a machine configuration as one observation."""
@@ -270,7 +273,7 @@ class CrossProduct(gym.Env):
             tail = np.concatenate([self._eye[self.machine.index[u]],
                                    np.asarray(c, dtype=np.float32)])
             self._obs_tails[(u, tuple(c))] = tail
-        return np.concatenate([self._flatten(ground_obs), tail])
+        return np.concatenate((self._flatten(ground_obs), tail), dtype=np.float32)
 
     def _to_ground_obs(self, obs: np.ndarray) -> Any:
         """Invert the default encoding: the ground observation inside ``obs``."""
