@@ -41,8 +41,13 @@ from crm.label import check_vocabulary, vocabulary
 class CounterfactualInfo(Sequence):
     """Per-row info of a counterfactual batch, made on demand from arrays.
 
+    ``infos[i]`` is a dict with the keys below; the arrays themselves are attributes.
+
     Attributes:
-        machine_state, counters, next_machine_state, next_counters: one entry per row.
+        machine_state: the state id of each row's configuration.
+        counters: the counters of each row's configuration, shape ``(N, n_counters)``.
+        next_machine_state: the state id each row moves to.
+        next_counters: the counters each row moves to.
     """
 
     def __init__(self, states, u, c, next_u, next_c):
@@ -308,7 +313,24 @@ class CrossProduct(gym.Env):
 
     # ------------------------------------------------------------------ Env API
 
+    def __class_getitem__(cls, params: Any) -> type:
+        # the published class was generic in four type parameters; accept and ignore them
+        return cls
+
+    def __repr__(self) -> str:
+        return (f"{type(self).__name__}(ground_env={self.ground_env}, "
+                f"machine={type(self.machine).__name__}, lf={type(self.lf).__name__}, "
+                f"max_steps={self.max_steps})")
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Reset the ground env (``seed`` and ``options`` are passed on) and the machine.
+
+        The initial observation's events are not fed to the machine.
+
+        Returns:
+            ``(obs, info)``: ``info`` is the ground info plus ``events`` (empty),
+            ``machine_state`` (``u_0``) and ``counters`` (``c_0``).
+        """
         super().reset(seed=seed)
         ground_obs, info = self.ground_env.reset(seed=seed, options=options)
         if not self._ground_space.contains(ground_obs):
@@ -325,6 +347,15 @@ class CrossProduct(gym.Env):
         return self._get_obs(ground_obs, self.u, self.c), info
 
     def step(self, action: Any):
+        """Step the ground env, label the transition once, and step the machine.
+
+        Returns:
+            ``(obs, reward, terminated, truncated, info)``: the machine's reward;
+            ``terminated`` when the machine reached a terminal state or the ground env
+            terminated; ``truncated`` on ground truncation or ``max_steps``. ``info`` is the
+            ground info plus ``events``, ``machine_state``, ``counters``, ``ground_reward``
+            (and ``counterfactual`` rows when switched on, see :meth:`set_counterfactual_info`).
+        """
         if self._ground_obs is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         machine = self.machine
@@ -373,9 +404,11 @@ class CrossProduct(gym.Env):
         return self._get_obs(s_next, self.u, self.c), reward, terminated, truncated, info
 
     def render(self):
+        """The ground env's rendering."""
         return self.ground_env.render()
 
     def close(self):
+        """Close the ground env."""
         self.ground_env.close()
         super().close()
 

@@ -54,8 +54,8 @@ class UnknownEventError(FormulaSyntaxError):
     ):
         self.name = name
         self.known = sorted(known)
-        close = difflib.get_close_matches(name, self.known, n=1, cutoff=0.0)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
+        close = closest(name, self.known)
+        hint = f"; did you mean {close!r}?" if close else ""
         message = f"unknown event {name!r} (known events: {', '.join(self.known)}){hint}"
         super().__init__(message, formula, position, state)
 
@@ -80,6 +80,15 @@ class ObservationError(CRMError):
 
 
 def closest(name: str, known: Iterable[str]) -> str | None:
-    """Return the known name closest to ``name``, or ``None`` when there are none."""
-    match = difflib.get_close_matches(name, list(known), n=1, cutoff=0.0)
-    return match[0] if match else None
+    """Return the known name closest to ``name`` (case folded first), or ``None`` if none.
+
+    >>> closest("coffee", ["A", "C", "COFFEE", "OFFICE"])
+    'COFFEE'
+    """
+    folded: dict[str, str] = {}
+    for k in known:
+        folded.setdefault(k.casefold(), k)
+    if name.casefold() in folded:
+        return folded[name.casefold()]
+    match = difflib.get_close_matches(name.casefold(), list(folded), n=1, cutoff=0.0)
+    return folded[match[0]] if match else None

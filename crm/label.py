@@ -122,6 +122,10 @@ class LabellingFunction(metaclass=_LabellingMeta):
     _detectors: tuple[Callable, ...] = ()
     event = staticmethod(event)
 
+    def __class_getitem__(cls, params: Any) -> type:
+        # the published class was generic in (ObsType, ActType); accept and ignore them
+        return cls
+
     def __call__(self, s: Any, a: Any, s_prime: Any) -> set[enum.Enum]:
         """The set of events of one ground transition."""
         out: set[enum.Enum] = set()

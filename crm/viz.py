@@ -12,7 +12,7 @@ digraph RewardMachine {
 
 from __future__ import annotations
 
-from collections import defaultdict, deque
+from collections import defaultdict
 from typing import Any
 
 import numpy as np
@@ -56,8 +56,12 @@ def _grouped(machine: Machine) -> dict[tuple[int, int], list[Edge]]:
 
 def to_dot(machine: Machine) -> str:
     """Graphviz DOT source: terminal states are double circles, ``u_0`` has an entry arrow."""
-    lines = [f"digraph {type(machine).__name__} {{", "  rankdir=LR;", '  node [shape=circle];',
-             '  __start [shape=point, label=""];']
+    lines = [
+        f"digraph {type(machine).__name__} {{",
+        "  rankdir=LR;",
+        "  node [shape=circle];",
+        '  __start [shape=point, label=""];',
+    ]
     for u in machine.states:
         shape = "doublecircle" if machine.is_terminal(u) else "circle"
         lines.append(f'  "{u}" [label="{state_label(machine, u)}", shape={shape}];')
@@ -69,99 +73,341 @@ def to_dot(machine: Machine) -> str:
     return "\n".join(lines)
 
 
-def layout(machine: Machine, spacing: float = 2.6) -> dict[int, tuple[float, float]]:
-    """State positions: columns by breadth-first distance from ``u_0``, terminals last."""
-    depth = {machine.u_0: 0}
-    queue = deque([machine.u_0])
-    while queue:
-        u = queue.popleft()
-        for e in machine.edges.get(u, []):
-            if e.target not in depth and not machine.is_terminal(e.target):
-                depth[e.target] = depth[u] + 1
-                queue.append(e.target)
-    last = max(depth.values(), default=0)
+R = 0.28  # state radius, inches
+PAD = 0.12  # space around label boxes, inches
+
+
+def _measure(texts, fontsize):
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure()
+    renderer = fig.canvas.get_renderer()
+    sizes = {}
+    for s in texts:
+        t = fig.text(0, 0, s, fontsize=fontsize, bbox=dict(pad=2, boxstyle="round"))
+        bb = t.get_window_extent(renderer)
+        sizes[s] = (bb.width / fig.dpi, bb.height / fig.dpi)
+    plt.close(fig)
+    return sizes
+
+
+def _depths(machine):
+    """Longest-path layering of the non-terminal states, ignoring loops and back edges."""
+    succ = {
+        u: [
+            e.target
+            for e in machine.edges[u]
+            if e.target != u and not machine.is_terminal(e.target)
+        ]
+        for u in machine.nonterminal_states
+    }
+    order, state, back = [], {}, set()
+
+    def visit(u):  # depth-first search: finds back edges, gives a topological order
+        state[u] = "open"
+        for v in succ[u]:
+            if state.get(v) == "open":
+                back.add((u, v))
+            elif v not in state:
+                visit(v)
+        state[u] = "done"
+        order.append(u)
+
+    visit(machine.u_0)
     for u in machine.nonterminal_states:
-        if u not in depth:  # unreachable from u_0: a column of its own
-            last += 1
-            depth[u] = last
-    for u in machine.terminal_states:
-        depth[u] = last + 1
-    columns: dict[int, list[int]] = defaultdict(list)
-    for u in machine.states:
-        columns[depth[u]].append(u)
-    pos = {}
-    for col, members in columns.items():
-        for row, u in enumerate(members):
-            pos[u] = (spacing * col, -1.8 * (row - (len(members) - 1) / 2))
-    return pos
+        if u not in state:
+            visit(u)
+    depth = {u: 0 for u in machine.nonterminal_states}
+    for u in reversed(order):
+        for v in succ[u]:
+            if (u, v) not in back:
+                depth[v] = max(depth[v], depth[u] + 1)
+    return depth
 
 
-def draw(machine: Machine, ax: Any = None, fontsize: float = 8.0, figsize=None) -> Any:
+def _bezier(p0, c, p2, t):
+    return (1 - t) ** 2 * p0 + 2 * (1 - t) * t * c + t**2 * p2
+
+
+def _control(p0, p2, rad):
+    # matplotlib's arc3: control point = midpoint + rad * (rotated vector p0->p2)
+    d = p2 - p0
+    return (p0 + p2) / 2 + rad * np.array([d[1], -d[0]])
+
+
+def _clear(p0, c, p2, others, margin, boxes=()):
+    for t in np.linspace(0.05, 0.95, 40):
+        q = _bezier(p0, c, p2, t)
+        for o in others:
+            if np.hypot(*(q - o)) < R + margin:
+                return False
+        for b in boxes:
+            if b[0] < q[0] < b[2] and b[1] < q[1] < b[3]:
+                return False
+    return True
+
+
+def draw(
+    machine: Machine,
+    ax: Any = None,
+    fontsize: float = 8.0,
+    title: str | None = None,
+    highlight: int | None = None,
+) -> Any:
     """Draw the machine with matplotlib and return the ``Axes``.
 
     Every edge is labelled ``formula | counter update | reward``; parallel edges share one
-    arrow with one line per formula.
+    arrow with one line per formula. Columns follow the longest path from ``u_0``; a
+    terminal reached from several states (a failure sink) sits below, with its shared label
+    written once. ``highlight`` outlines one state (e.g. the current one).
     """
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle, FancyArrowPatch
 
-    widest = max((len(edge_label(e)) for es in machine.edges.values() for e in es), default=0)
-    pos = layout(machine, spacing=max(2.6, 0.075 * widest * fontsize / 8 + 0.8))
+    groups = _grouped(machine)
+    texts = {k: "\n".join(edge_label(e) for e in es) for k, es in groups.items()}
+    size = _measure(set(texts.values()), fontsize)
+
+    depth = _depths(machine)
+    n_cols = max(depth.values()) + 1
+    sources = defaultdict(set)
+    for u, v in groups:
+        if u != v:
+            sources[v].add(u)
+    terminals = machine.terminal_states
+    sinks = [t for t in terminals if len(sources[t]) > 1]
+    finals = [t for t in terminals if t not in sinks]
+    for t in finals:
+        depth[t] = n_cols
+    columns = defaultdict(list)
+    for u in machine.nonterminal_states + finals:
+        columns[depth[u]].append(u)
+    n_cols = max(columns) + 1
+
+    # loop label sizes per state
+    loop = {u: size[texts[(u, u)]] if (u, u) in texts else (0.0, 0.0) for u in machine.states}
+    # row height: the tallest loop label of the column above a state, plus the state
+    edge_h = max([size[t][1] for (u, v), t in texts.items() if u != v] + [0.0])
+    row_h = max([2 * R + 0.35 + h for (w, h) in loop.values()] + [1.2]) + edge_h + 0.3
+
+    # column gaps from the labels that must fit in them
+    gaps = []
+    for k in range(n_cols - 1):
+        need = 1.0
+        for a in columns[k]:
+            for b in columns[k + 1]:
+                need = max(need, (loop[a][0] + loop[b][0]) / 2 + PAD)
+        for (u, v), s in texts.items():
+            if u != v and depth.get(u) == k and depth.get(v) == k + 1:
+                need = max(need, size[s][0] + 2 * R + 0.6)
+        gaps.append(need)
+    xs = np.concatenate([[0.0], np.cumsum(gaps)])
+    pos = {}
+    for k, members in columns.items():
+        for i, u in enumerate(members):
+            pos[u] = np.array([xs[k], -row_h * (i - (len(members) - 1) / 2)])
+    bottom = min(p[1] for p in pos.values())
+    for j, t in enumerate(sinks):
+        x = np.mean([pos[s][0] for s in sources[t]])
+        pos[t] = np.array([x + j * 1.2, bottom - row_h])
+
+    # a sink whose incoming edges all carry the same label gets that label once, by the sink
+    shared = {}
+    for t in sinks:
+        labels = {texts[(u, t)] for u in sources[t]}
+        if len(labels) == 1:
+            shared[t] = labels.pop()
+
+    # geometry of every edge: control point of its quadratic Bezier, label anchor
+    placed = []  # label boxes (x0, y0, x1, y1)
+    loop_boxes = {}
+    drawn = []
+    for (u, v), s in texts.items():
+        w, h = size[s]
+        if u == v:
+            anchor = pos[u] + np.array([0, R + 0.32 + h / 2])
+            drawn.append(("loop", u, v, None, anchor, s))
+            placed.append(
+                (anchor[0] - w / 2, anchor[1] - h / 2, anchor[0] + w / 2, anchor[1] + h / 2)
+            )
+            loop_boxes[u] = placed[-1]
+            continue
+        p0, p2 = pos[u], pos[v]
+        others = [pos[x] for x in pos if x not in (u, v)]
+        back = (v, u) in texts
+        choices = ([0.12, 0.25] if back else [0.0]) + [
+            r * sgn for r in (0.15, 0.25, 0.35, 0.5) for sgn in (1, -1)
+        ]
+        loops = [b for x, b in loop_boxes.items() if x not in (u, v)]
+        rad = next(
+            (
+                r
+                for r in choices
+                if (not back or r > 0) and _clear(p0, _control(p0, p2, r), p2, others, 0.15, loops)
+            ),
+            next(
+                (
+                    r
+                    for r in choices
+                    if (not back or r > 0) and _clear(p0, _control(p0, p2, r), p2, others, 0.15)
+                ),
+                choices[-1],
+            ),
+        )
+        drawn.append(("edge", u, v, rad, None, None if v in shared else s))
+    # place labels of edges, nudging along the curve to avoid overlaps
+    final = []
+    for t, s in shared.items():
+        w, h = size[s]
+        anchor = pos[t] + np.array([R + 0.15 + w / 2, 0.0])
+        final.append(
+            (
+                "note",
+                t,
+                t,
+                None,
+                anchor,
+                f"{s}\n(from every state)"
+                if len(sources[t]) == len(machine.nonterminal_states)
+                else s,
+            )
+        )
+        placed.append((anchor[0] - w / 2, anchor[1] - h / 2, anchor[0] + w / 2, anchor[1] + h / 2))
+    for kind, u, v, rad, anchor, s in drawn:
+        if s is None:
+            final.append((kind, u, v, rad, None, None))
+            continue
+        w, h = size[s]
+        if kind == "edge":
+            p0, p2 = pos[u], pos[v]
+            c = _control(p0, p2, rad)
+            best = None
+            for t in (0.5, 0.4, 0.6, 0.3, 0.7, 0.25, 0.75):
+                q = _bezier(p0, c, p2, t)
+                box = (q[0] - w / 2, q[1] - h / 2, q[0] + w / 2, q[1] + h / 2)
+                hits = sum(
+                    not (box[2] < b[0] or b[2] < box[0] or box[3] < b[1] or b[3] < box[1])
+                    for b in placed
+                )
+                hits += sum(np.hypot(*(np.clip(p, box[:2], box[2:]) - p)) < R for p in pos.values())
+                if best is None or hits < best[0]:
+                    best = (hits, q, box)
+                if hits == 0:
+                    break
+            anchor = best[1]
+            placed.append(best[2])
+        final.append((kind, u, v, rad, anchor, s))
+
+    # figure: 1 data unit = 1 inch
+    boxes = placed + [(p[0] - R, p[1] - R, p[0] + R, p[1] + R) for p in pos.values()]
+    x0 = min(b[0] for b in boxes) - 0.9
+    x1 = max(b[2] for b in boxes) + 0.3
+    y0 = min(b[1] for b in boxes) - 0.3
+    y1 = max(b[3] for b in boxes) + 0.45
     if ax is None:
-        xs = [p[0] for p in pos.values()]
-        ys = [p[1] for p in pos.values()]
-        size = figsize or (max(4.0, 0.75 * (max(xs) - min(xs)) + 3.5),
-                           max(2.8, 1.2 * (max(ys) - min(ys)) + 2.6))
-        _, ax = plt.subplots(figsize=size)
-    radius = 0.42
+        fig = plt.figure(figsize=(x1 - x0, y1 - y0))
+        ax = fig.add_axes([0, 0, 1, 1])
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.axis("off")
+    ax.text(
+        (x0 + x1) / 2,
+        y1 - 0.05,
+        title or type(machine).__name__,
+        ha="center",
+        va="top",
+        fontsize=fontsize + 2,
+    )
+
+    label_box = dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.9)
+    for kind, u, v, rad, anchor, s in final:
+        if kind == "note":
+            ax.text(
+                *anchor,
+                s,
+                ha="center",
+                va="center",
+                fontsize=fontsize,
+                color="#990000",
+                bbox=label_box,
+                zorder=7,
+            )
+            continue
+        if kind == "loop":
+            x, y = pos[u]
+            ax.add_patch(
+                FancyArrowPatch(
+                    (x - 0.12, y + R * 0.95),
+                    (x + 0.12, y + R * 0.95),
+                    connectionstyle="arc3,rad=-2.2",
+                    arrowstyle="-|>",
+                    mutation_scale=9,
+                    lw=1.0,
+                    color="#b45f06",
+                )
+            )
+            ax.text(
+                *anchor,
+                s,
+                ha="center",
+                va="center",
+                fontsize=fontsize,
+                color="#7f3f00",
+                bbox=label_box,
+                zorder=7,
+            )
+            continue
+        colour = "#cc4125" if v in shared else "#38761d"
+        ax.add_patch(
+            FancyArrowPatch(
+                tuple(pos[u]),
+                tuple(pos[v]),
+                connectionstyle=f"arc3,rad={rad}",
+                arrowstyle="-|>",
+                mutation_scale=11,
+                lw=1.1,
+                color=colour,
+                shrinkA=R * 72,
+                shrinkB=R * 72,
+            )
+        )
+        if s is not None:
+            ax.text(
+                *anchor,
+                s,
+                ha="center",
+                va="center",
+                fontsize=fontsize,
+                color="#274e13",
+                bbox=label_box,
+                zorder=7,
+            )
     for u, (x, y) in pos.items():
         terminal = machine.is_terminal(u)
         colour = "#d9ead3" if u == machine.u_0 else ("#f4cccc" if terminal else "#ffffff")
-        ax.add_patch(Circle((x, y), radius, facecolor=colour, edgecolor="black", lw=1.2, zorder=3))
+        ring = "#1155cc" if u == highlight else "black"
+        ax.add_patch(
+            Circle(
+                (x, y),
+                R,
+                facecolor=colour,
+                edgecolor=ring,
+                lw=3.0 if u == highlight else 1.2,
+                zorder=8,
+            )
+        )
         if terminal:
-            ax.add_patch(Circle((x, y), radius * 0.8, fill=False, edgecolor="black", lw=1.0,
-                                zorder=4))
-        ax.text(x, y, state_label(machine, u, tex=True), ha="center", va="center",
-                fontsize=fontsize + 3, zorder=5)
-    x0, y0 = pos[machine.u_0]
-    ax.add_patch(FancyArrowPatch((x0 - 1.2, y0), (x0 - radius, y0), arrowstyle="-|>",
-                                 mutation_scale=12, lw=1.2))
-    groups = _grouped(machine)
-    for (u, v), edges in groups.items():
-        text = "\n".join(edge_label(e) for e in edges)
-        (x1, y1), (x2, y2) = pos[u], pos[v]
-        if u == v:
-            loop = FancyArrowPatch((x1 - 0.25, y1 + radius * 0.9), (x1 + 0.25, y1 + radius * 0.9),
-                                   connectionstyle="arc3,rad=-1.8", arrowstyle="-|>",
-                                   mutation_scale=10, lw=1.0, color="#b45f06")
-            ax.add_patch(loop)
-            ax.text(x1, y1 + radius + 0.55, text, ha="center", va="bottom", fontsize=fontsize,
-                    color="#7f3f00")
-            continue
-        back = (v, u) in groups
-        rad = 0.25 if back else 0.0
-        d = np.array([x2 - x1, y2 - y1])
-        unit = d / np.linalg.norm(d)
-        start = np.array([x1, y1]) + unit * radius
-        end = np.array([x2, y2]) - unit * radius
-        ax.add_patch(FancyArrowPatch(tuple(start), tuple(end), connectionstyle=f"arc3,rad={rad}",
-                                     arrowstyle="-|>", mutation_scale=12, lw=1.2,
-                                     color="#38761d"))
-        normal = np.array([unit[1], -unit[0]])
-        mid = (start + end) / 2 + normal * rad * np.linalg.norm(end - start) * 0.5
-        angle = float(np.degrees(np.arctan2(d[1], d[0])))
-        if angle > 90 or angle < -90:
-            angle -= 180 * np.sign(angle)
-        ax.text(mid[0], mid[1], text, ha="center", va="bottom", fontsize=fontsize,
-                color="#274e13", rotation=angle, rotation_mode="anchor")
-    xs = [p[0] for p in pos.values()]
-    ys = [p[1] for p in pos.values()]
-    ax.set_xlim(min(xs) - 1.6, max(xs) + 1.6)
-    ax.set_ylim(min(ys) - 1.0, max(ys) + 1.6)
-    ax.set_aspect("equal")
-    ax.axis("off")
-    ax.set_title(type(machine).__name__, fontsize=fontsize + 2)
+            ax.add_patch(Circle((x, y), R * 0.8, fill=False, edgecolor="black", lw=1.0, zorder=9))
+        name = state_label(machine, u, tex=True)
+        if u == -1 and name == "u_F":
+            name = "$u_F$"
+        ax.text(x, y, name, ha="center", va="center", fontsize=fontsize + 2, zorder=10)
+    x, y = pos[machine.u_0]
+    ax.add_patch(
+        FancyArrowPatch((x - R - 0.55, y), (x - R, y), arrowstyle="-|>", mutation_scale=11, lw=1.2)
+    )
     return ax
 
 
-__all__ = ["draw", "edge_label", "layout", "state_label", "to_dot"]
+__all__ = ["draw", "edge_label", "state_label", "to_dot"]

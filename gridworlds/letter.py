@@ -188,6 +188,7 @@ class LetterWorld(gym.Env):
         return self._obs_table[self._state].copy(), {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Move one cell (walls are no-ops); entering A may turn it into B."""
         if self._state is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         state = self._next[self._state][self._check_action(action)]

@@ -423,6 +423,7 @@ class OfficeWorld(gymnasium.Env):
         return self._obs(), {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Move one cell (a blocked move stays put); the reward is always 0."""
         if self._pos is None:
             raise RuntimeError("OfficeWorld.step() called before reset()")
         a = self._check_action(action)

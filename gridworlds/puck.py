@@ -86,6 +86,7 @@ Registered ids
   PuckSequenceRM(), PuckWorldLF(), max_steps=1000)``.
 - ``gridworlds/PuckWorldContinuous-Count-v0``: case study 2,
   ``CrossProduct(PuckWorld(continuous=True), PuckCountCRM(), PuckWorldLF(), max_steps=100)``.
+
 Keyword arguments of ``gymnasium.make`` go to :class:`PuckWorld` (plus ``max_steps`` for the
 cross-product ids, ``n`` for the counting task).
 """
@@ -421,6 +422,7 @@ class PuckWorld(gym.Env):
         return obs, {}
 
     def step(self, action):
+        """Apply the thrust, advance the physics, and check the adversary's zone."""
         if self._space is None:
             raise RuntimeError("PuckWorld.step() called before reset()")
         dvx, dvy = self._action_to_dv(action)

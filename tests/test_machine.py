@@ -42,7 +42,7 @@ def test_incomplete_state_gives_an_example_label():
 
 
 def test_incomplete_crm_names_the_counter_pattern():
-    with pytest.raises(MachineDefinitionError, match=r"events \{\} with counters \(Z\)"):
+    with pytest.raises(MachineDefinitionError, match=r"the empty label \(no events\) with counters \(Z\)"):
         crm_({0: {"A / (-)": -1, "NOT A / (NZ)": 0}},
              {0: {"A / (-)": (0,), "NOT A / (NZ)": (-1,)}})
 

@@ -11,17 +11,18 @@ may be unbounded.
 ``env.generate_counterfactual_experience(s, a, s')`` (the real transition included) in one
 vectorised numpy update.
 
->>> from gridworlds.office import make_office_task
->>> env = make_office_task("Coffee")
+>>> from gridworlds.letter import make_letter_task
+>>> env = make_letter_task("bc")                   # see B, then C
 >>> agent = CounterfactualQLearningAgent(env, seed=0)
->>> history = agent.learn(total_steps=3000, progress_bar=False)
->>> int(history.steps[-1]) <= 3000 and len(history.returns) == len(history.lengths)
-True
+>>> history = agent.learn(total_steps=5000, progress_bar=False)
+>>> history.rewards.size, len(history.returns) == len(history.lengths)
+(5000, True)
 >>> obs, info = env.reset(seed=0)
 >>> agent.predict(obs, info) in range(4)
 True
->>> agent.evaluate(3, seed=0).lengths.tolist()      # the greedy policy: 15 steps to the office
-[15, 15, 15]
+>>> greedy = agent.evaluate(100, seed=0)          # the optimum: 8 steps on average (crm.solve)
+>>> float(greedy.lengths.mean()), float(greedy.returns.mean())
+(8.44, 1.0)
 """
 
 from __future__ import annotations
@@ -69,8 +70,9 @@ class History:
     def __len__(self) -> int:
         return len(self.returns)
 
-    def curve(self, every: int = 1000, window: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Reward per step over the last ``window`` steps (default ``every``), every ``every`` steps.
+    def curve(self, every: int = 1000,
+              window: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Reward per step over the last ``window`` steps (default ``every``), each ``every`` steps.
 
         Returns:
             ``(steps, reward per step)`` arrays, one point per multiple of ``every``.
@@ -222,9 +224,8 @@ class QLearningAgent:
         n_g, n_k, _ = self.q.shape
         if i < n_g and k < n_k:
             return
-        grown = np.full((max(n_g, 2 * i + 1) if i >= n_g else n_g,
-                         max(n_k, 2 * k + 1) if k >= n_k else n_k, self.n_actions),
-                        self.initial_q)
+        shape = (n_g if i < n_g else 2 * i + 1, n_k if k < n_k else 2 * k + 1, self.n_actions)
+        grown = np.full(shape, self.initial_q)
         grown[:n_g, :n_k] = self.q
         self.q = grown
 
@@ -268,9 +269,9 @@ class QLearningAgent:
         ``k``, ``r``, ``k2`` and ``done`` are scalars or equally long arrays; ids in ``k`` are
         distinct, so every row is updated from the same (pre-update) table.
         """
-        q = self.q
-        bootstrap = np.where(done, 0.0, q[g2, k2].max(axis=-1))
-        q[g, k, a] += self.learning_rate * (r + self.discount_factor * bootstrap - q[g, k, a])
+        column = self.q[g, :, a]  # a view: fancy indexing of one axis is the cheap kind
+        bootstrap = self.q[g2].max(axis=-1)[k2] * (1 - done)
+        column[k] += self.learning_rate * (r + self.discount_factor * bootstrap - column[k])
 
     def _learn_step(self, s, g, k, a, r, s2, g2, k2, terminated, info) -> None:
         self._update(g, k, a, r, g2, k2, terminated)

@@ -409,9 +409,13 @@ def parse_formula(
                 )
         if parser.tok.kind != "end":
             tok = parser.tok
-            what = "a second '/'" if tok.kind == "/" else repr(tok.text)
+            if tok.kind == "/":
+                raise parser.error(
+                    "a second '/': a formula has one counter part, '/ (c_0, c_1, ...)'"
+                )
             raise parser.error(
-                f"unexpected {what} after a complete formula; combine conditions with AND / OR"
+                f"unexpected {tok.text!r} after a complete formula; combine conditions with "
+                "AND / OR"
             )
         formula = Formula(text, condition, counters)
         if known_events is not None:

@@ -390,21 +390,25 @@ class Machine:
             if missing.size:
                 label = min(missing, key=lambda lab: (bin(lab).count("1"), lab))
                 events = [ev for ev, bit in self.bit_of.items() if label >> bit & 1]
+                state = self.states[ui]
+                mentioned = [ev for ev in self.events
+                             if any(ev in e.formula.events for e in self.edges[state])]
                 zeros = tuple("NZ" if pattern >> i & 1 else "Z" for i in range(self.n_counters))
-                others = [ev for ev in self.events if ev not in events]
+                absent = [ev for ev in mentioned if ev not in events]
                 if events:
                     formula = " AND ".join(events)
-                elif len(others) == 1:
-                    formula = f"NOT {others[0]}"
+                elif len(absent) == 1:
+                    formula = f"NOT {absent[0]}"
                 else:
-                    formula = "NOT (" + " OR ".join(others) + ")" if others else "TRUE"
+                    formula = "NOT (" + " OR ".join(absent) + ")" if absent else "TRUE"
+                what = f"the events {{{', '.join(events)}}}" if events else "the empty label (no events)"
                 where = f" with counters ({', '.join(zeros)})" if self.n_counters else ""
                 example = formula + (f" / ({','.join(zeros)})" if self.n_counters else "")
                 default = "TRUE" if not self.n_counters else "/ (" + ",".join("-" * self.n_counters) + ")"
                 raise MachineDefinitionError(
-                    f"{type(self).__name__}: state {self.states[ui]} has no formula for the "
-                    f"events {{{', '.join(events)}}}{where}; add an edge such as {example!r}, "
-                    f"or end the state with a default edge {default!r}"
+                    f"{type(self).__name__}: state {state} has no formula for {what}{where}; "
+                    f"add an edge such as {example!r}, or end the state with a default edge "
+                    f"{default!r}"
                 )
 
     def _reachable_patterns(self) -> list[tuple[int, int]]:
@@ -615,6 +619,8 @@ class Machine:
             "u_0": self.u_0,
             "transitions": states,
         }
+        if self.state_names:
+            data["state_names"] = {str(u): name for u, name in self.state_names.items()}
         if self._counting:
             data["c_0"] = list(self.c_0)
             if getattr(self, "counter_bound", None) is not None:
@@ -641,10 +647,12 @@ class Machine:
         target_cls = {"rm": RewardMachine, "crm": CountingRewardMachine}.get(kind)
         if target_cls is None:
             raise MachineDefinitionError(f"machine data has kind {kind!r}; expected 'rm' or 'crm'")
-        if cls not in (Machine, target_cls):
+        if cls is not Machine and not issubclass(cls, target_cls):
             raise MachineDefinitionError(
                 f"data describes a {target_cls.__name__}, not a {cls.__name__}"
             )
+        if cls is not Machine:
+            target_cls = cls
         delta_u: dict = {}
         delta_r: dict = {}
         delta_c: dict = {}
@@ -678,7 +686,10 @@ class Machine:
                 c_0=data.get("c_0"),
                 counter_bound=data.get("counter_bound"),
             )
-        return target_cls(events, **kwargs)
+        machine = target_cls(events, **kwargs)
+        if "state_names" in data:
+            machine.state_names = {int(u): name for u, name in data["state_names"].items()}
+        return machine
 
     @classmethod
     def from_json(cls, text: str, rewards: Mapping[str, RewardFn] | None = None) -> Machine:

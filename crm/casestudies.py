@@ -1,0 +1,808 @@
+"""The paper's two PuckWorld case studies (Section 3): train, evaluate, record, plot.
+
+Case study 1 (``puck-rm``): the sequential task of :class:`gridworlds.puck.PuckSequenceRM`
+(track T1, then T2, then T3) on discrete-action PuckWorld, 1000-step episodes; DQN and
+CounterfactualDQN, with A2C and PPO as on-policy baselines.
+
+Case study 2 (``puck-crm``): the counting task of :class:`gridworlds.puck.PuckCountCRM` (track
+T1 n + 1 times, then T2 n + 1 times) on continuous-action PuckWorld, 100-step episodes; DDPG,
+TD3, SAC and their counterfactual versions, with A2C and PPO.
+
+One run is one algorithm on one case for one seed (:func:`train_one`). While it trains, an
+evaluation callback runs the *greedy* policy (``deterministic=True``) every ``eval_every``
+environment steps on ``eval_episodes`` episodes and records a learning curve: mean and spread
+of the episode return, the task success rate (the episode ended in the machine's terminal
+state), the mean task progress (the fraction of the task's events achieved: targets tracked
+for case 1, tracked steps counted for case 2) and the episode length. The evaluation episodes
+of seed ``s`` start from the same states at every evaluation point and for every algorithm
+(paired comparison), and are disjoint from the training episodes.
+
+A curve is a plain ``dict`` of numpy arrays (:data:`CURVE_KEYS`); :func:`run_case_study` runs
+many algorithms and seeds (in a process pool if ``workers > 1``), writes every evaluation point
+as one CSV row (:data:`CSV_COLUMNS`) and draws mean ± one standard deviation over seeds.
+
+Hyper-parameters live in :data:`HYPERPARAMS`, one dict per case, keyed by the *standard*
+algorithm: a counterfactual agent always gets exactly its standard counterpart's settings
+(the only difference is the replay buffer that also receives counterfactual rows).
+
+Budgets: :data:`CASES` gives the published budget (``published_steps``), the budget this
+repository's committed results were run with (``steps``, the default) and a tiny one for
+smoke runs (``fast_steps``), used when the environment variable ``CRM_FAST`` is ``"1"``.
+
+>>> curve = train_one(1, "CounterfactualDQN", seed=0, steps=64, eval_every=32,
+...                   eval_episodes=1, eval_max_steps=20)
+>>> curve["steps"].tolist(), sorted(curve) == sorted(CURVE_KEYS)
+([0, 32, 64], True)
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "ALGORITHMS",
+    "CASES",
+    "CSV_COLUMNS",
+    "CURVE_KEYS",
+    "HYPERPARAMS",
+    "CaseStudy",
+    "algorithm_label",
+    "default_steps",
+    "evaluate",
+    "fast_mode",
+    "hyperparams_for",
+    "make_agent",
+    "make_vec_env",
+    "plot_curves",
+    "read_csv",
+    "run_case_study",
+    "stack_curves",
+    "summarize",
+    "summary_table",
+    "train_one",
+    "write_csv",
+]
+
+# ----------------------------------------------------------------------------------------------
+# Case studies
+# ----------------------------------------------------------------------------------------------
+
+
+def _progress_sequence(machine_state: int, counters: tuple[int, ...]) -> float:
+    """Case 1: targets tracked so far, as a fraction of 3 (u0: 0, u1: 1/3, u2: 2/3, done: 1)."""
+    return {0: 0.0, 1: 1 / 3, 2: 2 / 3}.get(machine_state, 1.0)
+
+
+def _progress_count(n: int) -> Callable[[int, tuple[int, ...]], float]:
+    """Case 2: counted tracking steps so far, as a fraction of the ``2 n + 2`` the task needs."""
+    total = 2 * n + 2
+
+    def progress(machine_state: int, counters: tuple[int, ...]) -> float:
+        c0, c1 = counters
+        if machine_state == 0:
+            return (n - c0) / total
+        if machine_state == 1:
+            return (n + 1 + n - c1) / total
+        return 1.0
+
+    return progress
+
+
+@dataclass(frozen=True)
+class CaseStudy:
+    """One case study: its env, its algorithms and its budgets (environment steps)."""
+
+    case: int
+    name: str  #: the CLI's name, ``crm run <name>``
+    title: str
+    env_id: str
+    episode_steps: int  #: the cross-product's ``max_steps``
+    algos: tuple[str, ...]
+    published_steps: int  #: the paper's budget
+    steps: int  #: the budget of this repository's committed results (the default)
+    eval_every: int
+    eval_episodes: int
+    fast_steps: int  #: the budget under ``CRM_FAST=1``
+    fast_eval_every: int
+    fast_eval_episodes: int
+    fast_eval_max_steps: int  #: under ``CRM_FAST=1`` evaluation episodes are cut this short
+    progress: Callable[[int, tuple[int, ...]], float] = field(repr=False, compare=False)
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+
+    def make_env(self, **overrides: Any):
+        """A fresh cross-product env of this case (``gymnasium.make`` of :attr:`env_id`)."""
+        import gymnasium as gym
+
+        import gridworlds  # noqa: F401  (registers the ids)
+
+        kwargs = {"max_steps": self.episode_steps, **self.env_kwargs, **overrides}
+        return gym.make(self.env_id, **kwargs)
+
+
+CASES: dict[int, CaseStudy] = {
+    1: CaseStudy(
+        case=1,
+        name="puck-rm",
+        title="Case study 1: sequential task (RM), discrete PuckWorld",
+        env_id="gridworlds/PuckWorld-Sequence-v0",
+        episode_steps=1000,
+        algos=("DQN", "CounterfactualDQN", "A2C", "PPO"),
+        published_steps=250_000,
+        steps=50_000,
+        eval_every=2_500,
+        eval_episodes=5,
+        fast_steps=1_000,
+        fast_eval_every=500,
+        fast_eval_episodes=2,
+        fast_eval_max_steps=100,
+        progress=_progress_sequence,
+    ),
+    2: CaseStudy(
+        case=2,
+        name="puck-crm",
+        title="Case study 2: counting task (CRM), continuous PuckWorld",
+        env_id="gridworlds/PuckWorldContinuous-Count-v0",
+        episode_steps=100,
+        algos=(
+            "DDPG", "CounterfactualDDPG", "TD3", "CounterfactualTD3", "SAC", "CounterfactualSAC",
+            "A2C", "PPO",
+        ),
+        published_steps=50_000,
+        steps=25_000,
+        eval_every=1_250,
+        eval_episodes=10,
+        fast_steps=400,
+        fast_eval_every=200,
+        fast_eval_episodes=2,
+        fast_eval_max_steps=100,
+        progress=_progress_count(10),
+    ),
+}
+
+_CASE_BY_NAME = {c.name: c for c in CASES.values()}
+
+
+def _case(case: int | str | CaseStudy) -> CaseStudy:
+    if isinstance(case, CaseStudy):
+        return case
+    if isinstance(case, str) and case in _CASE_BY_NAME:
+        return _CASE_BY_NAME[case]
+    try:
+        return CASES[int(case)]
+    except (KeyError, TypeError, ValueError):
+        known = ", ".join([str(k) for k in CASES] + list(_CASE_BY_NAME))
+        raise ValueError(f"unknown case study {case!r}; known: {known}") from None
+
+
+def fast_mode() -> bool:
+    """Whether budgets shrink to smoke-run size (``CRM_FAST=1`` in the environment)."""
+    return os.environ.get("CRM_FAST") == "1"
+
+
+def default_steps(case: int | str | CaseStudy) -> int:
+    """The budget a run of ``case`` gets unless told otherwise (smaller under ``CRM_FAST=1``)."""
+    c = _case(case)
+    return c.fast_steps if fast_mode() else c.steps
+
+
+# ----------------------------------------------------------------------------------------------
+# Algorithms and hyper-parameters
+# ----------------------------------------------------------------------------------------------
+
+
+def _algorithm_classes() -> dict[str, type]:
+    from stable_baselines3 import A2C, DDPG, DQN, PPO, SAC, TD3
+
+    from crm.agents.sb3 import (
+        CounterfactualDDPG,
+        CounterfactualDQN,
+        CounterfactualSAC,
+        CounterfactualTD3,
+    )
+
+    return {
+        "DQN": DQN, "CounterfactualDQN": CounterfactualDQN,
+        "DDPG": DDPG, "CounterfactualDDPG": CounterfactualDDPG,
+        "TD3": TD3, "CounterfactualTD3": CounterfactualTD3,
+        "SAC": SAC, "CounterfactualSAC": CounterfactualSAC,
+        "A2C": A2C, "PPO": PPO,
+    }
+
+
+#: every algorithm name and its standard counterpart (itself for a standard algorithm).
+ALGORITHMS: dict[str, str] = {
+    "DQN": "DQN", "CounterfactualDQN": "DQN",
+    "DDPG": "DDPG", "CounterfactualDDPG": "DDPG",
+    "TD3": "TD3", "CounterfactualTD3": "TD3",
+    "SAC": "SAC", "CounterfactualSAC": "SAC",
+    "A2C": "A2C", "PPO": "PPO",
+}
+
+
+def algorithm_label(algo: str) -> str:
+    """Short name for plots and tables: ``CounterfactualDQN`` -> ``C-DQN``."""
+    return "C-" + ALGORITHMS[algo] if algo.startswith("Counterfactual") else algo
+
+
+#: Hyper-parameters, one dict per case, keyed by the standard algorithm (a counterfactual
+#: agent gets its counterpart's). ``n_envs`` is the number of training envs (a DummyVecEnv);
+#: ``action_noise_sigma`` becomes a ``NormalActionNoise`` (in [-1, 1] action units); every
+#: other key is a constructor argument of the SB3 algorithm. With ``n_envs`` envs, SB3's
+#: ``train_freq=1`` means one update round per ``n_envs`` transitions. Off-policy buffers
+#: count rows and are sized so that no run ever evicts (a counterfactual run stores one row
+#: per machine configuration and step: 3 in case 1, 22 in case 2).
+HYPERPARAMS: dict[int, dict[str, dict[str, Any]]] = {
+    1: {
+        "DQN": dict(
+            n_envs=4,
+            learning_rate=5e-4,
+            buffer_size=1_000_000,
+            learning_starts=2_000,
+            batch_size=128,
+            gamma=0.99,
+            train_freq=1,
+            gradient_steps=1,
+            target_update_interval=2_000,
+            exploration_fraction=0.2,
+            exploration_initial_eps=1.0,
+            exploration_final_eps=0.1,
+            policy_kwargs=dict(net_arch=[128, 128]),
+        ),
+        "A2C": dict(n_envs=4, learning_rate=7e-4, n_steps=8, gamma=0.99,
+                    policy_kwargs=dict(net_arch=[128, 128])),
+        "PPO": dict(n_envs=4, learning_rate=3e-4, n_steps=512, batch_size=128, n_epochs=5,
+                    gamma=0.99, policy_kwargs=dict(net_arch=[128, 128])),
+    },
+    2: {
+        "DDPG": dict(
+            n_envs=4, learning_rate=1e-3, buffer_size=1_200_000, learning_starts=1_000,
+            batch_size=128, gamma=0.99, train_freq=1, gradient_steps=1,
+            action_noise_sigma=0.1, policy_kwargs=dict(net_arch=[64, 64]),
+        ),
+        "TD3": dict(
+            n_envs=4, learning_rate=1e-3, buffer_size=1_200_000, learning_starts=1_000,
+            batch_size=128, gamma=0.99, train_freq=1, gradient_steps=1,
+            action_noise_sigma=0.1, policy_kwargs=dict(net_arch=[64, 64]),
+        ),
+        "SAC": dict(
+            n_envs=4, learning_rate=1e-3, buffer_size=1_200_000, learning_starts=1_000,
+            batch_size=128, gamma=0.99, train_freq=1, gradient_steps=1,
+            policy_kwargs=dict(net_arch=[64, 64]),
+        ),
+        "A2C": dict(n_envs=4, learning_rate=7e-4, n_steps=8, gamma=0.99,
+                    policy_kwargs=dict(net_arch=[64, 64])),
+        "PPO": dict(n_envs=4, learning_rate=3e-4, n_steps=256, batch_size=128, n_epochs=5,
+                    gamma=0.99, policy_kwargs=dict(net_arch=[64, 64])),
+    },
+}
+
+
+def hyperparams_for(case: int | str | CaseStudy, algo: str,
+                    overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The settings ``algo`` is run with on ``case`` (its standard counterpart's), a copy.
+
+    Raises:
+        ValueError: ``algo`` is not one of the case's algorithms.
+    """
+    c = _case(case)
+    if algo not in c.algos:
+        raise ValueError(
+            f"{algo!r} is not an algorithm of case study {c.case} ({c.name}); "
+            f"its algorithms are {', '.join(c.algos)}"
+        )
+    params = {k: (dict(v) if isinstance(v, dict) else v)
+              for k, v in HYPERPARAMS[c.case][ALGORITHMS[algo]].items()}
+    params.update(overrides or {})
+    return params
+
+
+def make_vec_env(case: int | str | CaseStudy, n_envs: int, seed: int):
+    """``n_envs`` training envs of ``case`` in a ``DummyVecEnv`` (each in a ``Monitor``);
+    env ``i`` is reset with seed ``seed * 1000 + i`` first (then continues its own stream)."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    c = _case(case)
+    venv = DummyVecEnv([lambda: Monitor(c.make_env()) for _ in range(n_envs)])
+    venv.seed(seed * 1000)
+    return venv
+
+
+def make_agent(case: int | str | CaseStudy, algo: str, seed: int, env=None,
+               overrides: Mapping[str, Any] | None = None, verbose: int = 0):
+    """A fresh SB3 (or counterfactual) agent for ``case`` with the case's hyper-parameters."""
+    c = _case(case)
+    params = hyperparams_for(c, algo, overrides)
+    n_envs = int(params.pop("n_envs", 1))
+    sigma = params.pop("action_noise_sigma", None)
+    if env is None:
+        env = make_vec_env(c, n_envs, seed)
+    if sigma is not None:
+        from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
+
+        dim = int(np.prod(env.action_space.shape))
+        noise = NormalActionNoise(np.zeros(dim), np.full(dim, float(sigma)))
+        params["action_noise"] = (VectorizedActionNoise(noise, env.num_envs)
+                                  if env.num_envs > 1 else noise)
+    cls = _algorithm_classes()[algo]
+    return cls("MlpPolicy", env, seed=seed, device="cpu", verbose=verbose, **params)
+
+
+# ----------------------------------------------------------------------------------------------
+# Evaluation
+# ----------------------------------------------------------------------------------------------
+
+#: the keys of a learning curve (every value a 1-D numpy array, one entry per eval point).
+CURVE_KEYS: tuple[str, ...] = (
+    "steps", "return_mean", "return_std", "success_rate", "progress", "episode_length",
+    "wall_time",
+)
+
+
+def _eval_seed(seed: int, episode: int) -> int:
+    # disjoint from the training envs' seeds (seed * 1000 + i) for any seed < 10**6
+    return 10**9 + seed * 1000 + episode
+
+
+def evaluate(model, case: int | str | CaseStudy, seed: int, episodes: int,
+             max_steps: int | None = None, envs: list | None = None) -> dict[str, float]:
+    """Run the greedy policy of ``model`` on ``episodes`` evaluation episodes of ``case``.
+
+    The episodes are played side by side (one batched policy call per step); episode ``j``
+    of seed ``s`` always starts from ``reset(seed=10**9 + 1000 s + j)``. ``max_steps``
+    cuts episodes short (default: the case's episode length).
+
+    Returns:
+        ``return_mean``, ``return_std``, ``success_rate``, ``progress``, ``episode_length``.
+    """
+    c = _case(case)
+    limit = c.episode_steps if max_steps is None else min(int(max_steps), c.episode_steps)
+    if envs is None:
+        envs = [c.make_env() for _ in range(episodes)]
+    obs = np.stack([env.reset(seed=_eval_seed(seed, j))[0] for j, env in enumerate(envs)])
+    machine = envs[0].unwrapped.machine
+    returns = np.zeros(episodes)
+    lengths = np.zeros(episodes, dtype=np.int64)
+    success = np.zeros(episodes, dtype=bool)
+    progress = np.zeros(episodes)
+    alive = np.ones(episodes, dtype=bool)
+    last_info: list[dict] = [{} for _ in range(episodes)]
+    for _ in range(limit):
+        idx = np.flatnonzero(alive)
+        if len(idx) == 0:
+            break
+        actions, _ = model.predict(obs[idx], deterministic=True)
+        for k, j in enumerate(idx):
+            o, r, terminated, truncated, info = envs[j].step(actions[k])
+            obs[j] = o
+            returns[j] += float(r)
+            lengths[j] += 1
+            last_info[j] = info
+            if terminated or truncated:
+                alive[j] = False
+    for j in range(episodes):
+        info = last_info[j]
+        u, cnt = info.get("machine_state", machine.u_0), tuple(info.get("counters", ()))
+        success[j] = machine.is_terminal(u)
+        progress[j] = c.progress(u, cnt)
+    return {
+        "return_mean": float(returns.mean()),
+        "return_std": float(returns.std()),
+        "success_rate": float(success.mean()),
+        "progress": float(progress.mean()),
+        "episode_length": float(lengths.mean()),
+    }
+
+
+def _curve_callback(case: CaseStudy, seed: int, eval_every: int, eval_episodes: int,
+                    eval_max_steps: int | None, total: int, progress_bar: bool, desc: str,
+                    on_eval: Callable[[dict[str, float]], Any] | None = None):
+    """An SB3 callback evaluating every ``eval_every`` steps (and at 0 and at the end)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class LearningCurve(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.points: list[dict[str, float]] = []
+            self.next_eval = 0
+            self.envs: list | None = None
+            self.bar = None
+            self.start = 0.0
+            self.eval_time = 0.0
+
+        def _record(self) -> None:
+            t0 = time.perf_counter()
+            if self.envs is None:
+                self.envs = [case.make_env() for _ in range(eval_episodes)]
+            point = evaluate(self.model, case, seed, eval_episodes, eval_max_steps, self.envs)
+            self.eval_time += time.perf_counter() - t0
+            point["steps"] = float(self.num_timesteps)
+            point["wall_time"] = time.perf_counter() - self.start - self.eval_time
+            self.points.append(point)
+            if on_eval is not None:
+                on_eval(dict(point))
+            self.next_eval = (self.num_timesteps // eval_every + 1) * eval_every
+            if self.bar is not None:
+                self.bar.set_postfix(success=f"{point['success_rate']:.2f}",
+                                     ret=f"{point['return_mean']:.0f}", refresh=False)
+
+        def _on_training_start(self) -> None:
+            self.start = time.perf_counter()
+            if progress_bar:
+                from tqdm.auto import tqdm
+
+                self.bar = tqdm(total=total, desc=desc, unit="step", leave=False,
+                                dynamic_ncols=True)
+            self._record()
+
+        def _on_step(self) -> bool:
+            if self.bar is not None:
+                self.bar.update(self.training_env.num_envs)
+            if self.num_timesteps >= self.next_eval and self.num_timesteps < total:
+                self._record()
+            return True
+
+        def _on_training_end(self) -> None:
+            if not self.points or self.points[-1]["steps"] != self.num_timesteps:
+                self._record()
+            if self.bar is not None:
+                self.bar.close()
+            for env in self.envs or ():
+                env.close()
+
+    return LearningCurve()
+
+
+def train_one(
+    case: int | str | CaseStudy,
+    algo: str,
+    seed: int,
+    steps: int | None = None,
+    *,
+    eval_every: int | None = None,
+    eval_episodes: int | None = None,
+    eval_max_steps: int | None = None,
+    hyperparams: Mapping[str, Any] | None = None,
+    progress_bar: bool = False,
+    csv_path: str | os.PathLike | None = None,
+    on_eval: Callable[[dict[str, float]], Any] | None = None,
+    return_model: bool = False,
+):
+    """Train ``algo`` on ``case`` for ``steps`` environment steps with seed ``seed``.
+
+    Defaults come from :data:`CASES` (the smoke-run budget under ``CRM_FAST=1``);
+    ``hyperparams`` overrides entries of :data:`HYPERPARAMS`. The run is deterministic for a
+    seed (single-threaded torch on the CPU). If ``csv_path`` is given the curve's rows are
+    appended to that CSV (header written if the file is new). ``on_eval`` is called with
+    each evaluation point (a dict of :data:`CURVE_KEYS` -> float) as it is recorded.
+
+    Returns:
+        The learning curve: :data:`CURVE_KEYS` -> 1-D arrays; ``steps`` are the environment
+        steps of the eval points (0, ``eval_every``, 2 ``eval_every``, ..., ``steps``);
+        ``wall_time`` is training time (evaluation excluded) in seconds. With
+        ``return_model=True``, the pair ``(curve, trained model)``.
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    c = _case(case)
+    fast = fast_mode()
+    total = int(default_steps(c) if steps is None else steps)
+    if total < 1:
+        raise ValueError(f"steps must be >= 1, got {total}")
+    every = int(eval_every or (c.fast_eval_every if fast else c.eval_every))
+    n_eval = int(eval_episodes or (c.fast_eval_episodes if fast else c.eval_episodes))
+    if eval_max_steps is None and fast:
+        eval_max_steps = c.fast_eval_max_steps
+    overrides = dict(hyperparams or {})
+    # never let learning start after the end of a short run (smoke runs must train)
+    params = hyperparams_for(c, algo, overrides)
+    if "learning_starts" in params and params["learning_starts"] >= total:
+        overrides["learning_starts"] = max(1, total // 4)
+    if "n_steps" in params:  # on-policy: a rollout must fit in the budget
+        n_envs = int(params.get("n_envs", 1))
+        if params["n_steps"] * n_envs > total:
+            overrides["n_steps"] = max(2, total // (2 * n_envs))
+            if "batch_size" in params:  # one full mini-batch per epoch
+                overrides["batch_size"] = overrides["n_steps"] * n_envs
+    model = make_agent(c, algo, seed, overrides=overrides)
+    callback = _curve_callback(c, seed, every, n_eval, eval_max_steps, total, progress_bar,
+                               desc=f"{algorithm_label(algo)} seed {seed}", on_eval=on_eval)
+    model.learn(total_timesteps=total, callback=callback)
+    model.get_env().close()
+    points = callback.points
+    curve = {key: np.array([p[key] for p in points], dtype=np.float64) for key in CURVE_KEYS}
+    curve["steps"] = curve["steps"].astype(np.int64)
+    if csv_path is not None:
+        write_csv(_rows(c.case, algo, seed, curve), csv_path, append=True)
+    return (curve, model) if return_model else curve
+
+
+# ----------------------------------------------------------------------------------------------
+# CSV
+# ----------------------------------------------------------------------------------------------
+
+#: the columns of a results CSV, one row per (algorithm, seed, evaluation point).
+CSV_COLUMNS: tuple[str, ...] = ("case", "algo", "seed") + CURVE_KEYS
+
+
+def _rows(case: int, algo: str, seed: int, curve: Mapping[str, np.ndarray]) -> list[dict]:
+    n = len(curve["steps"])
+    return [
+        {"case": case, "algo": algo, "seed": seed,
+         **{k: (int(curve[k][i]) if k == "steps" else float(curve[k][i])) for k in CURVE_KEYS}}
+        for i in range(n)
+    ]
+
+
+def write_csv(rows: Iterable[Mapping[str, Any]], path: str | os.PathLike,
+              append: bool = False) -> Path:
+    """Write result rows (dicts with :data:`CSV_COLUMNS`) to ``path``; with ``append`` add to
+    an existing file (the header is written only when the file is new or empty)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    new = not append or not path.exists() or path.stat().st_size == 0
+    with path.open("w" if not append else "a", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, fieldnames=CSV_COLUMNS, lineterminator="\n")
+        if new:
+            writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (repr(v) if isinstance(v, float) else v)
+                             for k, v in row.items() if k in CSV_COLUMNS})
+    return path
+
+
+def read_csv(path: str | os.PathLike) -> dict[int, dict[str, dict[str, np.ndarray]]]:
+    """Read a results CSV: ``{case: {algo: stacked curves}}`` (see :func:`stack_curves`).
+
+    Raises:
+        ValueError: the file's header is not :data:`CSV_COLUMNS`.
+    """
+    with Path(path).open(newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        if tuple(reader.fieldnames or ()) != CSV_COLUMNS:
+            raise ValueError(f"{path}: columns {reader.fieldnames}, expected {list(CSV_COLUMNS)}")
+        runs: dict[tuple[int, str, int], list[dict]] = {}
+        for row in reader:
+            key = (int(row["case"]), row["algo"], int(row["seed"]))
+            runs.setdefault(key, []).append(row)
+    out: dict[int, dict[str, dict[int, dict[str, np.ndarray]]]] = {}
+    for (case, algo, seed), rows in runs.items():
+        rows.sort(key=lambda r: int(r["steps"]))
+        curve = {k: np.array([float(r[k]) for r in rows]) for k in CURVE_KEYS}
+        curve["steps"] = curve["steps"].astype(np.int64)
+        out.setdefault(case, {}).setdefault(algo, {})[seed] = curve
+    return {case: {algo: stack_curves(by_seed) for algo, by_seed in algos.items()}
+            for case, algos in out.items()}
+
+
+def stack_curves(by_seed: Mapping[int, Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Stack per-seed curves: ``seeds`` (S,), ``steps`` (T,), every other key (S, T).
+
+    Curves of different lengths (a run cut short) are cut to the shortest."""
+    seeds = sorted(by_seed)
+    t = min(len(by_seed[s]["steps"]) for s in seeds)
+    out: dict[str, np.ndarray] = {"seeds": np.array(seeds, dtype=np.int64),
+                                  "steps": np.asarray(by_seed[seeds[0]]["steps"][:t])}
+    for k in CURVE_KEYS:
+        if k != "steps":
+            out[k] = np.stack([np.asarray(by_seed[s][k][:t], dtype=np.float64) for s in seeds])
+    return out
+
+
+_stack = stack_curves
+
+
+# ----------------------------------------------------------------------------------------------
+# Running many, summarising, plotting
+# ----------------------------------------------------------------------------------------------
+
+
+def _worker_init() -> None:
+    os.environ["OMP_NUM_THREADS"] = "1"
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _train_job(job: tuple) -> tuple[str, int, dict[str, np.ndarray]]:
+    case, algo, seed, steps, kwargs = job
+    return algo, seed, train_one(case, algo, seed, steps, **kwargs)
+
+
+def run_case_study(
+    case: int | str,
+    algos: Sequence[str] | None = None,
+    seeds: int | Sequence[int] = 5,
+    steps: int | None = None,
+    out_dir: str | os.PathLike | None = "notebooks/results",
+    progress_bar: bool = True,
+    *,
+    workers: int = 1,
+    eval_every: int | None = None,
+    eval_episodes: int | None = None,
+    eval_max_steps: int | None = None,
+    hyperparams: Mapping[str, Mapping[str, Any]] | None = None,
+    resume: bool = False,
+    plot: bool = True,
+) -> dict[str, dict[str, np.ndarray]]:
+    """Train every algorithm in ``algos`` (default: all of the case's) for every seed.
+
+    ``seeds`` is a count (seeds ``0 .. seeds-1``) or a list. ``workers > 1`` runs the runs in
+    a process pool (spawned, one torch thread each). If ``out_dir`` is given, every finished
+    run's rows are appended to ``out_dir/case<N>_curves.csv`` as it finishes (so an
+    interrupted study keeps what it finished; with ``resume=True`` runs already in that file
+    are not run again) and the figure ``case<N>_curves.png`` is drawn at the end.
+    ``hyperparams`` maps a (standard) algorithm name to overrides of :data:`HYPERPARAMS`.
+
+    Returns:
+        ``{algo: stacked curves}``: ``seeds`` (S,), ``steps`` (T,), and every other
+        :data:`CURVE_KEYS` entry as an (S, T) array.
+    """
+    c = _case(case)
+    algos = tuple(c.algos if algos is None else algos)
+    for a in algos:
+        hyperparams_for(c, a)  # validates the name
+    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+    if not seed_list:
+        raise ValueError("no seeds to run")
+    csv_path = None if out_dir is None else Path(out_dir) / f"case{c.case}_curves.csv"
+    done: dict[str, dict[int, dict[str, np.ndarray]]] = {a: {} for a in algos}
+    if csv_path is not None and csv_path.exists():
+        if resume:
+            previous = read_csv(csv_path).get(c.case, {})
+            for a, stacked in previous.items():
+                if a in done:
+                    for i, s in enumerate(stacked["seeds"]):
+                        done[a][int(s)] = {k: (stacked[k] if k == "steps" else stacked[k][i])
+                                           for k in CURVE_KEYS}
+        else:
+            csv_path.unlink()
+    kwargs = dict(eval_every=eval_every, eval_episodes=eval_episodes,
+                  eval_max_steps=eval_max_steps)
+    jobs = [
+        (c.case, a, s, steps,
+         {**kwargs, "hyperparams": (hyperparams or {}).get(ALGORITHMS[a])})
+        for s in seed_list for a in algos if s not in done[a]
+    ]
+    from tqdm.auto import tqdm
+
+    outer = tqdm(total=len(jobs), desc=f"case {c.case} runs", unit="run",
+                 disable=not progress_bar or not jobs)
+
+    def finish(algo: str, seed: int, curve: dict[str, np.ndarray]) -> None:
+        done[algo][seed] = curve
+        if csv_path is not None:
+            write_csv(_rows(c.case, algo, seed, curve), csv_path, append=True)
+        outer.set_postfix(last=f"{algorithm_label(algo)}/{seed}", refresh=False)
+        outer.update(1)
+
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            job[4]["progress_bar"] = progress_bar
+            finish(*_train_job(job))
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        ctx = mp.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                 initializer=_worker_init) as pool:
+            futures = [pool.submit(_train_job, job) for job in jobs]
+            for fut in as_completed(futures):
+                finish(*fut.result())
+    outer.close()
+    results = {a: stack_curves(done[a]) for a in algos if done[a]}
+    if csv_path is not None:
+        # rewrite in a stable order (algorithm, seed, step), whatever the finishing order
+        rows = [r for a in algos for s in sorted(done[a]) for r in _rows(c.case, a, s, done[a][s])]
+        write_csv(rows, csv_path)
+        if plot:
+            plot_curves(results, c, path=csv_path.with_suffix(".png"))
+    return results
+
+
+def summarize(results: Mapping[str, Mapping[str, np.ndarray]], last: int = 1,
+              solved_at: float = 0.9) -> dict[str, dict[str, float]]:
+    """Final performance per algorithm: mean and std over seeds of the last ``last`` eval
+    points' success rate, progress and return; ``solved`` is the fraction of seeds whose final
+    success rate is at least ``solved_at``; ``steps_to_solve`` the mean over seeds of the first
+    eval step reaching ``solved_at`` (``nan`` if some seed never did)."""
+    out = {}
+    for algo, r in results.items():
+        succ = r["success_rate"][:, -last:].mean(axis=1)
+        prog = r["progress"][:, -last:].mean(axis=1)
+        ret = r["return_mean"][:, -last:].mean(axis=1)
+        reached = r["success_rate"] >= solved_at
+        first = [r["steps"][np.argmax(row)] if row.any() else math.nan for row in reached]
+        out[algo] = {
+            "seeds": float(len(r["seeds"])),
+            "steps": float(r["steps"][-1]),
+            "success_mean": float(succ.mean()), "success_std": float(succ.std()),
+            "progress_mean": float(prog.mean()), "progress_std": float(prog.std()),
+            "return_mean": float(ret.mean()), "return_std": float(ret.std()),
+            "solved": float((succ >= solved_at).mean()),
+            "steps_to_solve": float(np.mean(first)),
+            "wall_time_mean": float(r["wall_time"][:, -1].mean()),
+        }
+    return out
+
+
+def summary_table(results: Mapping[str, Mapping[str, np.ndarray]], last: int = 1,
+                  solved_at: float = 0.9) -> str:
+    """:func:`summarize` as a plain-text table (mean ± std over seeds)."""
+    s = summarize(results, last, solved_at)
+    head = (f"{'algorithm':<10} {'seeds':>5} {'steps':>8} {'success':>13} {'progress':>13} "
+            f"{'return':>19} {'solved':>7} {'train s':>8}")
+    lines = [head, "-" * len(head)]
+    for algo, v in s.items():
+        lines.append(
+            f"{algorithm_label(algo):<10} {int(v['seeds']):>5} {int(v['steps']):>8} "
+            f"{v['success_mean']:>6.2f} ± {v['success_std']:<4.2f} "
+            f"{v['progress_mean']:>6.2f} ± {v['progress_std']:<4.2f} "
+            f"{v['return_mean']:>9.1f} ± {v['return_std']:<7.1f} "
+            f"{v['solved']:>7.0%} {v['wall_time_mean']:>8.0f}"
+        )
+    return "\n".join(lines)
+
+
+_COLOURS = {"DQN": "#1f77b4", "DDPG": "#9467bd", "TD3": "#2ca02c", "SAC": "#1f77b4",
+            "A2C": "#7f7f7f", "PPO": "#ff7f0e"}
+
+
+def plot_curves(results: Mapping[str, Mapping[str, np.ndarray]],
+                case: int | str | CaseStudy | None = None,
+                path: str | os.PathLike | None = None,
+                metrics: Sequence[str] = ("success_rate", "progress", "return_mean"),
+                axes: Sequence[Any] | None = None):
+    """Mean ± one std over seeds of each algorithm's learning curve, one panel per metric.
+
+    Counterfactual agents are solid lines, their standard counterparts dashed in the same
+    colour. Returns the matplotlib ``Figure``; saves it to ``path`` (PNG) if given. Uses no
+    pyplot state unless ``axes`` (from pyplot) are passed.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    titles = {"success_rate": "task success rate", "progress": "task progress",
+              "return_mean": "episode return", "episode_length": "episode length"}
+    if axes is None:
+        fig = Figure(figsize=(4.6 * len(metrics), 3.6), dpi=110, layout="constrained")
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(1, len(metrics), squeeze=False)[0]
+    else:
+        fig = axes[0].figure
+    for ax, metric in zip(axes, metrics):
+        for algo, r in results.items():
+            base = ALGORITHMS.get(algo, algo)
+            counterfactual = algo != base
+            colour = _COLOURS.get(base)
+            x = r["steps"]
+            y = r[metric]
+            mean, std = y.mean(axis=0), y.std(axis=0)
+            label = f"{algorithm_label(algo)} (n={y.shape[0]})"
+            ax.plot(x, mean, color=colour, lw=2 if counterfactual else 1.5,
+                    ls="-" if counterfactual or base in ("A2C", "PPO") else "--", label=label)
+            ax.fill_between(x, mean - std, mean + std, color=colour, alpha=0.15, lw=0)
+        ax.set_xlabel("environment steps")
+        ax.set_title(titles.get(metric, metric))
+        ax.grid(alpha=0.3)
+        if metric in ("success_rate", "progress"):
+            ax.set_ylim(-0.03, 1.03)
+    axes[0].legend(fontsize=8, loc="best")
+    if case is not None:
+        fig.suptitle(_case(case).title + " — greedy evaluation, mean ± 1 std over seeds",
+                     fontsize=10)
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path)
+    return fig

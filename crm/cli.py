@@ -1,0 +1,319 @@
+"""The ``crm`` command line: ``crm run EXPERIMENT [options]``.
+
+Experiments live in :data:`EXPERIMENTS`, a dict ``name -> Experiment``; adding an entry adds a
+sub-command. The built-in ones train tabular Q-learning and counterfactual Q-learning over
+several seeds and compare them with the exact optimum (:mod:`crm.solve`):
+
+* ``crm run office`` -- the four OfficeWorld tasks (``gridworlds.office``);
+* ``crm run letter`` -- the LetterWorld counting task (``gridworlds.letter``).
+
+Each writes ``curves.csv`` (one row per task, agent, seed and curve point) and ``curves.png``
+(learning curves normalised by the optimum, mean and min-max spread over seeds) to ``--out``
+and prints a summary table. With the environment variable ``CRM_FAST=1`` the default budgets
+shrink to a few seconds (for tests).
+
+>>> sorted(EXPERIMENTS)[:2]
+['letter', 'office']
+>>> main(["run", "office", "--help"])  # doctest: +ELLIPSIS
+usage: crm run office [-h] ...
+0
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import functools
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["EXPERIMENTS", "Experiment", "TabularExperiment", "main"]
+
+
+def fast() -> bool:
+    """Whether ``CRM_FAST=1`` asks for shrunken budgets."""
+    return os.environ.get("CRM_FAST") == "1"
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A sub-command of ``crm run``.
+
+    Attributes:
+        help: one line for ``crm run --help``.
+        run: called with the parsed arguments; returns the exit status.
+        add_arguments: adds the sub-command's options to its parser.
+    """
+
+    help: str
+    run: Callable[[argparse.Namespace], int]
+    add_arguments: Callable[[argparse.ArgumentParser], None] = lambda parser: None
+
+
+# ----------------------------------------------------------------------------- tabular runs
+
+AGENTS = {"QL": "QLearningAgent", "CQL": "CounterfactualQLearningAgent"}
+
+
+def _train(make_env: Callable, agent: str, seed: int, steps: int, every: int,
+           progress: bool) -> tuple[np.ndarray, np.ndarray, float]:
+    """One training run: ``(curve steps, reward per step, greedy episode length)``."""
+    from crm.agents import tabular
+
+    env = make_env()
+    learner = getattr(tabular, AGENTS[agent])(env, seed=seed)
+    history = learner.learn(total_steps=steps, progress_bar=progress)
+    at, rate = history.curve(every=every)
+    greedy = learner.evaluate(10, seed=seed, max_steps=min(steps, 2000)).lengths
+    return at, rate, float(greedy.mean()) if len(greedy) else float("inf")
+
+
+@dataclass
+class TabularExperiment:
+    """QL vs counterfactual QL on a family of tabular tasks, normalised by the exact optimum.
+
+    Attributes:
+        title: name in the summary and the figure (and of the sub-command).
+        make_tasks: returns ``{task name: zero-argument function making its cross-product}``
+            (picklable functions; called when the experiment runs, so that defining an
+            experiment imports no world).
+        steps, seeds, every: default budget (steps per run), seeds and curve resolution;
+            ``fast`` are the ``CRM_FAST=1`` ones.
+        description: what is learned, for the help text.
+        out: default output folder.
+        solve_kwargs: arguments of :func:`crm.solve.solve` (e.g. a counter bound).
+        baseline: ``"zero"`` normalises reward per step by the optimum's (the published
+            metric); ``"random"`` maps the uniformly random policy to 0 and the optimum to 1
+            (for tasks whose optimal reward per step is not positive).
+    """
+
+    title: str
+    make_tasks: Callable[[], dict[str, Callable]]
+    steps: int
+    seeds: int
+    every: int
+    out: str
+    fast: tuple[int, int, int] = (1000, 2, 250)
+    description: str = ""
+    solve_kwargs: dict = field(default_factory=dict)
+    baseline: str = "zero"
+
+    @functools.cached_property
+    def tasks(self) -> dict[str, Callable]:
+        """Task name -> function making its cross-product."""
+        return self.make_tasks()
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        steps, seeds, every = self.fast if fast() else (self.steps, self.seeds, self.every)
+        parser.add_argument("--seeds", type=_positive, default=seeds,
+                            help=f"seeds per task and agent (default {seeds})")
+        parser.add_argument("--steps", type=_positive, default=steps,
+                            help=f"training steps per run (default {steps})")
+        parser.add_argument("--every", type=_positive, default=every,
+                            help=f"curve resolution and averaging window in steps "
+                                 f"(default {every})")
+        parser.add_argument("--out", type=Path, default=Path(self.out),
+                            help=f"output folder (default {self.out})")
+        parser.add_argument("--jobs", type=_positive, default=1 if fast() else
+                            min(2, os.cpu_count() or 1),
+                            help="parallel training processes (default: up to 2)")
+        parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+    def train(self, seeds: int, steps: int, every: int, jobs: int = 1,
+              progress: bool = True) -> tuple[dict, dict]:
+        """Solve every task and train every agent on it for each seed.
+
+        Returns:
+            ``(results, optimum)``: ``results[task, agent, seed] = (curve steps, reward per
+            step, greedy episode length)``; ``optimum[task] = (optimal epsilon-greedy reward
+            per step, baseline reward per step, optimal expected steps)``.
+        """
+        from tqdm.auto import tqdm
+
+        from crm.solve import solve
+
+        optimum = {}
+        for task, make_env in self.tasks.items():
+            solution = solve(make_env(), **self.solve_kwargs)
+            base = solution.reward_per_step(1.0) if self.baseline == "random" else 0.0
+            optimum[task] = (solution.reward_per_step(0.1), base, solution.expected_steps)
+        runs = [(task, agent, seed) for task in self.tasks for agent in AGENTS
+                for seed in range(seeds)]
+        results: dict[tuple[str, str, int], tuple] = {}
+        with tqdm(total=len(runs), desc=f"crm run {self.title}", unit="run",
+                  disable=not progress) as bar:
+            if jobs == 1:
+                for task, agent, seed in runs:
+                    bar.set_postfix_str(f"{task} {agent} seed {seed}")
+                    results[task, agent, seed] = _train(self.tasks[task], agent, seed, steps,
+                                                        every, progress)
+                    bar.update()
+            else:
+                with ProcessPoolExecutor(jobs) as pool:
+                    futures = {pool.submit(_train, self.tasks[task], agent, seed, steps, every,
+                                           False): (task, agent, seed)
+                               for task, agent, seed in runs}
+                    for future in as_completed(futures):
+                        results[futures[future]] = future.result()
+                        bar.update()
+        return {run: results[run] for run in runs}, optimum
+
+    def __call__(self, args: argparse.Namespace) -> int:
+        t0 = time.perf_counter()
+        results, optimum = self.train(args.seeds, args.steps, args.every, args.jobs,
+                                      not args.no_progress)
+        args.out.mkdir(parents=True, exist_ok=True)
+        self._write_csv(args.out / "curves.csv", results, optimum)
+        print(self.summary(results, optimum, args.seeds, args.steps, args.every))
+        self._plot(args.out / "curves.png", results, optimum, args.seeds)
+        print(f"wrote {args.out / 'curves.csv'} and {args.out / 'curves.png'} "
+              f"in {time.perf_counter() - t0:.0f} s")
+        return 0
+
+    @staticmethod
+    def _write_csv(path: Path, results: dict, optimum: dict) -> None:
+        with open(path, "w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(["task", "agent", "seed", "step", "reward_per_step", "normalised"])
+            for (task, agent, seed), (at, rate, _) in results.items():
+                for t, r, x in zip(at, rate, _normalise(rate, optimum[task])):
+                    writer.writerow([task, agent, seed, int(t), f"{r:.6g}", f"{x:.6g}"])
+
+    def summary(self, results: dict, optimum: dict, seeds: int, steps: int, every: int) -> str:
+        """The summary table of :meth:`train`'s results (markdown)."""
+        scale = ("reward per step / optimal epsilon-greedy(0.1) reward per step"
+                 if self.baseline == "zero" else "(reward per step - uniform random policy's) / "
+                 "(optimal epsilon-greedy(0.1) policy's - uniform random policy's)")
+        lines = [
+            f"{self.title}: {seeds} seeds x {steps} steps per run; reward per step "
+            f"over {every}-step windows; normalised = {scale}",
+            f"| {'task':<11} | agent | opt. steps | steps to 0.9 (median) | reached "
+            "| final normalised | greedy steps |",
+            "|-------------|-------|------------|-----------------------|---------"
+            "|------------------|--------------|",
+        ]
+        for task in self.tasks:
+            opt_steps = optimum[task][2]
+            for agent in AGENTS:
+                runs = [results[task, agent, s] for s in range(seeds)]
+                curves = [(at, _normalise(r, optimum[task])) for at, r, _ in runs]
+                reach = [_first_reach(at, x, 0.9) for at, x in curves]
+                median = np.median(reach)
+                tail = [np.mean(x[-max(1, len(x) // 10):]) for _, x in curves]
+                greedy = np.mean([g for _, _, g in runs])
+                lines.append(
+                    f"| {task:<11} | {agent:<5} | {opt_steps:>10.1f} | "
+                    f"{_steps(median, steps):>21} | {sum(np.isfinite(reach))}/{len(reach):<5} "
+                    f"| {np.mean(tail):>7.3f} +- {np.std(tail):<5.3f} | {greedy:>12.1f} |"
+                )
+        return "\n".join(lines)
+
+    def _plot(self, path: Path, results: dict, optimum: dict, seeds: int) -> None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        n = len(self.tasks)
+        cols = min(n, 2)
+        rows = -(-n // cols)
+        fig, axes = plt.subplots(rows, cols, figsize=(5.5 * cols, 3.6 * rows), squeeze=False)
+        for ax, task in zip(axes.flat, self.tasks):
+            for agent, colour in zip(AGENTS, ("tab:orange", "tab:blue")):
+                curves = _normalise(np.array([results[task, agent, s][1]
+                                              for s in range(seeds)]), optimum[task])
+                at = results[task, agent, 0][0]
+                ax.plot(at, curves.mean(0), color=colour, label=f"{agent} (mean)")
+                ax.fill_between(at, curves.min(0), curves.max(0), color=colour, alpha=0.2)
+            ax.axhline(1.0, color="k", ls="--", lw=1, label="optimum")
+            ax.set(title=task, xlabel="training steps", ylabel="normalised reward per step",
+                   ylim=(max(-1.0, ax.get_ylim()[0]), 1.2))
+            ax.legend(loc="lower right", fontsize=8)
+        for ax in axes.flat[n:]:
+            ax.set_visible(False)
+        fig.suptitle(f"{self.title}: Q-learning vs counterfactual Q-learning, "
+                     f"{seeds} seeds (spread = min-max)")
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+
+
+def _normalise(rate: np.ndarray, reference: tuple[float, float, float]) -> np.ndarray:
+    """Reward per step mapped so that the baseline is 0 and the epsilon-greedy optimum 1."""
+    optimum, base, _ = reference
+    return (np.asarray(rate) - base) / (optimum - base)
+
+
+def _first_reach(at: np.ndarray, values: np.ndarray, level: float) -> float:
+    hit = np.flatnonzero(values >= level)
+    return float(at[hit[0]]) if hit.size else np.inf
+
+
+def _steps(value: float, budget: int) -> str:
+    return f"> {budget}" if not np.isfinite(value) else f"{value:,.0f}"
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
+    return value
+
+
+def _office_tasks() -> dict[str, Callable]:
+    from gridworlds.office import TASKS, make_office_task
+
+    return {task: functools.partial(make_office_task, task) for task in TASKS}
+
+
+def _letter_tasks() -> dict[str, Callable]:
+    from gridworlds.letter import make_letter_task
+
+    return {"count": functools.partial(make_letter_task, "count")}
+
+
+#: the OfficeWorld experiment (``crm run office``).
+OFFICE = TabularExperiment("office", _office_tasks, steps=50_000, seeds=5, every=1000,
+                           out="results/office", description="the four OfficeWorld tasks")
+#: the LetterWorld counting experiment (``crm run letter``).
+LETTER = TabularExperiment("letter", _letter_tasks, steps=50_000, seeds=5, every=500,
+                           out="results/letter", solve_kwargs={"counter_bound": 40},
+                           baseline="random", description="the LetterWorld counting task")
+
+#: ``crm run`` sub-commands; add an entry to add one.
+EXPERIMENTS: dict[str, Experiment] = {
+    experiment.title: Experiment(
+        f"Q-learning vs counterfactual Q-learning on {experiment.description}, against the "
+        "exact optimum",
+        experiment, experiment.add_arguments)
+    for experiment in (OFFICE, LETTER)
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``crm`` console script."""
+    parser = argparse.ArgumentParser(prog="crm", description=__doc__.split("\n\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    run = commands.add_parser("run", help="run an experiment",
+                              description="Run an experiment and write its results.")
+    experiments = run.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT")
+    for name, experiment in EXPERIMENTS.items():
+        sub = experiments.add_parser(name, help=experiment.help, description=experiment.help)
+        experiment.add_arguments(sub)
+        sub.set_defaults(run=experiment.run)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:  # --help and usage errors
+        return int(exit_.code or 0)
+    return args.run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,307 @@
+"""Exact solutions of cross-products over tabular worlds, by value iteration.
+
+A ground env with a *tabular model* exposes ``obs_to_index(obs)``, ``index_to_obs(i)``,
+``transition_probabilities(i, a) -> [(p, j)]`` and ``initial_state_distribution() ->
+[(p, i)]`` (``gridworlds.office.OfficeWorld`` and ``gridworlds.letter.LetterWorld`` do).
+:func:`solve` builds the product of that model with the cross-product's machine -- the
+product states ``(ground index, u, c)`` reachable from the initial distribution, labelled with
+the cross-product's labelling function -- and solves it by value iteration.
+
+>>> from gridworlds.office import make_office_task
+>>> solution = solve(make_office_task("Coffee"))
+>>> solution.expected_steps                   # the shortest delivery from the start
+15.0
+>>> round(solution.start_value, 6) == round(0.9 ** 14, 6)
+True
+>>> round(solution.reward_per_step(epsilon=0.0), 4)   # one reward in 15 steps
+0.0667
+"""
+
+from __future__ import annotations
+
+import functools
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from crm.crossproduct import CrossProduct
+from crm.errors import CRMError, ObservationError
+
+__all__ = ["PolicyStatistics", "Solution", "solve"]
+
+_TERMINAL, _CUT = -1, -2  # successor codes of the product's rows
+_MODEL = ("obs_to_index", "index_to_obs", "transition_probabilities", "initial_state_distribution")
+
+
+@dataclass(frozen=True)
+class PolicyStatistics:
+    """Long-run behaviour of a policy, episodes restarting from the initial distribution.
+
+    Attributes:
+        episode_return: expected undiscounted return of an episode.
+        episode_length: expected number of steps of an episode (``inf`` if it may never end).
+        success_probability: probability that an episode ends in a terminal state (rather
+            than by the time limit).
+        reward_per_step: ``episode_return / episode_length``, the long-run average reward per
+            step of the renewal process (0 when episodes never end).
+    """
+
+    episode_return: float
+    episode_length: float
+    success_probability: float
+    reward_per_step: float
+
+
+@dataclass
+class Solution:
+    """The optimal values and a greedy optimal policy of a product MDP.
+
+    Attributes:
+        env: the cross-product that was solved.
+        discount_factor: the discount the values are for.
+        states: the product states ``(ground index, u, c)``, row order of the arrays.
+        index: ``states[i] -> i``.
+        q: optimal action values, shape ``(n_states, n_actions)``.
+        values: optimal state values ``q.max(axis=1)``.
+        policy: a greedy action per state (the first maximiser).
+        start_value: expected optimal value from the initial distribution.
+        expected_steps: expected episode length of the greedy policy from the start, under the
+            cross-product's time limit (``inf`` when it may never end and there is none).
+        cut: product states left out because a counter passed ``counter_bound`` (their value is
+            taken as 0).
+    """
+
+    env: CrossProduct
+    discount_factor: float
+    states: list[tuple[int, int, tuple[int, ...]]]
+    index: dict[tuple[int, int, tuple[int, ...]], int]
+    q: np.ndarray
+    values: np.ndarray
+    policy: np.ndarray
+    start_value: float
+    expected_steps: float
+    cut: int
+    _model: tuple = field(repr=False, default=())
+
+    def __len__(self) -> int:
+        return len(self.states)
+
+    def __repr__(self) -> str:
+        return (f"Solution({len(self.states)} product states, discount {self.discount_factor}, "
+                f"start value {self.start_value:.6g}, expected steps {self.expected_steps:.6g})")
+
+    def predict(self, obs: Any, info: dict | None = None) -> int:
+        """The optimal action for a cross-product observation (an agent's ``predict``).
+
+        Args:
+            obs: an observation of the solved env.
+            info: its info dict (needed for a custom observation encoding: the machine
+                configuration is read from it).
+
+        Raises:
+            ObservationError: the observation's product state is not reachable from the
+                initial distribution.
+        """
+        cp = self.env
+        if info is not None and "machine_state" in info:
+            ground, u, c = cp.to_ground_obs(obs), info["machine_state"], info["counters"]
+        else:
+            ground, u, c = cp.decode_obs(obs)
+        key = (int(cp.ground_env.unwrapped.obs_to_index(ground)), int(u), tuple(int(v) for v in c))
+        row = self.index.get(key)
+        if row is None:
+            raise ObservationError(
+                f"product state {key} (ground index, machine state, counters) is not reachable "
+                "from the initial state distribution, so it was not solved"
+            )
+        return int(self.policy[row]) + int(cp.action_space.start)
+
+    def action_probabilities(self, epsilon: float = 0.0, tol: float = 1e-8) -> np.ndarray:
+        """Epsilon-greedy action probabilities, even over the optimal actions (within ``tol``)."""
+        best = self.q >= self.values[:, None] - tol * np.maximum(1.0, np.abs(self.values[:, None]))
+        n_actions = self.q.shape[1]
+        return epsilon / n_actions + (1.0 - epsilon) * best / best.sum(axis=1, keepdims=True)
+
+    def statistics(
+        self, epsilon: float = 0.0, max_steps: int | None | str = "env", tol: float = 1e-12
+    ) -> PolicyStatistics:
+        """Episode statistics of the epsilon-greedy optimal policy (exact, by propagation).
+
+        Args:
+            epsilon: exploration rate; ties between optimal actions are split evenly.
+            max_steps: episode time limit; ``"env"`` uses the cross-product's ``max_steps``,
+                ``None`` means no limit: propagation stops once the surviving mass is below
+                ``tol``; if episodes may never end, the length is ``inf`` and the return and
+                reward per step ``nan``.
+            tol: surviving probability mass below which propagation stops.
+        """
+        horizon = self.env.max_steps if max_steps == "env" else max_steps
+        src, action, prob, reward, dst, start = self._model
+        n = len(self.states)
+        weight = self.action_probabilities(epsilon)[src, action] * prob
+        step_reward = np.bincount(src, weights=weight * reward, minlength=n)
+        alive, success = dst >= 0, dst == _TERMINAL
+        d, last = start.copy(), np.inf
+        ret = length = ended = 0.0
+        for t in range(horizon if horizon is not None else 10**6):
+            mass = d.sum()
+            if mass < tol:
+                break
+            if horizon is None and t % 1000 == 0:
+                if mass > (1 - 1e-9) * last:  # no mass ended in 1000 steps: it never will
+                    return PolicyStatistics(np.nan, np.inf, float(ended), np.nan)
+                last = mass
+            ret += d @ step_reward
+            length += mass
+            flow = d[src] * weight
+            ended += flow[success].sum()
+            d = np.bincount(dst[alive], weights=flow[alive], minlength=n)
+        else:
+            if horizon is None:
+                return PolicyStatistics(np.nan, np.inf, float(ended), np.nan)
+        rate = ret / length if length > 0 else 0.0
+        return PolicyStatistics(float(ret), float(length), float(ended), float(rate))
+
+    def reward_per_step(self, epsilon: float = 0.1, max_steps: int | None | str = "env") -> float:
+        """Long-run reward per step of the epsilon-greedy optimal policy (the published
+        normaliser of learning curves, with ``epsilon=0.1``)."""
+        return self.statistics(epsilon, max_steps).reward_per_step
+
+
+def _check_model(env: gym.Env) -> tuple[CrossProduct, Any]:
+    cp = getattr(env, "unwrapped", None)
+    if not isinstance(cp, CrossProduct):
+        raise TypeError(f"solve() needs a crm CrossProduct (possibly wrapped), got "
+                        f"{type(env).__name__}")
+    if not isinstance(cp.action_space, spaces.Discrete):
+        raise TypeError(f"solve() needs a Discrete action space, got {cp.action_space}")
+    ground = cp.ground_env.unwrapped
+    missing = [name for name in _MODEL if not callable(getattr(ground, name, None))]
+    if missing:
+        raise TypeError(
+            f"the ground env {type(ground).__name__} has no tabular model: it lacks "
+            f"{', '.join(missing)} (see crm.solve for the interface)"
+        )
+    return cp, ground
+
+
+def solve(
+    env: gym.Env,
+    discount_factor: float = 0.9,
+    counter_bound: int | None = None,
+    tol: float = 1e-12,
+    max_iterations: int = 100_000,
+    max_states: int = 1_000_000,
+) -> Solution:
+    """Solve a cross-product over a tabular world exactly, by value iteration.
+
+    Args:
+        env: a :class:`~crm.crossproduct.CrossProduct` (possibly wrapped) whose ground env has
+            a tabular model (see the module docstring) and a ``Discrete`` action space.
+        discount_factor: discount, in ``(0, 1]`` (1 only for tasks that surely terminate).
+        counter_bound: product states with a counter above this are cut (value 0); default:
+            the machine's ``counter_bound`` (``None``: no cut).
+        tol: value iteration stops when no value changes by more than this.
+        max_iterations: value iteration fails beyond this many sweeps.
+        max_states: the product fails to build beyond this many states (unbounded counters).
+
+    Returns:
+        a :class:`Solution`. The ground env's own termination is not modelled (tabular worlds
+        here never terminate; the machine ends episodes). The time limit does not change the
+        optimal values (as for a learner that bootstraps on truncation).
+
+    Raises:
+        TypeError: the env is not a cross-product over a tabular world with discrete actions.
+        CRMError: the product is too large, or value iteration did not converge.
+    """
+    cp, ground = _check_model(env)
+    if not 0.0 < discount_factor <= 1.0:
+        raise ValueError(f"discount_factor must lie in (0, 1], got {discount_factor!r}")
+    machine, lf = cp.machine, cp.lf
+    bound = getattr(machine, "counter_bound", None) if counter_bound is None else counter_bound
+    n_actions, a0 = int(cp.action_space.n), int(cp.action_space.start)
+    n_u = len(machine.nonterminal_states)
+
+    @functools.cache
+    def obs_of(i: int) -> Any:
+        return ground.index_to_obs(i)
+
+    @functools.cache
+    def moves(i: int, a: int) -> list[tuple[float, int]]:
+        return [(float(p), int(j)) for p, j in ground.transition_probabilities(i, a + a0)
+                if p > 0.0]
+
+    @functools.cache
+    def label(i: int, a: int, j: int) -> int:  # the labelling function runs once per transition
+        return machine.label_bits(lf(obs_of(i), a + a0, obs_of(j)))
+
+    states: list[tuple[int, int, tuple[int, ...]]] = []
+    index: dict[tuple[int, int, tuple[int, ...]], int] = {}
+    cut: set[tuple[int, int, tuple[int, ...]]] = set()
+
+    def visit(key: tuple[int, int, tuple[int, ...]]) -> int:
+        i = index.get(key)
+        if i is None:
+            if bound is not None and max(key[2], default=0) > bound:
+                cut.add(key)
+                return _CUT
+            if len(states) >= max_states:
+                raise CRMError(
+                    f"the product has more than {max_states} states (are counters unbounded?); "
+                    "pass counter_bound=N or a larger max_states"
+                )
+            i = index[key] = len(states)
+            states.append(key)
+            queue.append(key)
+        return i
+
+    queue: deque = deque()
+    start_rows = [(p, visit((int(i), machine.u_0, tuple(machine.c_0))))
+                  for p, i in ground.initial_state_distribution()]  # a cut start is left out
+    if not states:
+        raise CRMError("every initial state is cut by counter_bound; raise the bound")
+    rows: list[tuple[int, int, float, float, int]] = []  # (src, action, p, reward, dst)
+    while queue:
+        g, u, c = key = queue.popleft()
+        src = index[key]
+        for a in range(n_actions):
+            for p, j in moves(g, a):
+                edge = machine.edge_index(u, c, label(g, a, j))
+                r = machine.reward(edge, obs_of(g), a + a0, obs_of(j))
+                target = machine.edge_target[edge]
+                c2 = tuple(int(v) + int(d) for v, d in zip(c, machine.edge_update[edge]))
+                dst = _TERMINAL if target >= n_u else visit((j, machine.states[target], c2))
+                rows.append((src, a, p, r, dst))
+
+    src, action, prob, reward, dst = (np.array(col) for col in zip(*rows))
+    src, action, dst = src.astype(np.int64), action.astype(np.int64), dst.astype(np.int64)
+    n = len(states)
+    values = np.zeros(n + 1)  # values[n] = 0: terminal and cut successors
+    sa, successor = src * n_actions + action, np.where(dst >= 0, dst, n)
+    for _ in range(max_iterations):
+        q = np.bincount(sa, weights=prob * (reward + discount_factor * values[successor]),
+                        minlength=n * n_actions).reshape(n, n_actions)
+        new = q.max(axis=1)
+        delta = np.abs(new - values[:n]).max()
+        values[:n] = new
+        if delta <= tol:
+            break
+    else:
+        raise CRMError(f"value iteration did not converge in {max_iterations} sweeps "
+                       f"(last change {delta:.3g}); use a discount below 1")
+    start = np.zeros(n)
+    for p, i in start_rows:
+        if i >= 0:
+            start[i] += p
+    solution = Solution(
+        env=cp, discount_factor=float(discount_factor), states=states, index=index, q=q,
+        values=values[:n].copy(), policy=q.argmax(axis=1), start_value=float(start @ values[:n]),
+        expected_steps=np.nan, cut=len(cut), _model=(src, action, prob, reward, dst, start),
+    )
+    solution.expected_steps = solution.statistics(0.0).episode_length
+    return solution
+
