@@ -1,0 +1,99 @@
+"""Every tutorial notebook is committed in a good state: valid, executed in order, no errors.
+
+Running the notebooks themselves is nbmake's job (``pytest --nbmake notebooks/``); these checks
+are cheap and catch a notebook that was saved half-run, with an error, or without outputs.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+NOTEBOOKS_DIR = Path(__file__).resolve().parent.parent / "notebooks"
+NOTEBOOKS = sorted(NOTEBOOKS_DIR.glob("*.ipynb"))
+
+
+def _source(cell: dict) -> str:
+    src = cell.get("source", "")
+    return "".join(src) if isinstance(src, list) else src
+
+
+def _load(path: Path) -> dict:
+    with path.open(encoding="utf-8") as f:
+        return json.load(f)
+
+
+def test_there_are_notebooks():
+    assert NOTEBOOKS, f"no notebooks found in {NOTEBOOKS_DIR}"
+
+
+def test_notebook_names_are_numbered():
+    for path in NOTEBOOKS:
+        assert re.fullmatch(r"\d\d_[a-z0-9_]+\.ipynb", path.name), (
+            f"{path.name}: name notebooks NN_words.ipynb so that the reading order is the sort order"
+        )
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_valid_json_and_nbformat(path):
+    nb = _load(path)
+    assert nb.get("nbformat") == 4, f"{path.name}: nbformat {nb.get('nbformat')}, expected 4"
+    assert isinstance(nb.get("cells"), list) and nb["cells"], f"{path.name}: no cells"
+    nbformat = pytest.importorskip("nbformat")
+    nbformat.validate(nbformat.reads(path.read_text(encoding="utf-8"), as_version=4))
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_kernelspec_is_python3(path):
+    kernelspec = _load(path).get("metadata", {}).get("kernelspec", {})
+    assert kernelspec.get("name") == "python3", (
+        f"{path.name}: kernelspec name {kernelspec.get('name')!r}; it must be 'python3' (the "
+        "kernel nbmake and fresh installs have)"
+    )
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_executed_in_order_without_errors(path):
+    code = [c for c in _load(path)["cells"] if c["cell_type"] == "code"]
+    assert code, f"{path.name}: no code cells"
+    counts = [c.get("execution_count") for c in code]
+    for i, cell in enumerate(code):
+        first = _source(cell).strip().splitlines()[:1]
+        where = f"{path.name}, code cell {i + 1} ({first[0][:50] if first else 'empty'!r})"
+        assert _source(cell).strip(), f"{where}: empty code cell; remove it"
+        assert cell.get("execution_count") is not None, (
+            f"{where}: not executed; save the notebook with its outputs (jupyter nbconvert "
+            "--to notebook --execute --inplace)"
+        )
+        for out in cell.get("outputs", []):
+            assert out.get("output_type") != "error", (
+                f"{where}: saved with an error output: {out.get('ename')}: {out.get('evalue')}"
+            )
+    assert counts == list(range(1, len(code) + 1)), (
+        f"{path.name}: execution counts {counts} are not 1..{len(code)}; re-run it top to bottom "
+        "from a fresh kernel"
+    )
+    assert any(c.get("outputs") for c in code), f"{path.name}: no outputs committed"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_title_first_and_exercises_section(path):
+    cells = _load(path)["cells"]
+    first = cells[0]
+    assert first["cell_type"] == "markdown", f"{path.name}: the first cell must be a markdown title"
+    assert re.match(r"#\s+\S", _source(first).lstrip()), (
+        f"{path.name}: the first cell must start with a '# Title' heading"
+    )
+    headings = [
+        line.strip()
+        for c in cells
+        if c["cell_type"] == "markdown"
+        for line in _source(c).splitlines()
+        if line.lstrip().startswith("#")
+    ]
+    assert any(re.match(r"#{1,3}\s+Exercises\b", h) for h in headings), (
+        f"{path.name}: no '## Exercises' section"
+    )
