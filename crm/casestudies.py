@@ -157,8 +157,8 @@ CASES: dict[int, CaseStudy] = {
             "A2C", "PPO",
         ),
         published_steps=50_000,
-        steps=25_000,
-        eval_every=1_250,
+        steps=50_000,
+        eval_every=2_500,
         eval_episodes=10,
         fast_steps=400,
         fast_eval_every=200,
@@ -235,7 +235,9 @@ def algorithm_label(algo: str) -> str:
 
 #: Hyper-parameters, one dict per case, keyed by the standard algorithm (a counterfactual
 #: agent gets its counterpart's). ``n_envs`` is the number of training envs (a DummyVecEnv);
-#: ``action_noise_sigma`` becomes a ``NormalActionNoise`` (in [-1, 1] action units); every
+#: ``action_noise_sigma`` becomes a ``NormalActionNoise`` (in [-1, 1] action units);
+#: ``reward_scale`` multiplies the rewards the learner sees, real and counterfactual alike
+#: (evaluation always reports the task's own returns); every
 #: other key is a constructor argument of the SB3 algorithm. With ``n_envs`` envs, SB3's
 #: ``train_freq=1`` means one update round per ``n_envs`` transitions. Off-policy buffers
 #: count rows and are sized so that no run ever evicts (a counterfactual run stores one row
@@ -264,24 +266,24 @@ HYPERPARAMS: dict[int, dict[str, dict[str, Any]]] = {
     },
     2: {
         "DDPG": dict(
-            n_envs=4, learning_rate=1e-3, buffer_size=1_200_000, learning_starts=1_000,
-            batch_size=128, gamma=0.99, train_freq=1, gradient_steps=1,
-            action_noise_sigma=0.1, policy_kwargs=dict(net_arch=[64, 64]),
+            n_envs=4, reward_scale=0.1, learning_rate=1e-3, buffer_size=1_200_000,
+            learning_starts=5_000, batch_size=256, gamma=0.99, train_freq=1, gradient_steps=1,
+            action_noise_sigma=0.3, policy_kwargs=dict(net_arch=[64, 64]),
         ),
         "TD3": dict(
-            n_envs=4, learning_rate=1e-3, buffer_size=1_200_000, learning_starts=1_000,
-            batch_size=128, gamma=0.99, train_freq=1, gradient_steps=1,
-            action_noise_sigma=0.1, policy_kwargs=dict(net_arch=[64, 64]),
+            n_envs=4, reward_scale=0.1, learning_rate=1e-3, buffer_size=1_200_000,
+            learning_starts=5_000, batch_size=256, gamma=0.99, train_freq=1, gradient_steps=1,
+            action_noise_sigma=0.3, policy_kwargs=dict(net_arch=[64, 64]),
         ),
         "SAC": dict(
-            n_envs=4, learning_rate=1e-3, buffer_size=1_200_000, learning_starts=1_000,
-            batch_size=128, gamma=0.99, train_freq=1, gradient_steps=1,
+            n_envs=4, reward_scale=0.1, learning_rate=1e-3, buffer_size=1_200_000,
+            learning_starts=5_000, batch_size=256, gamma=0.99, train_freq=1, gradient_steps=1,
             policy_kwargs=dict(net_arch=[64, 64]),
         ),
-        "A2C": dict(n_envs=4, learning_rate=7e-4, n_steps=8, gamma=0.99,
+        "A2C": dict(n_envs=4, reward_scale=0.1, learning_rate=7e-4, n_steps=8, gamma=0.99,
                     policy_kwargs=dict(net_arch=[64, 64])),
-        "PPO": dict(n_envs=4, learning_rate=3e-4, n_steps=256, batch_size=128, n_epochs=5,
-                    gamma=0.99, policy_kwargs=dict(net_arch=[64, 64])),
+        "PPO": dict(n_envs=4, reward_scale=0.1, learning_rate=3e-4, n_steps=256, batch_size=128,
+                    n_epochs=5, gamma=0.99, policy_kwargs=dict(net_arch=[64, 64])),
     },
 }
 
@@ -305,14 +307,41 @@ def hyperparams_for(case: int | str | CaseStudy, algo: str,
     return params
 
 
-def make_vec_env(case: int | str | CaseStudy, n_envs: int, seed: int):
+def _reward_scale_wrapper():
+    import gymnasium as gym
+
+    class RewardScale(gym.Wrapper):
+        """Multiplies the reward the learner sees, *and* the rewards of the step's
+        counterfactual rows, by ``scale`` (the task's rewards are untouched elsewhere)."""
+
+        def __init__(self, env, scale: float) -> None:
+            super().__init__(env)
+            self.scale = float(scale)
+
+        def step(self, action):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            rows = info.get("counterfactual")
+            if rows is not None:
+                info["counterfactual"] = rows._replace(rewards=rows.rewards * self.scale)
+            return obs, reward * self.scale, terminated, truncated, info
+
+    return RewardScale
+
+
+def make_vec_env(case: int | str | CaseStudy, n_envs: int, seed: int, reward_scale: float = 1.0):
     """``n_envs`` training envs of ``case`` in a ``DummyVecEnv`` (each in a ``Monitor``);
-    env ``i`` is reset with seed ``seed * 1000 + i`` first (then continues its own stream)."""
+    env ``i`` is reset with seed ``seed * 1000 + i`` first (then continues its own stream).
+    ``reward_scale != 1`` multiplies the rewards the learner sees (real and counterfactual)."""
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     c = _case(case)
-    venv = DummyVecEnv([lambda: Monitor(c.make_env()) for _ in range(n_envs)])
+    if reward_scale == 1.0:
+        fns = [lambda: Monitor(c.make_env()) for _ in range(n_envs)]
+    else:
+        scale_cls = _reward_scale_wrapper()
+        fns = [lambda: Monitor(scale_cls(c.make_env(), reward_scale)) for _ in range(n_envs)]
+    venv = DummyVecEnv(fns)
     venv.seed(seed * 1000)
     return venv
 
@@ -324,8 +353,9 @@ def make_agent(case: int | str | CaseStudy, algo: str, seed: int, env=None,
     params = hyperparams_for(c, algo, overrides)
     n_envs = int(params.pop("n_envs", 1))
     sigma = params.pop("action_noise_sigma", None)
+    reward_scale = float(params.pop("reward_scale", 1.0))
     if env is None:
-        env = make_vec_env(c, n_envs, seed)
+        env = make_vec_env(c, n_envs, seed, reward_scale)
     if sigma is not None:
         from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
 
@@ -789,10 +819,13 @@ def plot_curves(results: Mapping[str, Mapping[str, np.ndarray]],
             x = r["steps"]
             y = r[metric]
             mean, std = y.mean(axis=0), y.std(axis=0)
+            low, high = mean - std, mean + std
+            if metric in ("success_rate", "progress"):  # rates: the band stays in [0, 1]
+                low, high = np.clip(low, 0, 1), np.clip(high, 0, 1)
             label = f"{algorithm_label(algo)} (n={y.shape[0]})"
             ax.plot(x, mean, color=colour, lw=2 if counterfactual else 1.5,
                     ls="-" if counterfactual or base in ("A2C", "PPO") else "--", label=label)
-            ax.fill_between(x, mean - std, mean + std, color=colour, alpha=0.15, lw=0)
+            ax.fill_between(x, low, high, color=colour, alpha=0.15, lw=0)
         ax.set_xlabel("environment steps")
         ax.set_title(titles.get(metric, metric))
         ax.grid(alpha=0.3)

@@ -166,6 +166,10 @@ class TabularExperiment:
         return {run: results[run] for run in runs}, optimum
 
     def __call__(self, args: argparse.Namespace) -> int:
+        if args.every > args.steps:
+            print(f"crm run {self.title}: --every ({args.every}) must not exceed --steps "
+                  f"({args.steps})", file=sys.stderr)
+            return 2
         t0 = time.perf_counter()
         results, optimum = self.train(args.seeds, args.steps, args.every, args.jobs,
                                       not args.no_progress)

@@ -1,0 +1,157 @@
+"""Exact solutions: shortest paths on OfficeWorld, LetterWorld expectations, statistics, errors."""
+
+from __future__ import annotations
+
+from collections import deque
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from helpers import Corridor, CorridorLF, LeftThenRight
+
+from crm.automaton import CountingRewardMachine
+from crm.crossproduct import CrossProduct
+from crm.errors import CRMError, ObservationError
+from crm.solve import solve
+from gridworlds.letter import LetterLF, LetterWorld, make_letter_task
+from gridworlds.office import TASKS, OfficeWorld, make_office_task
+
+SHORTEST = {"Coffee": 15, "Mail": 29, "CoffeeMail": 29, "Patrol": 30}
+
+
+def bfs_steps(task: str) -> int:
+    """Shortest successful episode by breadth-first search over (cell, machine state), written
+    independently of crm.solve: the world's own step and the machine's own transition."""
+    cp = make_office_task(task)
+    world, machine, lf = OfficeWorld(), cp.machine, cp.lf
+    start = (2, 1)
+    seen, queue = {(start, machine.u_0)}, deque([(start, machine.u_0, 0)])
+    while queue:
+        cell, u, n = queue.popleft()
+        for a in range(4):
+            world.reset(options={"start": cell})
+            nxt = world.step(a)[0]
+            u2, _, reward = machine.transition(u, (), lf(np.array(cell), a, nxt))
+            if reward(None, a, nxt) == 1.0:
+                return n + 1
+            key = (tuple(int(v) for v in nxt), u2)
+            if not machine.is_terminal(u2) and key not in seen:
+                seen.add(key)
+                queue.append((*key, n + 1))
+    raise AssertionError("no successful path")
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_office_shortest_paths(task):
+    solution = solve(make_office_task(task))
+    assert bfs_steps(task) == SHORTEST[task] == solution.expected_steps
+    assert solution.start_value == pytest.approx(0.9 ** (SHORTEST[task] - 1))
+    stats = solution.statistics(0.0)
+    assert stats.success_probability == pytest.approx(1.0)
+    assert stats.reward_per_step == pytest.approx(1 / SHORTEST[task])
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_the_optimal_policy_drives_the_env(task):
+    env = make_office_task(task)
+    solution = solve(env)
+    obs, info = env.reset(seed=0)
+    rewards = []
+    while not rewards or not terminated:
+        obs, reward, terminated, truncated, info = env.step(solution.predict(obs, info))
+        rewards.append(reward)
+        assert len(rewards) < 100
+    assert (len(rewards), sum(rewards), rewards[-1]) == (SHORTEST[task], 1.0, 1.0)
+    obs, _ = env.reset(seed=0)
+    assert solution.predict(obs) == solution.predict(obs, info={"machine_state": 0,
+                                                                "counters": ()})
+
+
+def test_letterworld_expectations():
+    # BC: 2 steps to the letter, then 2 more per failed flip (flip prob 1/2: 1 expected), 4 to C
+    assert solve(make_letter_task("bc")).expected_steps == pytest.approx(8.0)
+    # count: n A's before B (geometric, mean 1): 6 + 4n steps, so 10 on average
+    count = solve(make_letter_task("count"), counter_bound=40)
+    assert count.statistics(0.0, max_steps=None).episode_length == pytest.approx(10.0)
+    assert count.expected_steps == pytest.approx(10.0, abs=1e-5)  # time limit 100: tiny cut
+    # sequence: lost when the first visit shows B (prob 1/2), then the time limit (100) ends it
+    seq = solve(make_letter_task("sequence"))
+    stats = seq.statistics(0.0)
+    assert stats.success_probability == pytest.approx(0.5)
+    assert stats.episode_length == pytest.approx(0.5 * 10 + 0.5 * 100)
+    unlimited = seq.statistics(0.0, max_steps=None)
+    assert unlimited.episode_length == np.inf and np.isnan(unlimited.reward_per_step)
+
+
+def test_counter_bound_cuts_the_product():
+    small = solve(make_letter_task("count"), counter_bound=2)
+    large = solve(make_letter_task("count"), counter_bound=40)
+    assert small.cut > 0 and large.cut > 0 and len(small) < len(large)
+    assert small.start_value > large.start_value  # cut states are worth 0, more than their due
+    assert max(c[0] for _, _, c in small.states) == 2
+
+
+@pytest.mark.parametrize("task", ["bc", "count"])
+def test_epsilon_greedy_statistics_match_a_monte_carlo_rollout(task):
+    env = make_letter_task(task)
+    solution = solve(env, counter_bound=40)
+    exact = solution.statistics(0.1)
+    cumulative = solution.action_probabilities(0.1).cumsum(axis=1)
+    rng = np.random.default_rng(0)
+    total_reward = total_steps = 0
+    obs, info = env.reset(seed=0)
+    for _ in range(20_000):
+        g = env.ground_env.obs_to_index(env.to_ground_obs(obs))
+        row = solution.index[(g, info["machine_state"], info["counters"])]
+        action = min(int(np.searchsorted(cumulative[row], rng.random())), 3)
+        obs, r, terminated, truncated, info = env.step(action)
+        total_reward += r
+        total_steps += 1
+        if terminated or truncated:
+            obs, info = env.reset()
+    # a few standard errors (the count task: about 0.2% of its reward range, -0.1..1)
+    assert total_reward / total_steps == pytest.approx(exact.reward_per_step, rel=0.03, abs=2.5e-3)
+    assert exact.reward_per_step < solution.reward_per_step(0.0)
+    assert solution.reward_per_step(1.0) < exact.reward_per_step  # the random policy
+
+
+def test_action_probabilities_are_distributions_over_optimal_actions():
+    solution = solve(make_office_task("Patrol"))
+    greedy = solution.action_probabilities(0.0)
+    assert np.allclose(greedy.sum(1), 1) and np.allclose(solution.action_probabilities(1.0), 0.25)
+    chosen = greedy[np.arange(len(solution)), solution.policy]
+    assert (chosen > 0).all()
+    assert np.allclose(solution.q[greedy > 0], np.repeat(solution.values, (greedy > 0).sum(1)))
+
+
+def test_errors():
+    with pytest.raises(TypeError, match="tabular model"):
+        solve(CrossProduct(Corridor(), LeftThenRight(), CorridorLF()))
+    with pytest.raises(TypeError, match="CrossProduct"):
+        solve(gym.make("FrozenLake-v1"))
+    with pytest.raises(ValueError, match="discount_factor"):
+        solve(make_office_task("Coffee"), discount_factor=0.0)
+
+    class Unbounded(CountingRewardMachine):
+        def _get_state_transitions(self):
+            return {0: {"A / (-)": 0, "C / (-)": -1, "/ (-)": 0}}
+
+        def _get_counter_updates(self):
+            return {0: {"A / (-)": (1,), "C / (-)": (0,), "/ (-)": (0,)}}
+
+        def _get_reward_transitions(self):
+            return {0: {"A / (-)": 0, "C / (-)": 1, "/ (-)": 0}}
+
+    env = CrossProduct(LetterWorld(flip_probability=0.0), Unbounded(), LetterLF(), max_steps=20)
+    with pytest.raises(CRMError, match="counter_bound"):
+        solve(env, max_states=500)
+    solution = solve(env, counter_bound=5)
+    obs, info = env.reset(seed=0)
+    with pytest.raises(ObservationError, match="not reachable"):
+        solution.predict(obs, {"machine_state": 0, "counters": (9,)})
+    assert "product states" in repr(solution)
+
+
+def test_discount_one_on_a_task_that_surely_ends():
+    solution = solve(make_office_task("Coffee"), discount_factor=1.0)
+    assert solution.start_value == pytest.approx(1.0)  # every policy that delivers is optimal

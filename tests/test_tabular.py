@@ -1,0 +1,323 @@
+"""Tabular agents: learning, determinism, counterfactual updates, table growth, errors."""
+
+from __future__ import annotations
+
+from enum import Enum, auto
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+from helpers import BounceCount, Corridor, CorridorLF, LeftThenRight, make_slider_cp
+
+from crm.agents.tabular import CounterfactualQLearningAgent, History, QLearningAgent
+from crm.automaton import CountingRewardMachine, RewardMachine
+from crm.crossproduct import CrossProduct
+from crm.errors import ObservationError
+from crm.solve import solve
+from gridworlds.letter import LetterCountTask, LetterLF, LetterWorld, make_letter_task
+from gridworlds.office import make_office_task
+
+#: steps within which counterfactual Q-learning's greedy policy is optimal (seed 0), per task;
+#: seeds 0-2 need 13-14k, 24k, 25k and 27-29k steps with the default hyper-parameters
+OFFICE_BUDGET = {"Coffee": 18_000, "Mail": 30_000, "CoffeeMail": 30_000, "Patrol": 35_000}
+CHUNK = 1000
+
+
+def steps_to_optimal(agent, optimal_steps: int, budget: int) -> int | None:
+    """Train in chunks; the steps after which one greedy episode takes ``optimal_steps``."""
+    for done in range(CHUNK, budget + 1, CHUNK):
+        agent.learn(total_steps=CHUNK, progress_bar=False)
+        if agent.evaluate(1, seed=0, max_steps=2 * optimal_steps).lengths.tolist() == [
+                optimal_steps]:
+            return done
+    return None
+
+
+@pytest.mark.parametrize("task", list(OFFICE_BUDGET))
+def test_counterfactual_q_learning_reaches_the_optimum_on_every_office_task(task):
+    env = make_office_task(task)
+    optimal = solve(env).expected_steps
+    agent = CounterfactualQLearningAgent(env, seed=0)
+    reached = steps_to_optimal(agent, int(optimal), OFFICE_BUDGET[task])
+    assert reached is not None, f"{task}: not optimal within {OFFICE_BUDGET[task]} steps"
+    h = agent.evaluate(5, seed=1)  # other tie-breaks: still optimal
+    assert h.lengths.tolist() == [optimal] * 5 and h.returns.tolist() == [1.0] * 5
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_counterfactuals_learn_faster_than_plain_q_learning(seed):
+    env = make_letter_task("count")
+    rates = [cls(env, seed=seed).learn(total_steps=10_000, progress_bar=False).rewards.mean()
+             for cls in (QLearningAgent, CounterfactualQLearningAgent)]
+    optimum = solve(env, counter_bound=30).reward_per_step(0.1)
+    assert rates[0] < rates[1] < optimum
+
+
+def test_q_learning_learns_letterworld_bc():
+    env = make_letter_task("bc")
+    agent = QLearningAgent(env, seed=0)
+    agent.learn(total_steps=20_000, progress_bar=False)
+    lengths = agent.evaluate(200, seed=0).lengths
+    assert abs(lengths.mean() - solve(env).expected_steps) < 1.0  # optimum: 8 steps on average
+
+
+def history_of(cls, seed, task="count", steps=3000):
+    agent = cls(make_letter_task(task), seed=seed)
+    return agent, agent.learn(total_steps=steps, progress_bar=False)
+
+
+@pytest.mark.parametrize("cls", [QLearningAgent, CounterfactualQLearningAgent])
+def test_same_seed_same_history(cls):
+    (a, h1), (b, h2), (_, h3) = (history_of(cls, s) for s in (7, 7, 8))
+    for name in ("returns", "lengths", "steps", "rewards"):
+        assert np.array_equal(getattr(h1, name), getattr(h2, name))
+    assert np.array_equal(a.q, b.q) and a.configurations == b.configurations
+    assert not np.array_equal(h1.rewards, h3.rewards)
+
+
+def test_history_arrays_are_consistent():
+    _, h = history_of(CounterfactualQLearningAgent, 0, steps=2500)
+    assert h.rewards.shape == (2500,) and len(h) == len(h.lengths) == len(h.steps)
+    assert np.array_equal(h.steps, np.cumsum(h.lengths)) and h.steps[-1] <= 2500
+    ends = np.concatenate([[0], h.steps])
+    per_episode = [h.rewards[s:e].sum() for s, e in zip(ends[:-1], ends[1:])]
+    assert np.allclose(per_episode, h.returns)
+    at, rate = h.curve(every=500, window=1000)
+    assert at.tolist() == [500, 1000, 1500, 2000, 2500]
+    assert rate[-1] == pytest.approx(h.rewards[1500:].mean())
+    with pytest.raises(ValueError, match="positive"):
+        h.curve(every=0)
+
+
+def test_learn_by_episodes_and_by_steps():
+    agent = QLearningAgent(make_letter_task("bc"), seed=0)
+    assert len(agent.learn(total_episodes=7, progress_bar=False)) == 7
+    h = agent.learn(total_episodes=1000, total_steps=50, progress_bar=False)  # steps come first
+    assert h.rewards.size == 50
+    assert agent.num_timesteps == 50 + sum(
+        QLearningAgent(make_letter_task("bc"), seed=0)
+        .learn(total_episodes=7, progress_bar=False).lengths)
+    with pytest.raises(ValueError, match="total_episodes, total_steps"):
+        agent.learn()
+    with pytest.raises(ValueError, match="total_steps must be a positive integer"):
+        agent.learn(total_steps=0)
+
+
+def row_ids(agent, infos):
+    return [agent._config_ids[(int(u), tuple(int(v) for v in c))]
+            for u, c in zip(infos.machine_state, infos.counters)]
+
+
+def test_counterfactual_update_equals_per_row_updates():
+    env = make_office_task("CoffeeMail")
+    agent = CounterfactualQLearningAgent(env, seed=0, learning_rate=0.3)
+    rng = np.random.default_rng(1)
+    obs, info = env.reset(seed=0)
+    s, g, k = agent._indices(obs, info)
+    for a in (0, 1, 1, 0, 3):  # a few real steps; the last one is checked
+        obs2, r, term, _, info2 = env.step(a)
+        s2, g2, k2 = agent._indices(obs2, info2)
+        if a == 3:
+            break
+        s, g, k = s2, g2, k2
+    cf_obs, _, cf_next, rewards, dones, infos = env.generate_counterfactual_experience(s, 3, s2)
+    for u, c in zip(infos.next_machine_state, infos.next_counters):
+        agent._config_id(int(u), tuple(int(v) for v in c))
+    agent.q = rng.normal(size=agent.q.shape)  # a table where every entry differs
+    agent.q_before, expected = agent.q.copy(), agent.q.copy()
+    for o, o2, rew, done in zip(cf_obs, cf_next, rewards, dones):  # one row at a time
+        _, gi, ki = agent._indices(o, None)
+        _, gj, kj = agent._indices(o2, None)
+        target = rew + (0.0 if done else agent.discount_factor * agent.q[gj, kj].max())
+        expected[gi, ki, 3] += 0.3 * (target - agent.q[gi, ki, 3])
+    agent._learn_step(s, g, k, 3, float(r), s2, g2, k2, bool(term), info2)
+    assert len(rewards) == 4 and np.count_nonzero(expected != agent.q_before) == 4
+    assert np.allclose(agent.q, expected, rtol=0, atol=1e-12)
+
+
+def test_counterfactual_update_touches_exactly_the_batch_rows():
+    env = make_office_task("Patrol")
+    agent = CounterfactualQLearningAgent(env, seed=0)
+    obs, info = env.reset(seed=0)
+    s, g, k = agent._indices(obs, info)
+    obs2, r, term, _, info2 = env.step(3)  # left onto A: the machine advances from state 0
+    s2, g2, k2 = agent._indices(obs2, info2)
+    before = agent.q.copy()
+    agent._learn_step(s, g, k, 3, float(r), s2, g2, k2, bool(term), info2)
+    changed = {tuple(i) for i in np.argwhere(agent.q != before)}
+    infos = env.generate_counterfactual_experience(s, 3, s2)[5]
+    assert changed == {(g, kk, 3) for kk in row_ids(agent, infos)} and len(changed) == 4
+
+
+def test_real_configuration_outside_the_counterfactual_set_is_updated():
+    machine = LetterCountTask(counter_bound=1)  # counterfactuals cover counters 0 and 1 only
+    env = CrossProduct(LetterWorld(flip_probability=0.0), machine, LetterLF(), max_steps=100)
+    agent = CounterfactualQLearningAgent(env, seed=0)
+    obs, info = env.reset(seed=0)  # then a policy that bounces on A: counters pass the bound
+    s, g, k = agent._indices(obs, info)
+    for a in (1, 1) + (2, 3) * 3:
+        obs2, r, term, _, info2 = env.step(a)
+        s2, g2, k2 = agent._indices(obs2, info2)
+        before = agent.q[g, k, a]
+        agent._learn_step(s, g, k, a, float(r), s2, g2, k2, bool(term), info2)
+        assert agent.q[g, k, a] != before  # the real row is always updated
+        s, g, k = s2, g2, k2
+    assert info2["counters"] == (4,) and (0, (4,)) in agent.configurations
+
+
+def test_q_table_grows_with_new_crm_configurations():
+    machine = LetterCountTask(counter_bound=2)
+    env = CrossProduct(LetterWorld(flip_probability=0.2), machine, LetterLF(), max_steps=200)
+    agent = QLearningAgent(env, seed=0, epsilon=0.5)
+    assert agent.q.shape == (42, 4, 4)
+    agent.learn(total_steps=20_000, progress_bar=False)
+    seen = agent.configurations
+    assert max(c[0] for _, c in seen) > 3 and len(seen) > 4
+    assert agent.q.shape[0] == 42 and agent.q.shape[1] >= len(seen)
+    # rows of configurations seen only in learning were updated
+    k = seen.index(max(seen, key=lambda uc: uc[1]))
+    assert (agent.q[:, k] != agent.initial_q).any()
+
+
+def test_ground_observations_without_a_model_are_numbered_on_first_sight():
+    env = CrossProduct(Corridor(slip=0.0), LeftThenRight(), CorridorLF(), max_steps=30)
+    agent = CounterfactualQLearningAgent(env, seed=0)
+    agent.learn(total_steps=3000, progress_bar=False)
+    assert sorted(agent._ground_ids.values()) == list(range(7))  # 7 cells, dense ids
+    assert agent.q.shape[0] >= 7
+
+
+def test_bounce_count_crm_on_corridor_learns():
+    env = CrossProduct(Corridor(slip=0.0), BounceCount(), CorridorLF(), max_steps=40)
+    agent = CounterfactualQLearningAgent(env, seed=0)
+    agent.learn(total_steps=8000, progress_bar=False)
+    h = agent.evaluate(3, seed=0)
+    # left end three times (2 counted down, then the zero edge), then the right end: 3 + 2 + 6
+    assert h.lengths.tolist() == [11, 11, 11]
+
+
+class Flag(Enum):
+    GOAL = auto()
+
+
+def goal_rm():
+    return RewardMachine(state_transitions={0: {"GOAL": -1, "NOT GOAL": 0}},
+                         reward_transitions={0: {"GOAL": 1.0, "NOT GOAL": 0.0}})
+
+
+def test_terminal_rows_do_not_bootstrap_but_truncation_does():
+    # from the middle (3) of a 7-cell corridor; the goal is the right end
+    lf = lambda s, a, s2: {Flag.GOAL} if s2[0] == 6 else set()  # noqa: E731
+    env = CrossProduct(Corridor(slip=0.0), goal_rm(), lf, max_steps=1)
+    agent = QLearningAgent(env, learning_rate=1.0, initial_q=2.0, epsilon=0.0, seed=0)
+    agent.learn(total_episodes=1, progress_bar=False)
+    (g,), (a,) = np.nonzero(agent.q[:, 0] != 2.0)
+    assert agent.q[g, 0, a] == pytest.approx(0.9 * 2.0)  # truncated: r + discount * max Q
+    term_env = CrossProduct(Corridor(slip=0.0), goal_rm(), lf)
+    agent = QLearningAgent(term_env, learning_rate=1.0, seed=0)
+    obs, info = term_env.reset(seed=0)
+    for _ in range(3):  # right, right, right: 3 -> 6, the goal
+        s, g, k = agent._indices(obs, info)
+        obs, r, term, _, info = term_env.step(1)
+    assert term and r == 1.0
+    agent._learn_step(s, g, k, 1, r, *agent._indices(obs, info), True, info)
+    assert agent.q[g, k, 1] == 1.0  # terminal: no bootstrap
+
+
+def test_ground_termination_ends_every_counterfactual_row():
+    lf = CorridorLF()
+    env = CrossProduct(Corridor(slip=0.0, terminal_at=4), LeftThenRight(), lf, max_steps=30)
+    agent = CounterfactualQLearningAgent(env, learning_rate=1.0, seed=0)
+    obs, info = env.reset(seed=0)
+    s, g, k = agent._indices(obs, info)
+    obs2, r, term, _, info2 = env.step(1)  # 3 -> 4: the ground env terminates
+    s2, g2, k2 = agent._indices(obs2, info2)
+    assert term and not env.machine.is_terminal(info2["machine_state"])
+    agent._learn_step(s, g, k, 1, float(r), s2, g2, k2, True, info2)
+    _, _, _, rewards, _, infos = env.generate_counterfactual_experience(s, 1, s2)
+    assert np.allclose(agent.q[g, row_ids(agent, infos), 1], rewards)  # no bootstrap anywhere
+
+
+def test_predict_and_evaluate():
+    env = make_office_task("Coffee")
+    agent = CounterfactualQLearningAgent(env, seed=0)
+    assert steps_to_optimal(agent, 15, OFFICE_BUDGET["Coffee"]) is not None
+    obs, info = env.reset(seed=0)
+    row = agent.q[agent._indices(obs, info)[1:]]
+    best = set(np.flatnonzero(row == row.max()).tolist())
+    assert {agent.predict(obs) for _ in range(20)} <= best  # decoded from the observation
+    assert {agent.predict(obs, info) for _ in range(20)} <= best  # or read from info
+    h = agent.evaluate(2, seed=0)
+    assert h.lengths.tolist() == [15, 15] and h.returns.tolist() == [1.0, 1.0]
+    cut = agent.evaluate(3, max_steps=20)
+    assert cut.rewards.size == 20 and cut.lengths.tolist() == [15]
+
+
+def test_works_through_wrappers():
+    env = gym.wrappers.RecordEpisodeStatistics(make_office_task("Coffee"))
+    agent = CounterfactualQLearningAgent(env, seed=0)
+    h = agent.learn(total_episodes=3, progress_bar=False)
+    assert len(h) == 3 and agent.cp is env.unwrapped
+
+
+def test_bad_environments_and_arguments_are_refused():
+    with pytest.raises(TypeError, match="Discrete action space"):
+        QLearningAgent(make_slider_cp())
+    float_ground = CrossProduct(gym.make("CartPole-v1"), goal_rm(), lambda s, a, s2: set())
+    with pytest.raises(ObservationError, match="obs_to_index"):
+        CounterfactualQLearningAgent(float_ground)
+    with pytest.raises(TypeError, match="CrossProduct"):
+        QLearningAgent(gym.make("FrozenLake-v1"))
+    for kwargs in ({"epsilon": 1.5}, {"learning_rate": -0.1}, {"discount_factor": "0.9"},
+                   {"initial_q": float("nan")}):
+        with pytest.raises(ValueError, match=next(iter(kwargs))):
+            QLearningAgent(make_letter_task("bc"), **kwargs)
+
+
+def test_discrete_ground_space_and_shifted_actions():
+    class Shift(gym.Env):  # a 3-cell line, moves {-1, 0, +1} as Discrete(3, start=-1)
+        observation_space = spaces.Discrete(3)
+        action_space = spaces.Discrete(3, start=-1)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            self.x = 0
+            return self.x, {}
+
+        def step(self, action):
+            assert action in (-1, 0, 1)
+            self.x = int(np.clip(self.x + action, 0, 2))
+            return self.x, 0.0, False, False, {}
+
+    env = CrossProduct(Shift(), goal_rm(), lambda s, a, s2: {Flag.GOAL} if s2 == 2 else set(),
+                       max_steps=20)
+    agent = CounterfactualQLearningAgent(env, seed=0)
+    agent.learn(total_steps=500, progress_bar=False)
+    assert agent.q.shape[0] == 3
+    assert agent.evaluate(2, seed=0).lengths.tolist() == [2, 2]
+    obs, _ = env.reset()
+    assert agent.predict(obs) == 1
+
+
+def test_history_is_a_plain_record():
+    h = History(np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                np.zeros(3))
+    assert len(h) == 0 and h.curve(every=3)[1].tolist() == [0.0]
+
+
+def test_machine_without_counterfactual_bound_is_reported():
+    class Unbounded(CountingRewardMachine):
+        def _get_state_transitions(self):
+            return {0: {"A / (-)": 0, "/ (-)": 0}}
+
+        def _get_counter_updates(self):
+            return {0: {"A / (-)": (1,), "/ (-)": (0,)}}
+
+        def _get_reward_transitions(self):
+            return {0: {"A / (-)": 0, "/ (-)": 0}}
+
+    env = CrossProduct(LetterWorld(), Unbounded(), LetterLF(), max_steps=50)
+    agent = CounterfactualQLearningAgent(env, seed=0)
+    with pytest.raises(ValueError, match="counter_bound"):
+        agent.learn(total_steps=10, progress_bar=False)
