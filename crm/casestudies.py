@@ -28,6 +28,12 @@ algorithm: a counterfactual agent always gets exactly its standard counterpart's
 Budgets: :data:`CASES` gives the published budget (``published_steps``), the budget this
 repository's committed results were run with (``steps``, the default) and a tiny one for
 smoke runs (``fast_steps``), used when the environment variable ``CRM_FAST`` is ``"1"``.
+The committed results (``notebooks/results/``) were made on a shared 2-core CPU machine:
+case 1 at 50 000 steps per run, a fifth of the published 250 000 (4 algorithms x 5 seeds x
+250 000 steps, at the ~100-250 steps/s measured there, would have taken about 5 hours with two
+workers), case 2 at the published 50 000. The CPU-sized settings (4 envs with one gradient
+step per 4 transitions, small networks and batches) are in :data:`HYPERPARAMS`; pass
+``steps=`` (or ``--steps``) to run other budgets.
 
 >>> curve = train_one(1, "CounterfactualDQN", seed=0, steps=64, eval_every=32,
 ...                   eval_episodes=1, eval_max_steps=20)
@@ -743,15 +749,25 @@ def run_case_study(
 
 def summarize(results: Mapping[str, Mapping[str, np.ndarray]], last: int = 1,
               solved_at: float = 0.9) -> dict[str, dict[str, float]]:
-    """Final performance per algorithm: mean and std over seeds of the last ``last`` eval
-    points' success rate, progress and return; ``solved`` is the fraction of seeds whose final
-    success rate is at least ``solved_at``; ``steps_to_solve`` the mean over seeds of the first
-    eval step reaching ``solved_at`` (``nan`` if some seed never did)."""
+    """Performance per algorithm, mean and std over seeds.
+
+    ``success``, ``progress``, ``return``: of the last ``last`` eval points (averaged);
+    ``auc``: the area under the success-rate curve divided by the budget (1 = solved from the
+    first step; a sample-efficiency summary); ``best``: the highest success rate any eval
+    point reached; ``solved``: the fraction of seeds whose final success rate is at least
+    ``solved_at``; ``ever_solved``: the fraction of seeds that reached ``solved_at`` at some
+    eval point; ``steps_to_solve``: the mean over seeds of the first eval step reaching
+    ``solved_at`` (``nan`` if some seed never did)."""
     out = {}
     for algo, r in results.items():
         succ = r["success_rate"][:, -last:].mean(axis=1)
         prog = r["progress"][:, -last:].mean(axis=1)
         ret = r["return_mean"][:, -last:].mean(axis=1)
+        steps = r["steps"].astype(np.float64)
+        span = steps[-1] - steps[0]
+        auc = (np.trapezoid(r["success_rate"], steps, axis=1) / span if span > 0
+               else r["success_rate"][:, -1])
+        best = r["success_rate"].max(axis=1)
         reached = r["success_rate"] >= solved_at
         first = [r["steps"][np.argmax(row)] if row.any() else math.nan for row in reached]
         out[algo] = {
@@ -760,7 +776,10 @@ def summarize(results: Mapping[str, Mapping[str, np.ndarray]], last: int = 1,
             "success_mean": float(succ.mean()), "success_std": float(succ.std()),
             "progress_mean": float(prog.mean()), "progress_std": float(prog.std()),
             "return_mean": float(ret.mean()), "return_std": float(ret.std()),
+            "auc_mean": float(auc.mean()), "auc_std": float(auc.std()),
+            "best_mean": float(best.mean()), "best_std": float(best.std()),
             "solved": float((succ >= solved_at).mean()),
+            "ever_solved": float(reached.any(axis=1).mean()),
             "steps_to_solve": float(np.mean(first)),
             "wall_time_mean": float(r["wall_time"][:, -1].mean()),
         }
@@ -771,17 +790,23 @@ def summary_table(results: Mapping[str, Mapping[str, np.ndarray]], last: int = 1
                   solved_at: float = 0.9) -> str:
     """:func:`summarize` as a plain-text table (mean ± std over seeds)."""
     s = summarize(results, last, solved_at)
-    head = (f"{'algorithm':<10} {'seeds':>5} {'steps':>8} {'success':>13} {'progress':>13} "
-            f"{'return':>19} {'solved':>7} {'train s':>8}")
+    head = (f"{'algorithm':<8} {'seeds':>5} {'steps':>6} {'final success':>13} "
+            f"{'progress':>11} {'return':>16} {'success AUC':>11} {'best':>11} "
+            f"{'solved':>6} {'ever':>5} {'train s':>7}")
     lines = [head, "-" * len(head)]
     for algo, v in s.items():
         lines.append(
-            f"{algorithm_label(algo):<10} {int(v['seeds']):>5} {int(v['steps']):>8} "
+            f"{algorithm_label(algo):<8} {int(v['seeds']):>5} {int(v['steps']):>6} "
             f"{v['success_mean']:>6.2f} ± {v['success_std']:<4.2f} "
-            f"{v['progress_mean']:>6.2f} ± {v['progress_std']:<4.2f} "
-            f"{v['return_mean']:>9.1f} ± {v['return_std']:<7.1f} "
-            f"{v['solved']:>7.0%} {v['wall_time_mean']:>8.0f}"
+            f"{v['progress_mean']:>4.2f} ± {v['progress_std']:<4.2f} "
+            f"{v['return_mean']:>7.1f} ± {v['return_std']:<6.1f} "
+            f"{v['auc_mean']:>4.2f} ± {v['auc_std']:<4.2f} "
+            f"{v['best_mean']:>4.2f} ± {v['best_std']:<4.2f} "
+            f"{v['solved']:>6.0%} {v['ever_solved']:>5.0%} {v['wall_time_mean']:>7.0f}"
         )
+    lines.append(f"(final: the last {'eval point' if last == 1 else f'{last} eval points'}; "
+                 f"solved: final success >= {solved_at:g}; ever: some eval point >= "
+                 f"{solved_at:g}; mean ± std over seeds)")
     return "\n".join(lines)
 
 
@@ -793,7 +818,7 @@ def plot_curves(results: Mapping[str, Mapping[str, np.ndarray]],
                 case: int | str | CaseStudy | None = None,
                 path: str | os.PathLike | None = None,
                 metrics: Sequence[str] = ("success_rate", "progress", "return_mean"),
-                axes: Sequence[Any] | None = None):
+                axes: Sequence[Any] | None = None, dpi: float = 110):
     """Mean ± one std over seeds of each algorithm's learning curve, one panel per metric.
 
     Counterfactual agents are solid lines, their standard counterparts dashed in the same
@@ -806,7 +831,7 @@ def plot_curves(results: Mapping[str, Mapping[str, np.ndarray]],
     titles = {"success_rate": "task success rate", "progress": "task progress",
               "return_mean": "episode return", "episode_length": "episode length"}
     if axes is None:
-        fig = Figure(figsize=(4.6 * len(metrics), 3.6), dpi=110, layout="constrained")
+        fig = Figure(figsize=(4.6 * len(metrics), 3.6), dpi=dpi, layout="constrained")
         FigureCanvasAgg(fig)
         axes = fig.subplots(1, len(metrics), squeeze=False)[0]
     else:

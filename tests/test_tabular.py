@@ -109,30 +109,29 @@ def row_ids(agent, infos):
             for u, c in zip(infos.machine_state, infos.counters)]
 
 
-def test_counterfactual_update_equals_per_row_updates():
+@pytest.mark.parametrize("action", [1, 3])  # from (2, 2): right bumps a wall (s' = s), left moves
+def test_counterfactual_update_equals_per_row_updates(action):
     env = make_office_task("CoffeeMail")
     agent = CounterfactualQLearningAgent(env, seed=0, learning_rate=0.3)
-    rng = np.random.default_rng(1)
-    obs, info = env.reset(seed=0)
+    env.reset(seed=0)
+    obs, _, _, _, info = env.step(0)  # up to (2, 2)
     s, g, k = agent._indices(obs, info)
-    for a in (0, 1, 1, 0, 3):  # a few real steps; the last one is checked
-        obs2, r, term, _, info2 = env.step(a)
-        s2, g2, k2 = agent._indices(obs2, info2)
-        if a == 3:
-            break
-        s, g, k = s2, g2, k2
-    cf_obs, _, cf_next, rewards, dones, infos = env.generate_counterfactual_experience(s, 3, s2)
+    obs2, r, term, _, info2 = env.step(action)
+    s2, g2, k2 = agent._indices(obs2, info2)
+    assert (g2 == g) == (action == 1)
+    cf_obs, _, cf_next, rewards, dones, infos = env.generate_counterfactual_experience(
+        s, action, s2)
     for u, c in zip(infos.next_machine_state, infos.next_counters):
         agent._config_id(int(u), tuple(int(v) for v in c))
-    agent.q = rng.normal(size=agent.q.shape)  # a table where every entry differs
-    agent.q_before, expected = agent.q.copy(), agent.q.copy()
-    for o, o2, rew, done in zip(cf_obs, cf_next, rewards, dones):  # one row at a time
-        _, gi, ki = agent._indices(o, None)
+    agent.q = np.random.default_rng(1).normal(size=agent.q.shape)  # every entry differs
+    before, expected = agent.q.copy(), agent.q.copy()
+    for o, o2, rew, done in zip(cf_obs, cf_next, rewards, dones):  # one row at a time,
+        _, gi, ki = agent._indices(o, None)  # decoded from the row's own observations,
         _, gj, kj = agent._indices(o2, None)
-        target = rew + (0.0 if done else agent.discount_factor * agent.q[gj, kj].max())
-        expected[gi, ki, 3] += 0.3 * (target - agent.q[gi, ki, 3])
-    agent._learn_step(s, g, k, 3, float(r), s2, g2, k2, bool(term), info2)
-    assert len(rewards) == 4 and np.count_nonzero(expected != agent.q_before) == 4
+        target = rew + (0.0 if done else agent.discount_factor * before[gj, kj].max())
+        expected[gi, ki, action] += 0.3 * (target - before[gi, ki, action])  # all from `before`
+    agent._learn_step(s, g, k, action, float(r), s2, g2, k2, bool(term), info2)
+    assert len(rewards) == 4 and np.count_nonzero(expected != before) == 4
     assert np.allclose(agent.q, expected, rtol=0, atol=1e-12)
 
 
