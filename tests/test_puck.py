@@ -560,10 +560,13 @@ def test_register_is_idempotent_and_ids_exist():
 def test_registered_ids_make_reset_and_step(env_id):
     env = gym.make(env_id)
     obs, info = env.reset(seed=0)
+    env.action_space.seed(0)
     assert env.observation_space.contains(obs)
     for _ in range(20):
         obs, r, terminated, truncated, info = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs) and math.isfinite(r)
+        if terminated or truncated:  # e.g. caught by the adversary: a new episode
+            obs, info = env.reset()
     base = env.unwrapped
     if "Sequence" in env_id or "Count" in env_id:
         assert isinstance(base, CrossProduct) and isinstance(base.lf, PuckWorldLF)
