@@ -607,11 +607,14 @@ def test_bare_id_has_a_time_limit():
 def test_make_every_id(env_id):
     env = gym.make(env_id, render_mode="ansi")
     obs, _ = env.reset(seed=0)
+    env.action_space.seed(0)
     assert env.observation_space.contains(obs)
     for _ in range(20):
         obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs)
         assert isinstance(float(reward), float)
+        if terminated or truncated:
+            obs, _ = env.reset()
     text = env.render()
     assert isinstance(text, str) and text.count("\n") == 5
 
