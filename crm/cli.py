@@ -217,6 +217,9 @@ class TabularExperiment:
                     f"{_steps(median, steps):>21} | {sum(np.isfinite(reach))}/{len(reach):<5} "
                     f"| {np.mean(tail):>7.3f} +- {np.std(tail):<5.3f} | {greedy:>12.1f} |"
                 )
+        lines.append("final normalised: mean +- std over seeds of the last tenth of the curve; "
+                     "greedy steps: mean length of greedy-policy episodes after training (a "
+                     "greedy policy can loop until the time limit)")
         return "\n".join(lines)
 
     def _plot(self, path: Path, results: dict, optimum: dict, seeds: int) -> None:

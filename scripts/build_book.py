@@ -143,23 +143,60 @@ WIDGET_NOTE = ("<div class=\"crm-widget-note\"><strong>Interactive control</stro
                "the cells below drive it from code.</div>")
 
 
-def staticize_widgets(path: Path) -> int:
-    """Replace the widget views in a staged notebook's outputs by a note; returns their count.
+# matplotlib's ``Animation.to_jshtml`` links Font Awesome 4 from a CDN for its buttons; the
+# theme already ships Font Awesome (its script draws ``<i class="fa ...">`` icons), so the staged
+# copy drops the link and the page stays offline.
+CDN_STYLESHEET_RE = re.compile(
+    r'<link\s+rel="stylesheet"\s+href="https://[^"]*font-awesome[^"]*"\s*/?>\n?', re.I)
+
+
+def _html_lines(text) -> str:
+    return "".join(text) if isinstance(text, list) else text
+
+
+def _is_progress_bar(output: dict, states: dict) -> bool:
+    """Whether an output is a tqdm.auto bar: a box of widgets one of which is a progress bar."""
+    view = (output.get("data") or {}).get(WIDGET_MIME)
+    if not view:
+        return False
+    model = states.get(view.get("model_id"), {})
+    children = [str(c).removeprefix("IPY_MODEL_") for c in model.get("state", {}).get("children", [])]
+    return any(states.get(c, {}).get("model_name", "").endswith("ProgressModel") for c in children)
+
+
+def make_static(path: Path) -> int:
+    """Make a staged notebook's outputs renderable offline; returns how many were changed.
 
     A widget view is only a reference to a model that lives in a kernel: on a static site it
-    would render as nothing (or as its Python repr). The committed notebook is not changed.
+    would render as nothing (or as its Python repr), so it becomes a note; a tqdm progress bar,
+    whose saved state is its first frame, is dropped. An HTML output that
+    links a CDN stylesheet the theme already provides loses the link. The committed notebook is
+    not changed.
     """
     nb = json.loads(path.read_text(encoding="utf-8"))
+    states = (nb.get("metadata", {}).get("widgets", {})
+              .get("application/vnd.jupyter.widget-state+json", {}).get("state", {}))
     count = 0
     for cell in nb.get("cells", []):
-        for output in cell.get("outputs", []) or []:
+        outputs = cell.get("outputs", []) or []
+        bars = [o for o in outputs if _is_progress_bar(o, states)]
+        if bars:  # a tqdm bar's saved state is its first frame; a static page needs none
+            cell["outputs"] = outputs = [o for o in outputs if o not in bars]
+            count += len(bars)
+        for output in outputs:
             data = output.get("data") or {}
             if WIDGET_MIME in data:
                 output["data"] = {"text/html": WIDGET_NOTE,
                                   "text/plain": "[interactive control: run the notebook]"}
                 count += 1
-    nb.get("metadata", {}).pop("widgets", None)
-    if count:
+            elif "text/html" in data:
+                html = _html_lines(data["text/html"])
+                local = CDN_STYLESHEET_RE.sub("", html)
+                if local != html:
+                    data["text/html"] = local
+                    count += 1
+    dropped = nb.get("metadata", {}).pop("widgets", None) is not None
+    if count or dropped:
         path.write_text(json.dumps(nb, indent=1, ensure_ascii=False), encoding="utf-8")
     return count
 
@@ -170,7 +207,7 @@ def stage_notebooks(chapters: list[Path], stage: Path, problems: Problems,
     shutil.copytree(NOTEBOOKS, dest, ignore=shutil.ignore_patterns(
         ".ipynb_checkpoints", "__pycache__", "*.pyc", ".*"))
     for path in chapters:
-        staticize_widgets(dest / path.name)
+        make_static(dest / path.name)
         if notebook_title(path) is None:
             problems.warn(f"notebooks/{path.name} has no Markdown heading to be its title")
         code, never = unexecuted_code_cells(path)

@@ -96,3 +96,41 @@ def test_every_planned_chapter_is_in_the_book() -> None:
     numbers = {int(p.name[:2]) for p in (ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb")}
     missing = [f"{n:02d}" for n in PLANNED_CHAPTERS if n not in numbers]
     assert not missing, f"notebooks/NN_*.ipynb missing for chapters {missing}"
+
+
+def _import_build_book():
+    sys.path.insert(0, str(BUILD.parent))
+    try:
+        import build_book
+    finally:
+        sys.path.pop(0)
+    return build_book
+
+
+def test_staged_notebooks_are_made_static(tmp_path: Path) -> None:
+    """Progress bars go, other widgets become a note, CDN stylesheets are unlinked."""
+    bb = _import_build_book()
+    view = bb.WIDGET_MIME
+    states = {"bar": {"model_name": "HBoxModel", "state": {"children": ["IPY_MODEL_p"]}},
+              "p": {"model_name": "FloatProgressModel", "state": {}},
+              "slider": {"model_name": "IntSliderModel", "state": {}}}
+    anim = ['<link rel="stylesheet"\n',
+            'href="https://maxcdn.bootstrapcdn.com/font-awesome/4.4.0/css/font-awesome.min.css">\n',
+            '<div class="animation"><i class="fa fa-play"></i></div>\n']
+    nb = {"cells": [{"cell_type": "code", "outputs": [
+              {"output_type": "display_data", "data": {view: {"model_id": "bar"}}},
+              {"output_type": "stream", "name": "stdout", "text": "trained\n"},
+              {"output_type": "display_data", "data": {view: {"model_id": "slider"}}},
+              {"output_type": "display_data", "data": {"text/html": anim}}]}],
+          "metadata": {"widgets": {"application/vnd.jupyter.widget-state+json":
+                                   {"state": states}}}}
+    path = tmp_path / "nb.ipynb"
+    path.write_text(json.dumps(nb))
+    assert bb.make_static(path) == 3
+    out = json.loads(path.read_text())
+    outputs = out["cells"][0]["outputs"]
+    assert [o["output_type"] for o in outputs] == ["stream", "display_data", "display_data"]
+    assert "Interactive control" in outputs[1]["data"]["text/html"]
+    html = outputs[2]["data"]["text/html"]
+    assert "https://" not in html and '<i class="fa fa-play">' in html
+    assert "widgets" not in out["metadata"]

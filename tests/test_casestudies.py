@@ -257,3 +257,15 @@ def test_reward_scale_scales_real_and_counterfactual_rewards_alike():
                          hyperparams={"reward_scale": 0.1}, **TINY)
     unscaled = cs.train_one(2, "CounterfactualTD3", seed=0, steps=32, **TINY)
     assert curve["return_mean"][0] == unscaled["return_mean"][0]  # same untrained policy
+
+
+def test_summarize_on_a_known_curve():
+    curve = {k: np.zeros(3) for k in cs.CURVE_KEYS}
+    curve["steps"] = np.array([0, 50, 100])
+    curve["success_rate"] = np.array([0.0, 1.0, 0.8])
+    other = dict(curve, success_rate=np.array([0.0, 0.0, 1.0]))
+    s = cs.summarize({"CounterfactualSAC": cs.stack_curves({0: curve, 1: other})})["CounterfactualSAC"]
+    assert s["success_mean"] == pytest.approx(0.9) and s["success_std"] == pytest.approx(0.1)
+    # areas: (0.5 * 50 + 0.9 * 50) / 100 = 0.7 and (0.5 * 50) / 100 = 0.25
+    assert s["auc_mean"] == pytest.approx(0.475) and s["best_mean"] == 1.0
+    assert s["solved"] == 0.5 and s["ever_solved"] == 1.0 and s["steps_to_solve"] == 75.0
