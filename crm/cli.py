@@ -7,13 +7,22 @@ several seeds and compare them with the exact optimum (:mod:`crm.solve`):
 * ``crm run office`` -- the four OfficeWorld tasks (``gridworlds.office``);
 * ``crm run letter`` -- the LetterWorld counting task (``gridworlds.letter``).
 
-Each writes ``curves.csv`` (one row per task, agent, seed and curve point) and ``curves.png``
+Each of those writes ``curves.csv`` (one row per task, agent, seed and curve point) and ``curves.png``
 (learning curves normalised by the optimum, mean and min-max spread over seeds) to ``--out``
 and prints a summary table. With the environment variable ``CRM_FAST=1`` the default budgets
 shrink to a few seconds (for tests).
 
->>> sorted(EXPERIMENTS)[:2]
-['letter', 'office']
+The paper's two PuckWorld case studies train SB3 agents and their counterfactual versions
+(:mod:`crm.casestudies`; notebooks 07 and 08 show the committed full-budget results):
+
+* ``crm run puck-rm`` -- case study 1, the sequential task (RM), DQN / C-DQN / A2C / PPO;
+* ``crm run puck-crm`` -- case study 2, the counting task (CRM), DDPG / TD3 / SAC, their
+  counterfactual versions, A2C and PPO.
+
+They write ``caseN_curves.csv``, ``caseN_curves.png`` and ``caseN_summary.txt`` to ``--out``.
+
+>>> sorted(EXPERIMENTS)
+['letter', 'office', 'puck-crm', 'puck-rm']
 >>> main(["run", "office", "--help"])  # doctest: +ELLIPSIS
 usage: crm run office [-h] ...
 0
@@ -34,7 +43,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["EXPERIMENTS", "Experiment", "TabularExperiment", "main"]
+from crm.errors import closest
+
+__all__ = ["EXPERIMENTS", "CaseStudyExperiment", "Experiment", "TabularExperiment", "main"]
 
 
 def fast() -> bool:
@@ -294,13 +305,92 @@ LETTER = TabularExperiment("letter", _letter_tasks, steps=50_000, seeds=5, every
                            out="results/letter", solve_kwargs={"counter_bound": 40},
                            baseline="random", description="the LetterWorld counting task")
 
+
+# ------------------------------------------------------------------------- deep case studies
+
+
+@dataclass(frozen=True)
+class CaseStudyExperiment:
+    """A PuckWorld case study of :mod:`crm.casestudies` as a sub-command.
+
+    Attributes:
+        case: the case study's number in :data:`crm.casestudies.CASES`.
+    """
+
+    case: int
+
+    @property
+    def study(self):
+        from crm import casestudies
+
+        return casestudies.CASES[self.case]
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        from crm import casestudies
+
+        study = self.study
+        steps = casestudies.default_steps(study)
+        seeds = 1 if fast() else 5
+        parser.add_argument("--seeds", type=_positive, default=seeds,
+                            help=f"seeds per algorithm (default {seeds})")
+        parser.add_argument("--steps", type=_positive, default=steps,
+                            help=f"environment steps per run (default {steps}; the paper's: "
+                                 f"{study.published_steps})")
+        parser.add_argument("--algos", type=self._algos, default=study.algos,
+                            help="comma-separated algorithms (default: "
+                                 f"{','.join(study.algos)})")
+        parser.add_argument("--out", type=Path, default=Path("results") / study.name,
+                            help=f"output folder (default results/{study.name})")
+        parser.add_argument("--jobs", type=_positive, default=1 if fast() else
+                            min(2, os.cpu_count() or 1),
+                            help="parallel training processes (default: up to 2)")
+        parser.add_argument("--resume", action="store_true",
+                            help="keep the runs already in the output's CSV")
+        parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+    def _algos(self, text: str) -> tuple[str, ...]:
+        names = tuple(a.strip() for a in text.split(",") if a.strip())
+        for name in names:
+            if name not in self.study.algos:
+                hint = closest(name, self.study.algos)
+                raise argparse.ArgumentTypeError(
+                    f"{name!r} is not an algorithm of {self.study.name}"
+                    + (f" (did you mean {hint!r}?)" if hint else "")
+                    + f"; choose from {', '.join(self.study.algos)}")
+        return names or self.study.algos
+
+    def __call__(self, args: argparse.Namespace) -> int:
+        from crm import casestudies
+
+        study = self.study
+        print(f"{study.title}: {', '.join(args.algos)}; {args.seeds} seed(s) x {args.steps} "
+              f"steps (paper: {study.published_steps})", flush=True)
+        start = time.perf_counter()
+        results = casestudies.run_case_study(
+            study.case, args.algos, args.seeds, args.steps, args.out,
+            progress_bar=not args.no_progress, workers=args.jobs, resume=args.resume)
+        table = casestudies.summary_table(results)
+        summary = args.out / f"case{study.case}_summary.txt"
+        summary.write_text(table + "\n", encoding="utf-8")
+        print(table)
+        print(f"wrote {args.out / f'case{study.case}_curves.csv'}, .png and {summary.name} in "
+              f"{time.perf_counter() - start:.0f} s")
+        return 0
+
+
 #: ``crm run`` sub-commands; add an entry to add one.
 EXPERIMENTS: dict[str, Experiment] = {
-    experiment.title: Experiment(
+    **{experiment.title: Experiment(
         f"Q-learning vs counterfactual Q-learning on {experiment.description}, against the "
         "exact optimum",
         experiment, experiment.add_arguments)
-    for experiment in (OFFICE, LETTER)
+       for experiment in (OFFICE, LETTER)},
+    "puck-rm": Experiment("case study 1: SB3 agents vs counterfactual DQN on the sequential "
+                          "PuckWorld task (an RM)",
+                          CaseStudyExperiment(1), CaseStudyExperiment(1).add_arguments),
+    "puck-crm": Experiment("case study 2: SB3 agents vs counterfactual DDPG/TD3/SAC on the "
+                           "counting PuckWorld task (a CRM)",
+                           CaseStudyExperiment(2), CaseStudyExperiment(2).add_arguments),
 }
 
 

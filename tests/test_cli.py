@@ -90,3 +90,26 @@ def test_console_script_and_module_entry_points():
     done = subprocess.run([sys.executable, "-m", "crm.cli", "run", "letter", "--help"],
                           capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert done.returncode == 0 and "--seeds" in done.stdout and "--jobs" in done.stdout
+
+
+def test_run_puck_crm_trains_the_chosen_algorithms(tmp_path, capsys):
+    from crm import casestudies
+
+    out = tmp_path / "puck"
+    assert cli.main(["run", "puck-crm", "--out", str(out), "--no-progress",
+                     "--algos", "CounterfactualTD3,PPO", "--steps", "200"]) == 0
+    rows = read_csv(out / "case2_curves.csv")
+    assert {r["algo"] for r in rows} == {"CounterfactualTD3", "PPO"} and {r["seed"] for r in rows} == {"0"}
+    assert {int(r["steps"]) for r in rows if r["algo"] == "CounterfactualTD3"} == {0, 200}
+    summary = (out / "case2_summary.txt").read_text()
+    assert summary.strip() == casestudies.summary_table(casestudies.read_csv(
+        out / "case2_curves.csv")[2]).strip()
+    assert "C-TD3" in capsys.readouterr().out
+    assert (out / "case2_curves.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_run_puck_rm_refuses_an_unknown_algorithm(capsys):
+    assert cli.main(["run", "puck-rm", "--algos", "CounterfactualDQM"]) == 2
+    err = capsys.readouterr().err
+    assert "'CounterfactualDQM' is not an algorithm of puck-rm" in err
+    assert "did you mean 'CounterfactualDQN'" in err

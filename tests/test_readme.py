@@ -27,3 +27,10 @@ def test_shown_error_is_the_real_message():
             events=["GOAL", "HOLE"],
         )
     assert str(info.value) == shown
+
+
+def test_experiments_table_lists_every_crm_run_sub_command():
+    from crm.cli import EXPERIMENTS
+
+    table = README[README.index("## Experiments"):README.index("## Layout")]
+    assert re.findall(r"^\| `crm run ([\w-]+)`", table, re.M) == list(EXPERIMENTS)
