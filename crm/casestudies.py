@@ -105,7 +105,27 @@ def _progress_count(n: int) -> Callable[[int, tuple[int, ...]], float]:
 
 @dataclass(frozen=True)
 class CaseStudy:
-    """One case study: its env, its algorithms and its budgets (environment steps)."""
+    """One case study: its env, its algorithms and its budgets (environment steps).
+
+    The two instances are the values of :data:`CASES`; the functions of this module accept a
+    case as a :class:`CaseStudy`, its number (``1``, ``2``) or its name (``"puck-rm"``,
+    ``"puck-crm"``). ``progress(machine_state, counters)`` maps a final machine configuration
+    to the fraction of the task achieved; ``env_kwargs`` are extra arguments of the env (use
+    :func:`dataclasses.replace` to make a variant).
+
+    Example:
+        >>> c = CASES[1]
+        >>> c.name, c.env_id, c.episode_steps
+        ('puck-rm', 'gridworlds/PuckWorld-Sequence-v0', 1000)
+        >>> c.published_steps, c.steps, c.fast_steps
+        (250000, 50000, 1000)
+        >>> c.progress(2, ())  # machine state u2: two of the three targets tracked
+        0.6666666666666666
+        >>> env = c.make_env()
+        >>> env.observation_space.shape, env.action_space
+        ((24,), Discrete(5))
+        >>> env.close()
+    """
 
     case: int
     name: str  #: the CLI's name, ``crm run <name>``
@@ -125,7 +145,22 @@ class CaseStudy:
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
 
     def make_env(self, **overrides: Any):
-        """A fresh cross-product env of this case (``gymnasium.make`` of :attr:`env_id`)."""
+        """A fresh cross-product env of this case (``gymnasium.make`` of :attr:`env_id`).
+
+        Args:
+            **overrides: keyword arguments of the env, over :attr:`episode_steps` (as
+                ``max_steps``) and :attr:`env_kwargs`.
+
+        Returns:
+            The ``gymnasium`` env (close it when done).
+
+        Example:
+            >>> env = CASES[2].make_env(max_steps=10)
+            >>> obs, info = env.reset(seed=0)
+            >>> obs.shape, env.action_space.shape, info["machine_state"], info["counters"]
+            ((25,), (2,), 0, (10, 10))
+            >>> env.close()
+        """
         import gymnasium as gym
 
         import gridworlds  # noqa: F401  (registers the ids)
@@ -190,12 +225,44 @@ def _case(case: int | str | CaseStudy) -> CaseStudy:
 
 
 def fast_mode() -> bool:
-    """Whether budgets shrink to smoke-run size (``CRM_FAST=1`` in the environment)."""
+    """Whether budgets shrink to smoke-run size (``CRM_FAST=1`` in the environment).
+
+    Returns:
+        ``True`` exactly when the environment variable ``CRM_FAST`` is ``"1"``.
+
+    Example:
+        >>> from unittest import mock
+        >>> with mock.patch.dict("os.environ", {"CRM_FAST": "1"}):
+        ...     fast_mode()
+        True
+        >>> with mock.patch.dict("os.environ", {"CRM_FAST": "0"}):
+        ...     fast_mode()
+        False
+    """
     return os.environ.get("CRM_FAST") == "1"
 
 
 def default_steps(case: int | str | CaseStudy) -> int:
-    """The budget a run of ``case`` gets unless told otherwise (smaller under ``CRM_FAST=1``)."""
+    """The budget a run of ``case`` gets unless told otherwise (smaller under ``CRM_FAST=1``).
+
+    Args:
+        case: a :class:`CaseStudy`, its number or its name.
+
+    Returns:
+        :attr:`CaseStudy.fast_steps` under ``CRM_FAST=1``, else :attr:`CaseStudy.steps`.
+
+    Raises:
+        ValueError: ``case`` is not a known case study.
+
+    Example:
+        >>> from unittest import mock
+        >>> with mock.patch.dict("os.environ", {"CRM_FAST": "0"}):
+        ...     default_steps("puck-rm"), default_steps(2)
+        (50000, 50000)
+        >>> with mock.patch.dict("os.environ", {"CRM_FAST": "1"}):
+        ...     default_steps("puck-rm"), default_steps(2)
+        (1000, 400)
+    """
     c = _case(case)
     return c.fast_steps if fast_mode() else c.steps
 
@@ -235,7 +302,18 @@ ALGORITHMS: dict[str, str] = {
 
 
 def algorithm_label(algo: str) -> str:
-    """Short name for plots and tables: ``CounterfactualDQN`` -> ``C-DQN``."""
+    """Short name for plots and tables: ``CounterfactualDQN`` -> ``C-DQN``.
+
+    Args:
+        algo: a key of :data:`ALGORITHMS`.
+
+    Returns:
+        ``"C-"`` and the standard counterpart for a counterfactual agent, else ``algo``.
+
+    Example:
+        >>> [algorithm_label(a) for a in CASES[2].algos]
+        ['DDPG', 'C-DDPG', 'TD3', 'C-TD3', 'SAC', 'C-SAC', 'A2C', 'PPO']
+    """
     return "C-" + ALGORITHMS[algo] if algo.startswith("Counterfactual") else algo
 
 
@@ -298,8 +376,30 @@ def hyperparams_for(case: int | str | CaseStudy, algo: str,
                     overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The settings ``algo`` is run with on ``case`` (its standard counterpart's), a copy.
 
+    Args:
+        case: a :class:`CaseStudy`, its number or its name.
+        algo: one of the case's algorithms (:attr:`CaseStudy.algos`).
+        overrides: entries replacing (or adding to) those of :data:`HYPERPARAMS`.
+
+    Returns:
+        A fresh dict (changing it leaves :data:`HYPERPARAMS` untouched): ``n_envs``,
+        possibly ``action_noise_sigma`` and ``reward_scale``, and SB3 constructor arguments.
+
     Raises:
         ValueError: ``algo`` is not one of the case's algorithms.
+
+    Example:
+        >>> p = hyperparams_for("puck-rm", "CounterfactualDQN")
+        >>> p == hyperparams_for(1, "DQN")  # a counterfactual agent gets its counterpart's
+        True
+        >>> p["n_envs"], p["learning_starts"], p["batch_size"]
+        (4, 2000, 128)
+        >>> hyperparams_for(2, "SAC", {"batch_size": 64})["batch_size"]
+        64
+        >>> hyperparams_for(1, "SAC")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: 'SAC' is not an algorithm of case study 1 (puck-rm); its algorithms are ...
     """
     c = _case(case)
     if algo not in c.algos:
@@ -335,9 +435,26 @@ def _reward_scale_wrapper():
 
 
 def make_vec_env(case: int | str | CaseStudy, n_envs: int, seed: int, reward_scale: float = 1.0):
-    """``n_envs`` training envs of ``case`` in a ``DummyVecEnv`` (each in a ``Monitor``);
-    env ``i`` is reset with seed ``seed * 1000 + i`` first (then continues its own stream).
-    ``reward_scale != 1`` multiplies the rewards the learner sees (real and counterfactual)."""
+    """``n_envs`` training envs of ``case`` in a ``DummyVecEnv`` (each in a ``Monitor``).
+
+    Env ``i`` is reset with seed ``seed * 1000 + i`` first (then continues its own stream).
+
+    Args:
+        case: a :class:`CaseStudy`, its number or its name.
+        n_envs: number of envs.
+        seed: the run's seed.
+        reward_scale: if not 1, multiplies the rewards the learner sees (real and
+            counterfactual); the envs' ``Monitor`` then records the scaled rewards.
+
+    Returns:
+        The ``DummyVecEnv`` (close it when done).
+
+    Example:
+        >>> venv = make_vec_env("puck-crm", n_envs=2, seed=0)
+        >>> venv.num_envs, venv.reset().shape, venv.action_space
+        (2, (2, 25), Box(-1.0, 1.0, (2,), float32))
+        >>> venv.close()
+    """
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -354,7 +471,33 @@ def make_vec_env(case: int | str | CaseStudy, n_envs: int, seed: int, reward_sca
 
 def make_agent(case: int | str | CaseStudy, algo: str, seed: int, env=None,
                overrides: Mapping[str, Any] | None = None, verbose: int = 0):
-    """A fresh SB3 (or counterfactual) agent for ``case`` with the case's hyper-parameters."""
+    """A fresh SB3 (or counterfactual) agent for ``case`` with the case's hyper-parameters.
+
+    Args:
+        case: a :class:`CaseStudy`, its number or its name.
+        algo: one of the case's algorithms.
+        seed: the agent's seed (and, if ``env`` is not given, its envs').
+        env: the training env; default: ``make_vec_env(case, n_envs, seed, reward_scale)``
+            with the hyper-parameters' ``n_envs`` and ``reward_scale`` (both unused when
+            ``env`` is given).
+        overrides: entries replacing those of :data:`HYPERPARAMS` (see
+            :func:`hyperparams_for`).
+        verbose: SB3's verbosity.
+
+    Returns:
+        The untrained model (on the CPU, ``"MlpPolicy"``).
+
+    Raises:
+        ValueError: ``algo`` is not one of the case's algorithms.
+
+    Example:
+        >>> model = make_agent(1, "CounterfactualDQN", seed=0)
+        >>> type(model).__name__, type(model.replay_buffer).__name__, model.n_envs
+        ('CounterfactualDQN', 'CounterfactualReplayBuffer', 4)
+        >>> model = make_agent(2, "TD3", seed=0, overrides={"n_envs": 1})
+        >>> model.n_envs, type(model.action_noise).__name__
+        (1, 'NormalActionNoise')
+    """
     c = _case(case)
     params = hyperparams_for(c, algo, overrides)
     n_envs = int(params.pop("n_envs", 1))
@@ -397,8 +540,25 @@ def evaluate(model, case: int | str | CaseStudy, seed: int, episodes: int,
     of seed ``s`` always starts from ``reset(seed=10**9 + 1000 s + j)``. ``max_steps``
     cuts episodes short (default: the case's episode length).
 
+    Args:
+        model: anything with SB3's ``predict(obs, deterministic=True)`` (batched).
+        case: a :class:`CaseStudy`, its number or its name.
+        seed: the run's seed (picks the episodes' start states).
+        episodes: number of episodes.
+        max_steps: cut every episode after this many steps (at most the case's length).
+        envs: ``episodes`` envs of ``case`` to reuse (default: fresh ones).
+
     Returns:
-        ``return_mean``, ``return_std``, ``success_rate``, ``progress``, ``episode_length``.
+        ``return_mean``, ``return_std``, ``success_rate``, ``progress``, ``episode_length``
+        (floats; means over the episodes, ``return_std`` their spread).
+
+    Example:
+        >>> model = make_agent(1, "DQN", seed=0)  # untrained: it tracks no target
+        >>> out = evaluate(model, 1, seed=0, episodes=2, max_steps=20)
+        >>> sorted(out)
+        ['episode_length', 'progress', 'return_mean', 'return_std', 'success_rate']
+        >>> out["success_rate"], out["progress"], out["episode_length"]
+        (0.0, 0.0, 20.0)
     """
     c = _case(case)
     limit = c.episode_steps if max_steps is None else min(int(max_steps), c.episode_steps)
@@ -521,11 +681,49 @@ def train_one(
     appended to that CSV (header written if the file is new). ``on_eval`` is called with
     each evaluation point (a dict of :data:`CURVE_KEYS` -> float) as it is recorded.
 
+    Short budgets are adapted so that the run trains: ``learning_starts`` is lowered to
+    ``steps // 4`` if it would not be reached, and an on-policy rollout (``n_steps`` per env,
+    and ``batch_size``) is shrunk to fit in ``steps``.
+
+    Args:
+        case: a :class:`CaseStudy`, its number or its name.
+        algo: one of the case's algorithms.
+        seed: the run's seed (agent, training envs and evaluation episodes).
+        steps: environment steps (default: :func:`default_steps`).
+        eval_every: environment steps between evaluation points.
+        eval_episodes: evaluation episodes per point.
+        eval_max_steps: cut evaluation episodes after this many steps.
+        hyperparams: overrides of :data:`HYPERPARAMS` (see :func:`hyperparams_for`).
+        progress_bar: show a ``tqdm`` bar.
+        csv_path: append the curve's rows (:data:`CSV_COLUMNS`) to this CSV.
+        on_eval: called with each evaluation point.
+        return_model: also return the trained model.
+
     Returns:
         The learning curve: :data:`CURVE_KEYS` -> 1-D arrays; ``steps`` are the environment
         steps of the eval points (0, ``eval_every``, 2 ``eval_every``, ..., ``steps``);
         ``wall_time`` is training time (evaluation excluded) in seconds. With
         ``return_model=True``, the pair ``(curve, trained model)``.
+
+    Raises:
+        ValueError: ``steps < 1``, or ``algo`` is not one of the case's algorithms.
+
+    Example:
+        >>> import tempfile
+        >>> points = []
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     path = Path(tmp) / "curves.csv"
+        ...     curve, model = train_one(
+        ...         "puck-crm", "CounterfactualTD3", seed=0, steps=32, eval_every=16,
+        ...         eval_episodes=1, eval_max_steps=8, csv_path=path, on_eval=points.append,
+        ...         return_model=True)
+        ...     lines = path.read_text().splitlines()
+        >>> curve["steps"].tolist(), curve["episode_length"].tolist()
+        ([0, 16, 32], [8.0, 8.0, 8.0])
+        >>> len(points), len(lines)  # one point per evaluation; a header and one row each
+        (3, 4)
+        >>> model.replay_buffer.counterfactual_rows_added  # 21 other configurations per step
+        672
     """
     import torch
 
@@ -582,8 +780,34 @@ def _rows(case: int, algo: str, seed: int, curve: Mapping[str, np.ndarray]) -> l
 
 def write_csv(rows: Iterable[Mapping[str, Any]], path: str | os.PathLike,
               append: bool = False) -> Path:
-    """Write result rows (dicts with :data:`CSV_COLUMNS`) to ``path``; with ``append`` add to
-    an existing file (the header is written only when the file is new or empty)."""
+    """Write result rows (dicts with :data:`CSV_COLUMNS`) to ``path``.
+
+    Floats are written with ``repr`` (read back exactly); keys not in :data:`CSV_COLUMNS` are
+    ignored. Missing folders are made.
+
+    Args:
+        rows: one dict per (algorithm, seed, evaluation point).
+        path: the CSV file.
+        append: add to an existing file (the header is written only when the file is new or
+            empty) instead of replacing it.
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Example:
+        >>> import tempfile
+        >>> rows = [dict(case=1, algo="DQN", seed=0, steps=s, return_mean=-500.0 + s,
+        ...              return_std=0.0, success_rate=s / 100, progress=s / 100,
+        ...              episode_length=1000.0, wall_time=s / 10) for s in (0, 50, 100)]
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     path = write_csv(rows[:2], Path(tmp) / "results" / "case1_curves.csv")
+        ...     path = write_csv(rows[2:], path, append=True)
+        ...     lines = path.read_text().splitlines()
+        >>> lines[0]
+        'case,algo,seed,steps,return_mean,return_std,success_rate,progress,episode_length,wall_time'
+        >>> lines[-1]
+        '1,DQN,0,100,-400.0,0.0,1.0,1.0,1000.0,10.0'
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     new = not append or not path.exists() or path.stat().st_size == 0
@@ -600,8 +824,27 @@ def write_csv(rows: Iterable[Mapping[str, Any]], path: str | os.PathLike,
 def read_csv(path: str | os.PathLike) -> dict[int, dict[str, dict[str, np.ndarray]]]:
     """Read a results CSV: ``{case: {algo: stacked curves}}`` (see :func:`stack_curves`).
 
+    Args:
+        path: a CSV written by :func:`write_csv` (or :func:`run_case_study`); rows may come
+            in any order.
+
+    Returns:
+        ``{case: {algo: stacked curves}}``, seeds sorted, each run's points sorted by step.
+
     Raises:
         ValueError: the file's header is not :data:`CSV_COLUMNS`.
+
+    Example:
+        >>> import tempfile
+        >>> rows = [dict(case=2, algo="CounterfactualSAC", seed=seed, steps=s,
+        ...              return_mean=0.0, return_std=0.0, success_rate=seed * s / 200,
+        ...              progress=0.0, episode_length=100.0, wall_time=0.0)
+        ...         for seed in (1, 0) for s in (0, 100)]
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     results = read_csv(write_csv(rows, Path(tmp) / "case2_curves.csv"))
+        >>> r = results[2]["CounterfactualSAC"]
+        >>> r["seeds"].tolist(), r["steps"].tolist(), r["success_rate"].tolist()
+        ([0, 1], [0, 100], [[0.0, 0.0], [0.0, 0.5]])
     """
     with Path(path).open(newline="", encoding="utf-8") as f:
         reader = csv.DictReader(f)
@@ -624,7 +867,24 @@ def read_csv(path: str | os.PathLike) -> dict[int, dict[str, dict[str, np.ndarra
 def stack_curves(by_seed: Mapping[int, Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
     """Stack per-seed curves: ``seeds`` (S,), ``steps`` (T,), every other key (S, T).
 
-    Curves of different lengths (a run cut short) are cut to the shortest."""
+    Curves of different lengths (a run cut short) are cut to the shortest.
+
+    Args:
+        by_seed: ``{seed: curve}`` (curves as :func:`train_one` returns them).
+
+    Returns:
+        The stacked curves, seeds sorted; ``steps`` are the first seed's.
+
+    Example:
+        >>> import numpy as np
+        >>> def curve(n):
+        ...     c = {k: np.zeros(n) for k in CURVE_KEYS}
+        ...     c["steps"] = np.arange(n) * 50
+        ...     return c
+        >>> r = stack_curves({1: curve(3), 0: curve(2)})  # seed 1 went one point further
+        >>> r["seeds"].tolist(), r["steps"].tolist(), r["success_rate"].shape
+        ([0, 1], [0, 50], (2, 2))
+    """
     seeds = sorted(by_seed)
     t = min(len(by_seed[s]["steps"]) for s in seeds)
     out: dict[str, np.ndarray] = {"seeds": np.array(seeds, dtype=np.int64),
@@ -660,7 +920,7 @@ def run_case_study(
     algos: Sequence[str] | None = None,
     seeds: int | Sequence[int] = 5,
     steps: int | None = None,
-    out_dir: str | os.PathLike | None = "notebooks/results",
+    out_dir: str | os.PathLike | None = None,
     progress_bar: bool = True,
     *,
     workers: int = 1,
@@ -680,9 +940,44 @@ def run_case_study(
     are not run again) and the figure ``case<N>_curves.png`` is drawn at the end.
     ``hyperparams`` maps a (standard) algorithm name to overrides of :data:`HYPERPARAMS`.
 
+    Args:
+        case: the case study's number or name.
+        algos: the algorithms to run (default: :attr:`CaseStudy.algos`).
+        seeds: a count (seeds ``0 .. seeds-1``) or a list of seeds.
+        steps: environment steps per run (default: :func:`default_steps`).
+        out_dir: the folder of the CSV and the figure; ``None`` writes nothing.
+        progress_bar: show ``tqdm`` bars.
+        workers: processes running runs in parallel.
+        eval_every, eval_episodes, eval_max_steps: as in :func:`train_one`.
+        hyperparams: ``{standard algorithm: overrides}``; a counterfactual agent gets its
+            counterpart's.
+        resume: keep (and do not rerun) the runs already in ``out_dir``'s CSV; without it
+            an existing CSV is replaced.
+        plot: draw ``case<N>_curves.png`` (only with ``out_dir``).
+
     Returns:
         ``{algo: stacked curves}``: ``seeds`` (S,), ``steps`` (T,), and every other
         :data:`CURVE_KEYS` entry as an (S, T) array.
+
+    Raises:
+        ValueError: an unknown case or algorithm, or no seeds.
+
+    Example:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     results = run_case_study(
+        ...         "puck-rm", ["DQN", "CounterfactualDQN"], seeds=2, steps=64, out_dir=tmp,
+        ...         progress_bar=False, eval_every=32, eval_episodes=1, eval_max_steps=8,
+        ...         plot=False)  # the default, plot=True, also draws case1_curves.png
+        ...     files = sorted(p.name for p in Path(tmp).iterdir())
+        ...     back = read_csv(Path(tmp) / "case1_curves.csv")[1]
+        >>> files, list(results)
+        (['case1_curves.csv'], ['DQN', 'CounterfactualDQN'])
+        >>> r = results["CounterfactualDQN"]
+        >>> r["seeds"].tolist(), r["steps"].tolist(), r["success_rate"].shape
+        ([0, 1], [0, 32, 64], (2, 3))
+        >>> all((back[a][k] == results[a][k]).all() for a in results for k in CURVE_KEYS)
+        True
     """
     c = _case(case)
     algos = tuple(c.algos if algos is None else algos)
@@ -757,7 +1052,35 @@ def summarize(results: Mapping[str, Mapping[str, np.ndarray]], last: int = 1,
     point reached; ``solved``: the fraction of seeds whose final success rate is at least
     ``solved_at``; ``ever_solved``: the fraction of seeds that reached ``solved_at`` at some
     eval point; ``steps_to_solve``: the mean over seeds of the first eval step reaching
-    ``solved_at`` (``nan`` if some seed never did)."""
+    ``solved_at`` (``nan`` if some seed never did).
+
+    Args:
+        results: ``{algo: stacked curves}`` (as :func:`run_case_study` or :func:`read_csv`
+            give them).
+        last: number of final eval points averaged for ``success``, ``progress`` and
+            ``return``.
+        solved_at: the success rate that counts as solved.
+
+    Returns:
+        ``{algo: {name: float}}``: ``seeds``, ``steps`` (the last eval step),
+        ``success_mean``/``_std``, ``progress_mean``/``_std``, ``return_mean``/``_std``,
+        ``auc_mean``/``_std``, ``best_mean``/``_std``, ``solved``, ``ever_solved``,
+        ``steps_to_solve`` and ``wall_time_mean`` (training seconds).
+
+    Example:
+        >>> import numpy as np
+        >>> def curve(success):
+        ...     c = {k: np.zeros(3) for k in CURVE_KEYS}
+        ...     c["steps"], c["success_rate"] = np.array([0, 50, 100]), np.array(success)
+        ...     return c
+        >>> results = {"CounterfactualSAC": stack_curves({0: curve([0.0, 1.0, 0.8]),
+        ...                                               1: curve([0.0, 0.0, 1.0])})}
+        >>> s = summarize(results)["CounterfactualSAC"]
+        >>> round(s["success_mean"], 3), round(s["auc_mean"], 3), s["best_mean"]
+        (0.9, 0.475, 1.0)
+        >>> s["solved"], s["ever_solved"], s["steps_to_solve"]  # seed 1 solves at the end
+        (0.5, 1.0, 75.0)
+    """
     out = {}
     for algo, r in results.items():
         succ = r["success_rate"][:, -last:].mean(axis=1)
@@ -788,7 +1111,29 @@ def summarize(results: Mapping[str, Mapping[str, np.ndarray]], last: int = 1,
 
 def summary_table(results: Mapping[str, Mapping[str, np.ndarray]], last: int = 1,
                   solved_at: float = 0.9) -> str:
-    """:func:`summarize` as a plain-text table (mean ± std over seeds)."""
+    """:func:`summarize` as a plain-text table (mean ± std over seeds).
+
+    Args:
+        results, last, solved_at: as in :func:`summarize`.
+
+    Returns:
+        The table: a header, a rule, one line per algorithm and a legend line.
+
+    Example:
+        >>> import numpy as np
+        >>> def curve(success):
+        ...     c = {k: np.zeros(3) for k in CURVE_KEYS}
+        ...     c["steps"], c["success_rate"] = np.array([0, 50, 100]), np.array(success)
+        ...     return c
+        >>> results = {"CounterfactualSAC": stack_curves({0: curve([0.0, 1.0, 0.8]),
+        ...                                               1: curve([0.0, 0.0, 1.0])})}
+        >>> table = summary_table(results).splitlines()
+        >>> table[0].split()[:6]
+        ['algorithm', 'seeds', 'steps', 'final', 'success', 'progress']
+        >>> print(table[2])  # doctest: +NORMALIZE_WHITESPACE
+        C-SAC        2    100   0.90 ± 0.10 0.00 ± 0.00     0.0 ± 0.0
+            0.47 ± 0.22 1.00 ± 0.00  50%  100%       0
+    """
     s = summarize(results, last, solved_at)
     head = (f"{'algorithm':<8} {'seeds':>5} {'steps':>6} {'final success':>13} "
             f"{'progress':>11} {'return':>16} {'success AUC':>11} {'best':>11} "
@@ -824,6 +1169,31 @@ def plot_curves(results: Mapping[str, Mapping[str, np.ndarray]],
     Counterfactual agents are solid lines, their standard counterparts dashed in the same
     colour. Returns the matplotlib ``Figure``; saves it to ``path`` (PNG) if given. Uses no
     pyplot state unless ``axes`` (from pyplot) are passed.
+
+    Args:
+        results: ``{algo: stacked curves}``.
+        case: the case study, for the figure's title (default: no title).
+        path: save the figure there (folders are made).
+        metrics: the :data:`CURVE_KEYS` entries to draw, one panel each.
+        axes: draw on these axes (one per metric) instead of a new figure.
+        dpi: the new figure's resolution.
+
+    Returns:
+        The ``matplotlib.figure.Figure``.
+
+    Example:
+        >>> import numpy as np
+        >>> def curve(success):
+        ...     c = {k: np.zeros(3) for k in CURVE_KEYS}
+        ...     c["steps"], c["success_rate"] = np.array([0, 50, 100]), np.array(success)
+        ...     return c
+        >>> results = {algo: stack_curves({0: curve([0.0, 0.5, 1.0]), 1: curve([0, 0, 0.5])})
+        ...            for algo in ("DQN", "CounterfactualDQN")}
+        >>> fig = plot_curves(results, case=1, metrics=("success_rate", "episode_length"))
+        >>> [ax.get_title() for ax in fig.axes]
+        ['task success rate', 'episode length']
+        >>> [text.get_text() for text in fig.axes[0].get_legend().get_texts()]
+        ['DQN (n=2)', 'C-DQN (n=2)']
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure

@@ -7,10 +7,10 @@ several seeds and compare them with the exact optimum (:mod:`crm.solve`):
 * ``crm run office`` -- the four OfficeWorld tasks (``gridworlds.office``);
 * ``crm run letter`` -- the LetterWorld counting task (``gridworlds.letter``).
 
-Each of those writes ``curves.csv`` (one row per task, agent, seed and curve point) and ``curves.png``
-(learning curves normalised by the optimum, mean and min-max spread over seeds) to ``--out``
-and prints a summary table. With the environment variable ``CRM_FAST=1`` the default budgets
-shrink to a few seconds (for tests).
+Each of those writes ``curves.csv`` (one row per task, agent, seed and curve point) and
+``curves.png`` (learning curves normalised by the optimum, mean and min-max spread over seeds)
+to ``--out`` and prints a summary table. With the environment variable ``CRM_FAST=1`` the
+default budgets shrink to a few seconds (for tests).
 
 The paper's two PuckWorld case studies train SB3 agents and their counterfactual versions
 (:mod:`crm.casestudies`; notebooks 07 and 08 show the committed full-budget results):
@@ -53,19 +53,38 @@ def fast() -> bool:
     return os.environ.get("CRM_FAST") == "1"
 
 
+def _no_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add no options (the default of :attr:`Experiment.add_arguments`)."""
+
+
 @dataclass(frozen=True)
 class Experiment:
     """A sub-command of ``crm run``.
 
+    Register one by adding it to :data:`EXPERIMENTS` under the sub-command's name.
+
     Attributes:
         help: one line for ``crm run --help``.
         run: called with the parsed arguments; returns the exit status.
-        add_arguments: adds the sub-command's options to its parser.
+        add_arguments: called with the sub-command's ``argparse`` parser to add its options
+            (default: adds none).
+
+    Example:
+        >>> def hello(args):
+        ...     print(f"hello, {args.name}")
+        ...     return 0
+        >>> experiment = Experiment("print a greeting", hello,
+        ...                         lambda parser: parser.add_argument("--name", default="world"))
+        >>> from unittest import mock
+        >>> with mock.patch.dict(EXPERIMENTS, {"hello": experiment}):  # restored afterwards
+        ...     main(["run", "hello", "--name", "crm"])
+        hello, crm
+        0
     """
 
     help: str
     run: Callable[[argparse.Namespace], int]
-    add_arguments: Callable[[argparse.ArgumentParser], None] = lambda parser: None
+    add_arguments: Callable[[argparse.ArgumentParser], None] = _no_arguments
 
 
 # ----------------------------------------------------------------------------- tabular runs
@@ -90,6 +109,10 @@ def _train(make_env: Callable, agent: str, seed: int, steps: int, every: int,
 class TabularExperiment:
     """QL vs counterfactual QL on a family of tabular tasks, normalised by the exact optimum.
 
+    Calling the experiment with the parsed arguments of :meth:`add_arguments` trains
+    (:meth:`train`), writes ``curves.csv`` and ``curves.png`` to ``--out`` and prints
+    :meth:`summary`; :data:`OFFICE` and :data:`LETTER` are the built-in ones.
+
     Attributes:
         title: name in the summary and the figure (and of the sub-command).
         make_tasks: returns ``{task name: zero-argument function making its cross-product}``
@@ -103,6 +126,25 @@ class TabularExperiment:
         baseline: ``"zero"`` normalises reward per step by the optimum's (the published
             metric); ``"random"`` maps the uniformly random policy to 0 and the optimum to 1
             (for tasks whose optimal reward per step is not positive).
+
+    Example:
+        >>> from gridworlds.office import make_office_task
+        >>> coffee = TabularExperiment(
+        ...     "coffee", lambda: {"Coffee": functools.partial(make_office_task, "Coffee")},
+        ...     steps=300, seeds=1, every=100, out="results/coffee")
+        >>> results, optimum = coffee.train(seeds=1, steps=300, every=100, progress=False)
+        >>> sorted(results)
+        [('Coffee', 'CQL', 0), ('Coffee', 'QL', 0)]
+        >>> at, reward_per_step, greedy_steps = results["Coffee", "CQL", 0]
+        >>> at.tolist(), optimum["Coffee"][2]  # curve points; the optimum's expected steps
+        ([100, 200, 300], 15.0)
+        >>> table = coffee.summary(results, optimum, seeds=1, steps=300, every=100)
+        >>> for line in table.splitlines()[1:5:3]:  # doctest: +NORMALIZE_WHITESPACE
+        ...     print(line)
+        | task        | agent | opt. steps | steps to 0.9 (median) | reached
+            | final normalised | greedy steps |
+        | Coffee      | CQL   |       15.0 |                 > 300 | 0/1
+            |   0.000 +- 0.000 |         91.7 |
     """
 
     title: str
@@ -122,6 +164,7 @@ class TabularExperiment:
         return self.make_tasks()
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        """Add ``--seeds``, ``--steps``, ``--every``, ``--out``, ``--jobs``, ``--no-progress``."""
         steps, seeds, every = self.fast if fast() else (self.steps, self.seeds, self.every)
         parser.add_argument("--seeds", type=_positive, default=seeds,
                             help=f"seeds per task and agent (default {seeds})")
@@ -207,8 +250,8 @@ class TabularExperiment:
                  if self.baseline == "zero" else "(reward per step - uniform random policy's) / "
                  "(optimal epsilon-greedy(0.1) policy's - uniform random policy's)")
         lines = [
-            f"{self.title}: {seeds} seeds x {steps} steps per run; reward per step "
-            f"over {every}-step windows; normalised = {scale}",
+            f"{self.title}: {seeds} seed{'s' if seeds != 1 else ''} x {steps} steps per run; "
+            f"reward per step over {every}-step windows; normalised = {scale}",
             f"| {'task':<11} | agent | opt. steps | steps to 0.9 (median) | reached "
             "| final normalised | greedy steps |",
             "|-------------|-------|------------|-----------------------|---------"
@@ -313,19 +356,35 @@ LETTER = TabularExperiment("letter", _letter_tasks, steps=50_000, seeds=5, every
 class CaseStudyExperiment:
     """A PuckWorld case study of :mod:`crm.casestudies` as a sub-command.
 
+    Calling it with the parsed arguments of :meth:`add_arguments` runs
+    :func:`crm.casestudies.run_case_study` and writes ``case<N>_curves.csv``,
+    ``case<N>_curves.png`` and ``case<N>_summary.txt`` (the summary table) to ``--out``.
+
     Attributes:
         case: the case study's number in :data:`crm.casestudies.CASES`.
+
+    Example:
+        >>> experiment = CaseStudyExperiment(2)
+        >>> experiment.study.name, experiment.study.published_steps
+        ('puck-crm', 50000)
+        >>> parser = argparse.ArgumentParser()
+        >>> experiment.add_arguments(parser)
+        >>> args = parser.parse_args(["--algos", "SAC, CounterfactualSAC", "--seeds", "2"])
+        >>> args.algos, args.seeds, args.out.as_posix()
+        (('SAC', 'CounterfactualSAC'), 2, 'results/puck-crm')
     """
 
     case: int
 
     @property
     def study(self):
+        """The :class:`crm.casestudies.CaseStudy` this sub-command runs."""
         from crm import casestudies
 
         return casestudies.CASES[self.case]
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        """Add ``--seeds``, ``--steps``, ``--algos``, ``--out``, ``--jobs``, ``--resume``, ..."""
         from crm import casestudies
 
         study = self.study
@@ -395,7 +454,25 @@ EXPERIMENTS: dict[str, Experiment] = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``crm`` console script."""
+    """Entry point of the ``crm`` console script.
+
+    Args:
+        argv: the arguments (default: ``sys.argv[1:]``).
+
+    Returns:
+        The exit status: the experiment's, 0 after ``--help``, 2 after a usage error (whose
+        message goes to stderr).
+
+    Example:
+        >>> main(["run", "--help"])  # doctest: +ELLIPSIS
+        usage: crm run [-h] EXPERIMENT ...
+        <BLANKLINE>
+        Run an experiment and write its results.
+        ...
+        0
+        >>> main(["run", "puck-rm", "--algos", "SAC"])  # SAC is not a case-1 algorithm
+        2
+    """
     parser = argparse.ArgumentParser(prog="crm", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     run = commands.add_parser("run", help="run an experiment",

@@ -48,6 +48,27 @@ class CounterfactualInfo(Sequence):
         counters: the counters of each row's configuration, shape ``(N, n_counters)``.
         next_machine_state: the state id each row moves to.
         next_counters: the counters each row moves to.
+
+    Example:
+        The last element of :meth:`CrossProduct.generate_counterfactual_experience`:
+
+        >>> import gymnasium as gym
+        >>> from enum import Enum
+        >>> from crm.automaton import RewardMachine
+        >>> class Ev(Enum):
+        ...     RIGHT = 1
+        >>> def moved_right(s, a, s_prime):     # a plain callable as labelling function
+        ...     return {Ev.RIGHT} if s_prime == s + 1 else set()
+        >>> rm = RewardMachine(          # reward for the second step to the right
+        ...     state_transitions={0: {"RIGHT": 1, "TRUE": 0}, 1: {"RIGHT": -1, "TRUE": 1}},
+        ...     reward_transitions={0: {"RIGHT": 0, "TRUE": 0}, 1: {"RIGHT": 1, "TRUE": 0}},
+        ... )
+        >>> env = CrossProduct(gym.make("FrozenLake-v1", is_slippery=False), rm, moved_right)
+        >>> *_, infos = env.generate_counterfactual_experience(0, 2, 1)   # cell 0 -> 1
+        >>> len(infos), infos[1]
+        (2, {'machine_state': 1, 'counters': (), 'next_machine_state': -1, 'next_counters': ()})
+        >>> infos.next_machine_state         # the arrays, without building dicts
+        array([ 1, -1])
     """
 
     def __init__(self, states, u, c, next_u, next_c):
@@ -78,6 +99,34 @@ class CounterfactualRows(NamedTuple):
 
     One row per configuration other than the real one; ``dones`` is machine termination or
     ground termination (a time limit is not a terminal). Actions are the step's own.
+
+    Attributes:
+        obs: the observations, one row per configuration.
+        next_obs: the next observations.
+        rewards: the machine's rewards.
+        dones: whether each row's transition is terminal.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from enum import Enum
+        >>> from crm.automaton import RewardMachine
+        >>> class Ev(Enum):
+        ...     RIGHT = 1
+        >>> def moved_right(s, a, s_prime):     # a plain callable as labelling function
+        ...     return {Ev.RIGHT} if s_prime == s + 1 else set()
+        >>> rm = RewardMachine(          # reward for the second step to the right
+        ...     state_transitions={0: {"RIGHT": 1, "TRUE": 0}, 1: {"RIGHT": -1, "TRUE": 1}},
+        ...     reward_transitions={0: {"RIGHT": 0, "TRUE": 0}, 1: {"RIGHT": 1, "TRUE": 0}},
+        ... )
+        >>> env = CrossProduct(gym.make("FrozenLake-v1", is_slippery=False), rm, moved_right)
+        >>> env.set_counterfactual_info()
+        >>> _ = env.reset(seed=0)
+        >>> *_, info = env.step(2)          # really in state 0; the row is for state 1
+        >>> rows = info["counterfactual"]
+        >>> rows.rewards, rows.dones
+        (array([1.]), array([ True]))
+        >>> env.decode_obs(rows.obs[0])[1], env.decode_obs(rows.next_obs[0])[1]
+        (1, -1)
     """
 
     obs: np.ndarray
@@ -121,6 +170,34 @@ class CrossProduct(gym.Env):
     Raises:
         TypeError: an argument has the wrong type.
         UnknownEventError: a formula names an event the labelling function cannot emit.
+
+    Example:
+        On a 4x4 FrozenLake, the machine pays for the second move to the right; the ground
+        env's own reward is kept in the info:
+
+        >>> import gymnasium as gym
+        >>> from enum import Enum
+        >>> from crm.automaton import RewardMachine
+        >>> class Ev(Enum):
+        ...     RIGHT = 1
+        >>> def moved_right(s, a, s_prime):     # a plain callable as labelling function
+        ...     return {Ev.RIGHT} if s_prime == s + 1 else set()
+        >>> rm = RewardMachine(          # reward for the second step to the right
+        ...     state_transitions={0: {"RIGHT": 1, "TRUE": 0}, 1: {"RIGHT": -1, "TRUE": 1}},
+        ...     reward_transitions={0: {"RIGHT": 0, "TRUE": 0}, 1: {"RIGHT": 1, "TRUE": 0}},
+        ... )
+        >>> env = CrossProduct(gym.make("FrozenLake-v1", is_slippery=False), rm, moved_right)
+        >>> obs, info = env.reset(seed=0)
+        >>> obs.shape                        # 16 one-hot cells + 3 one-hot machine states
+        (19,)
+        >>> obs, reward, terminated, truncated, info = env.step(2)    # move right
+        >>> reward, terminated, info["machine_state"]
+        (0.0, False, 1)
+        >>> obs, reward, terminated, truncated, info = env.step(2)
+        >>> reward, terminated, info["machine_state"], info["ground_reward"]
+        (1.0, True, -1, 0)
+        >>> env.decode_obs(obs)             # (ground obs, machine state, counters)
+        (np.int64(2), -1, ())
     """
 
     def __init__(

@@ -12,16 +12,46 @@ from collections.abc import Iterable
 
 
 class CRMError(ValueError):
-    """Base class of every error raised by ``crm`` on bad input."""
+    """Base class of every error raised by ``crm`` on bad input.
+
+    Catch it to handle any of the library's input errors at once; it is also a
+    ``ValueError``, so code written against ``ValueError`` keeps working.
+
+    Example:
+        A machine whose only formula misses the empty label is rejected at construction:
+
+        >>> from crm.automaton import RewardMachine
+        >>> try:
+        ...     RewardMachine(state_transitions={0: {"A": -1}}, reward_transitions={0: {"A": 1}})
+        ... except CRMError as err:
+        ...     print(type(err).__name__, isinstance(err, ValueError))
+        MachineDefinitionError True
+    """
 
 
 class FormulaSyntaxError(CRMError):
     """A transition formula does not follow the grammar.
 
+    The message ends with the formula and a caret under the offending character, so the
+    mistake can be found without counting characters.
+
     Attributes:
+        reason: what is wrong, without the location.
         formula: the formula text as written.
         position: 0-based character offset of the problem.
         state: the machine state the formula belongs to, if known.
+
+    Example:
+        >>> from crm.automaton import parse_formula
+        >>> try:
+        ...     parse_formula("A && B")
+        ... except FormulaSyntaxError as err:
+        ...     print(err.position)
+        ...     print(err)
+        2
+        unexpected character '&'; write the operators as AND, OR, NOT at position 2:
+            A && B
+              ^
     """
 
     def __init__(self, message: str, formula: str, position: int, state: object = None):
@@ -37,12 +67,43 @@ class FormulaSyntaxError(CRMError):
         return f"{self.reason}{where} at position {self.position}:\n    {self.formula}\n    {caret}"
 
     def with_state(self, state: object) -> FormulaSyntaxError:
-        """Return the same error, now naming the machine state it occurred in."""
+        """Return the same error, now naming the machine state it occurred in.
+
+        Args:
+            state: the state id to name in the message.
+
+        Returns:
+            a new error of the same type; ``self`` is unchanged.
+        """
         return type(self)(self.reason, self.formula, self.position, state)
 
 
 class UnknownEventError(FormulaSyntaxError):
-    """A formula names an event that the labelling function cannot emit."""
+    """A formula names an event that the labelling function cannot emit.
+
+    It is a :class:`FormulaSyntaxError`, pointing at the unknown name, and suggests the
+    closest known event (typos are the usual cause).
+
+    Attributes:
+        name: the unknown event name.
+        known: the known event names, sorted.
+
+    Example:
+        A machine checked against its vocabulary at construction:
+
+        >>> from crm.automaton import RewardMachine
+        >>> try:
+        ...     RewardMachine(
+        ...         ["COFFEE", "MAIL"],
+        ...         state_transitions={0: {"COFEE": -1, "NOT COFEE": 0}},
+        ...         reward_transitions={0: {"COFEE": 1, "NOT COFEE": 0}},
+        ...     )
+        ... except UnknownEventError as err:
+        ...     print(err.reason)
+        ...     print(err.state, err.position)
+        unknown event 'COFEE' (did you mean 'COFFEE'? known events: COFFEE, MAIL)
+        0 0
+    """
 
     def __init__(
         self,
@@ -55,40 +116,123 @@ class UnknownEventError(FormulaSyntaxError):
         self.name = name
         self.known = sorted(known)
         close = closest(name, self.known)
-        hint = f"; did you mean {close!r}?" if close else ""
-        message = f"unknown event {name!r} (known events: {', '.join(self.known)}){hint}"
+        hint = f"did you mean {close!r}? " if close else ""
+        message = f"unknown event {name!r} ({hint}known events: {', '.join(self.known)})"
         super().__init__(message, formula, position, state)
 
     def with_state(self, state: object) -> UnknownEventError:
+        """Return the same error, now naming the machine state it occurred in."""
         return type(self)(self.name, self.known, self.formula, self.position, state)
 
 
 class MachineDefinitionError(CRMError):
-    """A reward machine's dictionaries are inconsistent, incomplete or ill-typed."""
+    """A reward machine's dictionaries are inconsistent, incomplete or ill-typed.
+
+    Raised at construction, so that a broken machine never reaches training.
+
+    Example:
+        The reward transitions must have the same formulas as the state transitions:
+
+        >>> from crm.automaton import RewardMachine
+        >>> try:
+        ...     RewardMachine(
+        ...         state_transitions={0: {"A": -1, "NOT A": 0}},
+        ...         reward_transitions={0: {"A": 1, "B": 0}},
+        ...     )
+        ... except MachineDefinitionError as err:
+        ...     print(err)  # doctest: +NORMALIZE_WHITESPACE
+        RewardMachine: state 0 has different formulas in its reward transitions than in its
+        state transitions; missing ['NOT A']; not in the state transitions ['B']
+    """
 
 
 class CounterError(CRMError):
-    """Counter arity is wrong, or a counter would become negative."""
+    """Counter arity is wrong, or a counter would become negative.
+
+    Example:
+        A decrement must be guarded by ``NZ``, since counters are never negative:
+
+        >>> from crm.automaton import CountingRewardMachine
+        >>> try:
+        ...     CountingRewardMachine(
+        ...         state_transitions={0: {"A / (-)": 0, "NOT A / (-)": 0}},
+        ...         counter_updates={0: {"A / (-)": (-1,), "NOT A / (-)": (0,)}},
+        ...         reward_transitions={0: {"A / (-)": 0, "NOT A / (-)": 0}},
+        ...     )
+        ... except CounterError as err:
+        ...     print(err)  # doctest: +NORMALIZE_WHITESPACE
+        CountingRewardMachine: state 0, formula 'A / (-)' decrements counter 0 without
+        requiring it to be non-zero; write NZ at position 0 of its counter conditions
+    """
 
 
 class LabellingError(CRMError):
-    """A labelling function is ill-formed or returned something that is not an event."""
+    """A labelling function is ill-formed or returned something that is not an event.
+
+    Example:
+        A detector must return ``Enum`` members, not their names:
+
+        >>> from enum import Enum
+        >>> from crm.label import LabellingFunction
+        >>> class Ev(Enum):
+        ...     HOT = 1
+        >>> class Thermometer(LabellingFunction):
+        ...     event_enum = Ev
+        ...     @event
+        ...     def hot(self, s, a, s_prime):
+        ...         return "HOT" if s_prime > 30 else None
+        >>> try:
+        ...     Thermometer()(20, 0, 35)
+        ... except LabellingError as err:
+        ...     print(err)  # doctest: +NORMALIZE_WHITESPACE
+        detector Thermometer.hot returned 'HOT'; a detector returns an Enum member, an
+        iterable of members, or None
+    """
 
 
 class ObservationError(CRMError):
-    """An observation is outside its space or cannot be decoded."""
+    """An observation is outside its space or cannot be decoded.
+
+    Example:
+        Decoding a ground observation as if it were a cross-product observation:
+
+        >>> import gymnasium as gym
+        >>> import numpy as np
+        >>> from crm.automaton import RewardMachine
+        >>> from crm.crossproduct import CrossProduct
+        >>> rm = RewardMachine(
+        ...     state_transitions={0: {"TRUE": 0}}, reward_transitions={0: {"TRUE": 0}}
+        ... )
+        >>> env = CrossProduct(gym.make("FrozenLake-v1"), rm, lambda s, a, s_prime: set())
+        >>> try:
+        ...     env.decode_obs(np.zeros(16))    # 16 one-hot cells, without the machine state
+        ... except ObservationError as err:
+        ...     print(err)
+        expected a cross-product observation of shape (17,), got shape (16,)
+    """
 
 
 def closest(name: str, known: Iterable[str]) -> str | None:
     """Return the known name closest to ``name`` (case folded first), or ``None`` if none.
 
-    >>> closest("coffee", ["A", "C", "COFFEE", "OFFICE"])
-    'COFFEE'
+    Used for the "did you mean" hints of error messages.
+
+    Args:
+        name: the misspelt name.
+        known: the valid names.
+
+    Example:
+        >>> closest("coffee", ["A", "C", "COFFEE", "OFFICE"])
+        'COFFEE'
+        >>> closest("Cofee", ["A", "C", "COFFEE", "OFFICE"])
+        'COFFEE'
+        >>> print(closest("XYZ", ["COFFEE", "MAIL"]))  # nothing is close: no hint
+        None
     """
     folded: dict[str, str] = {}
     for k in known:
         folded.setdefault(k.casefold(), k)
     if name.casefold() in folded:
         return folded[name.casefold()]
-    match = difflib.get_close_matches(name.casefold(), list(folded), n=1, cutoff=0.0)
+    match = difflib.get_close_matches(name.casefold(), list(folded), n=1, cutoff=0.5)
     return folded[match[0]] if match else None

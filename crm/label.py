@@ -36,7 +36,36 @@ from crm.errors import LabellingError
 
 
 def event(fn: Callable) -> Callable:
-    """Mark a method ``(self, s, a, s_prime) -> Enum member | iterable | None`` as a detector."""
+    """Mark a method ``(self, s, a, s_prime) -> Enum member | iterable | None`` as a detector.
+
+    Inside a :class:`LabellingFunction` body the decorator is available without an import.
+    Undecorated methods are helpers, not detectors. A return annotation naming the ``Enum``
+    lets the class infer its :attr:`~LabellingFunction.event_enum`.
+
+    Args:
+        fn: the detector method.
+
+    Returns:
+        ``fn`` itself, marked.
+
+    Raises:
+        LabellingError: ``fn`` is not callable.
+
+    Example:
+        >>> from enum import Enum
+        >>> class Door(Enum):
+        ...     OPENED = 1
+        >>> class DoorLF(LabellingFunction):
+        ...     @event
+        ...     def opened(self, s, a, s_prime) -> Door | None:
+        ...         return Door.OPENED if s_prime and not s else None
+        ...     def helper(self):          # not decorated: not a detector
+        ...         return None
+        >>> DoorLF.detector_names, DoorLF.event_enum
+        (('opened',), <enum 'Door'>)
+        >>> DoorLF()(False, 0, True)
+        {<Door.OPENED: 1>}
+    """
     if not callable(fn):
         raise LabellingError(f"@event decorates a method, got {fn!r}")
     fn._crm_event = True
@@ -103,7 +132,9 @@ class _LabellingMeta(type):
                 cls.event_enum = found.pop()
         if cls.event_enum is not None:
             if not (isinstance(cls.event_enum, type) and issubclass(cls.event_enum, enum.Enum)):
-                raise LabellingError(f"{name}.event_enum must be an Enum class, got {cls.event_enum!r}")
+                raise LabellingError(
+                    f"{name}.event_enum must be an Enum class, got {cls.event_enum!r}"
+                )
             check_vocabulary(cls.event_enum, name)
         return cls
 
@@ -111,10 +142,41 @@ class _LabellingMeta(type):
 class LabellingFunction(metaclass=_LabellingMeta):
     """Base class of labelling functions ``L(s, a, s') -> set of events``.
 
+    Calling an instance runs every detector once and returns the union of their events.
+
     Attributes:
         event_enum: the ``Enum`` of events; declared, or inferred from the detectors' return
             annotations. ``None`` if neither: it is then learnt from the first label.
         detector_names: the detector methods, in the order they run.
+
+    Raises:
+        LabellingError: at class creation, if detectors name several enums or an event is
+            named like a formula keyword; at call time, if a detector returns something that
+            is not an ``Enum`` member, an iterable of members, or ``None``.
+
+    Example:
+        The enum declared as a class attribute; one detector may return several events:
+
+        >>> from enum import Enum, auto
+        >>> class Office(Enum):
+        ...     COFFEE = auto()
+        ...     MAIL = auto()
+        ...     OFFICE = auto()
+        >>> class OfficeLF(LabellingFunction):
+        ...     event_enum = Office
+        ...     @event
+        ...     def pick_up(self, s, a, s_prime):
+        ...         return {"c": [Office.COFFEE], "cm": [Office.COFFEE, Office.MAIL]}.get(s_prime)
+        ...     @event
+        ...     def arrive(self, s, a, s_prime):
+        ...         return Office.OFFICE if s_prime == "o" else None
+        >>> lf = OfficeLF()
+        >>> sorted(ev.name for ev in lf("x", 0, "cm"))
+        ['COFFEE', 'MAIL']
+        >>> lf("x", 0, "y")                # no detector fired
+        set()
+        >>> OfficeLF.detector_names
+        ('pick_up', 'arrive')
     """
 
     event_enum: type[enum.Enum] | None = None
@@ -157,7 +219,28 @@ def _members(result: Any, fn: Callable) -> Iterable[enum.Enum]:
 
 
 def vocabulary(lf: Any) -> type[enum.Enum] | None:
-    """The event ``Enum`` of a labelling function or plain callable, if it is known."""
+    """The event ``Enum`` of a labelling function or plain callable, if it is known.
+
+    Args:
+        lf: a :class:`LabellingFunction` (class or instance) or any callable.
+
+    Returns:
+        its ``event_enum`` if that is an ``Enum`` class, else ``None`` (a plain function,
+        or a labelling function whose enum is only learnt from its first label).
+
+    Example:
+        >>> from enum import Enum
+        >>> class Ev(Enum):
+        ...     HOT = 1
+        >>> class Thermometer(LabellingFunction):
+        ...     @event
+        ...     def hot(self, s, a, s_prime) -> Ev | None:
+        ...         return Ev.HOT if s_prime > 30 else None
+        >>> vocabulary(Thermometer())
+        <enum 'Ev'>
+        >>> print(vocabulary(lambda s, a, s_prime: set()))
+        None
+    """
     enum_cls = getattr(lf, "event_enum", None)
     return enum_cls if isinstance(enum_cls, type) and issubclass(enum_cls, enum.Enum) else None
 

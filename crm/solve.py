@@ -11,8 +11,8 @@ the cross-product's labelling function -- and solves it by value iteration.
 >>> solution = solve(make_office_task("Coffee"))
 >>> solution.expected_steps                   # the shortest delivery from the start
 15.0
->>> round(solution.start_value, 6) == round(0.9 ** 14, 6)
-True
+>>> round(solution.start_value, 6), round(0.9 ** 14, 6)   # the reward, discounted 14 times
+(0.228768, 0.228768)
 >>> round(solution.reward_per_step(epsilon=0.0), 4)   # one reward in 15 steps
 0.0667
 """
@@ -48,6 +48,16 @@ class PolicyStatistics:
             than by the time limit).
         reward_per_step: ``episode_return / episode_length``, the long-run average reward per
             step of the renewal process (0 when episodes never end).
+
+    Example:
+        What exploring 10% of the time costs the optimal policy of the office coffee task:
+
+        >>> from gridworlds.office import make_office_task
+        >>> stats = solve(make_office_task("Coffee")).statistics(epsilon=0.1)
+        >>> round(stats.episode_return, 3), round(stats.episode_length, 2)
+        (0.872, 15.9)
+        >>> round(stats.reward_per_step, 4)    # 1/15 = 0.0667 without exploration
+        0.0548
     """
 
     episode_return: float
@@ -73,6 +83,21 @@ class Solution:
             cross-product's time limit (``inf`` when it may never end and there is none).
         cut: product states left out because a counter passed ``counter_bound`` (their value is
             taken as 0).
+
+    Example:
+        Made by :func:`solve`; :meth:`predict` acts like an agent's ``predict``:
+
+        >>> from gridworlds.office import make_office_task
+        >>> env = make_office_task("Coffee")
+        >>> solution = solve(env)
+        >>> obs, info = env.reset(seed=0)
+        >>> episode_return, steps, done = 0.0, 0, False
+        >>> while not done:
+        ...     obs, reward, terminated, truncated, info = env.step(solution.predict(obs, info))
+        ...     episode_return, steps = episode_return + reward, steps + 1
+        ...     done = terminated or truncated
+        >>> episode_return, steps, solution.expected_steps
+        (1.0, 15, 15.0)
     """
 
     env: CrossProduct
@@ -101,6 +126,9 @@ class Solution:
             obs: an observation of the solved env.
             info: its info dict (needed for a custom observation encoding: the machine
                 configuration is read from it).
+
+        Returns:
+            the action, in the env's action space (``action_space.start`` included).
 
         Raises:
             ObservationError: the observation's product state is not reachable from the
@@ -138,6 +166,9 @@ class Solution:
                 ``tol``; if episodes may never end, the length is ``inf`` and the return and
                 reward per step ``nan``.
             tol: surviving probability mass below which propagation stops.
+
+        Returns:
+            the :class:`PolicyStatistics`.
         """
         horizon = self.env.max_steps if max_steps == "env" else max_steps
         src, action, prob, reward, dst, start = self._model
@@ -216,7 +247,15 @@ def solve(
 
     Raises:
         TypeError: the env is not a cross-product over a tabular world with discrete actions.
+        ValueError: ``discount_factor`` is outside ``(0, 1]``.
         CRMError: the product is too large, or value iteration did not converge.
+
+    Example:
+        The discount changes the values, not the shortest delivery:
+
+        >>> from gridworlds.office import make_office_task
+        >>> solve(make_office_task("Coffee"), discount_factor=0.99)
+        Solution(201 product states, discount 0.99, start value 0.868746, expected steps 15)
     """
     cp, ground = _check_model(env)
     if not 0.0 < discount_factor <= 1.0:

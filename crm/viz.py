@@ -21,7 +21,27 @@ from crm.automaton.machine import Edge, Machine
 
 
 def state_label(machine: Machine, u: int, tex: bool = False) -> str:
-    """A state's name in drawings: ``machine.state_names[u]`` if given, else ``u_<id>``."""
+    """A state's name in drawings: ``machine.state_names[u]`` if given, else ``u_<id>``.
+
+    The terminal state ``-1`` is ``u_F`` unless named.
+
+    Args:
+        machine: the machine the state belongs to.
+        u: the state id.
+        tex: write the default name as matplotlib mathtext (``$u_{0}$``).
+
+    Example:
+        >>> from crm.automaton import RewardMachine
+        >>> rm = RewardMachine(
+        ...     state_transitions={0: {"A": 1, "NOT A": 0}, 1: {"B": -1, "NOT B": 1}},
+        ...     reward_transitions={0: {"A": 0, "NOT A": 0}, 1: {"B": 1, "NOT B": 0}},
+        ... )
+        >>> state_label(rm, 0), state_label(rm, 0, tex=True), state_label(rm, -1)
+        ('u_0', '$u_{0}$', 'u_F')
+        >>> rm.state_names = {-1: "done"}
+        >>> state_label(rm, -1)
+        'done'
+    """
     names = getattr(machine, "state_names", None) or {}
     if u in names:
         return str(names[u])
@@ -38,7 +58,23 @@ def _reward_text(edge: Edge) -> str:
 
 
 def edge_label(edge: Edge) -> str:
-    """``formula | counter update | reward`` of one edge, as drawn."""
+    """``formula | counter update | reward`` of one edge, as drawn.
+
+    An all-zero counter update is left out; a callable reward is shown by its name.
+
+    Example:
+        >>> from crm.automaton import CountingRewardMachine
+        >>> crm = CountingRewardMachine(
+        ...     state_transitions={0: {"A / (-)": 0, "B / (Z)": -1, "/ (-)": 0}},
+        ...     counter_updates={0: {"A / (-)": (1,), "B / (Z)": (0,), "/ (-)": (0,)}},
+        ...     reward_transitions={0: {"A / (-)": 0, "B / (Z)": 1, "/ (-)": 0}},
+        ... )
+        >>> for edge in crm.edges[0]:
+        ...     print(edge_label(edge))
+        A / (-) | c += (+1) | r = 0
+        B / (Z) | r = 1
+        / (-) | r = 0
+    """
     parts = [str(edge.formula)]
     if edge.update and any(edge.update):
         parts.append("c += (" + ",".join(f"{d:+d}" for d in edge.update) + ")")
@@ -55,7 +91,32 @@ def _grouped(machine: Machine) -> dict[tuple[int, int], list[Edge]]:
 
 
 def to_dot(machine: Machine) -> str:
-    """Graphviz DOT source: terminal states are double circles, ``u_0`` has an entry arrow."""
+    """Graphviz DOT source: terminal states are double circles, ``u_0`` has an entry arrow.
+
+    Render it with Graphviz (``dot -Tpng``) or any DOT viewer; :func:`draw` needs no system
+    package.
+
+    Example:
+        >>> from crm.automaton import RewardMachine
+        >>> rm = RewardMachine(
+        ...     state_transitions={0: {"A": 1, "NOT A": 0}, 1: {"B": -1, "NOT B": 1}},
+        ...     reward_transitions={0: {"A": 0, "NOT A": 0}, 1: {"B": 1, "NOT B": 0}},
+        ... )
+        >>> print(to_dot(rm))
+        digraph RewardMachine {
+          rankdir=LR;
+          node [shape=circle];
+          __start [shape=point, label=""];
+          "0" [label="u_0", shape=circle];
+          "1" [label="u_1", shape=circle];
+          "-1" [label="u_F", shape=doublecircle];
+          __start -> "0";
+          "0" -> "1" [label="A | r = 0"];
+          "0" -> "0" [label="NOT A | r = 0"];
+          "1" -> "-1" [label="B | r = 1"];
+          "1" -> "1" [label="NOT B | r = 0"];
+        }
+    """
     lines = [
         f"digraph {type(machine).__name__} {{",
         "  rankdir=LR;",
@@ -160,6 +221,31 @@ def draw(
     arrow with one line per formula. Columns follow the longest path from ``u_0``; a
     terminal reached from several states (a failure sink) sits below, with its shared label
     written once. ``highlight`` outlines one state (e.g. the current one).
+
+    Args:
+        machine: the machine to draw.
+        ax: the ``Axes`` to draw in; by default a new figure sized to the machine.
+        fontsize: size of the edge labels (state names are 2 points larger).
+        title: the title; by default the machine's class name.
+        highlight: a state id to outline in blue.
+
+    Returns:
+        the matplotlib ``Axes``.
+
+    Example:
+        >>> from crm.automaton import RewardMachine
+        >>> rm = RewardMachine(
+        ...     state_transitions={0: {"A": 1, "NOT A": 0}, 1: {"B": -1, "NOT B": 1}},
+        ...     reward_transitions={0: {"A": 0, "NOT A": 0}, 1: {"B": 1, "NOT B": 0}},
+        ... )
+        >>> ax = draw(rm, title="A, then B", highlight=1)
+        >>> texts = [text.get_text() for text in ax.texts]
+        >>> texts[0], texts[1:5]                     # the title, then one label per edge
+        ('A, then B', ['A | r = 0', 'NOT A | r = 0', 'B | r = 1', 'NOT B | r = 0'])
+        >>> texts[5:]                                # the state names, as mathtext
+        ['$u_{0}$', '$u_{1}$', '$u_F$']
+        >>> import matplotlib.pyplot as plt
+        >>> plt.close(ax.figure)
     """
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle, FancyArrowPatch

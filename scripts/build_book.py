@@ -160,7 +160,8 @@ def _is_progress_bar(output: dict, states: dict) -> bool:
     if not view:
         return False
     model = states.get(view.get("model_id"), {})
-    children = [str(c).removeprefix("IPY_MODEL_") for c in model.get("state", {}).get("children", [])]
+    children = [str(c).removeprefix("IPY_MODEL_")
+                for c in model.get("state", {}).get("children", [])]
     return any(states.get(c, {}).get("model_name", "").endswith("ProgressModel") for c in children)
 
 

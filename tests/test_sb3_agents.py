@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from helpers import Corridor, make_corridor_cp, make_slider_cp
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
 from crm.agents.sb3 import (
@@ -16,7 +17,6 @@ from crm.agents.sb3 import (
     DispatchSubprocVecEnv,
 )
 from crm.errors import CRMError
-from helpers import Corridor, make_corridor_cp, make_slider_cp
 
 torch.set_num_threads(1)
 

@@ -41,7 +41,28 @@ COUNTER_CONDITIONS = ("Z", "NZ", "-")
 
 
 class Node:
-    """A node of an event-formula syntax tree."""
+    """A node of an event-formula syntax tree.
+
+    :func:`parse_formula` builds the tree (the ``condition`` of a :class:`Formula`); the
+    subclasses :class:`Const`, :class:`Event`, :class:`Not`, :class:`And` and :class:`Or` are
+    its node types. ``str(node)`` writes the formula back with the parentheses precedence
+    needs.
+
+    Example:
+        >>> tree = parse_formula("A AND NOT B").condition
+        >>> tree
+        And(operands=(Event(name='A', position=0), Not(operand=Event(name='B', position=10))))
+        >>> tree.evaluate({"A"}), tree.evaluate({"A", "B"})
+        (True, False)
+        >>> sorted(tree.events())
+        ['A', 'B']
+
+        Evaluating every label at once, with bit 0 for ``A`` and bit 1 for ``B`` (labels
+        0..3 are {}, {A}, {B}, {A, B}), is how machines compile their tables:
+
+        >>> tree.evaluate_bits(np.arange(4), {"A": 0, "B": 1})
+        array([False,  True, False, False])
+    """
 
     precedence = 4  # atoms bind tightest
 
@@ -64,6 +85,18 @@ class Node:
 
 @dataclass(frozen=True)
 class Const(Node):
+    """The constant ``TRUE`` or ``FALSE``; an empty event formula parses to ``Const(True)``.
+
+    Attributes:
+        value: the truth value, whatever the events.
+
+    Example:
+        >>> parse_formula("/ (-)").condition       # a default edge: any events
+        Const(value=True)
+        >>> Const(False).evaluate({"A"}), str(Const(False))
+        (False, 'FALSE')
+    """
+
     value: bool
 
     def evaluate(self, events):
@@ -81,6 +114,20 @@ class Const(Node):
 
 @dataclass(frozen=True)
 class Event(Node):
+    """An event name: true when the event occurs in the label.
+
+    Attributes:
+        name: the event name (case-sensitive, as the ``Enum`` member is named).
+        position: 0-based offset in the formula text, for error messages; ignored by ``==``.
+
+    Example:
+        >>> ev = Event("COFFEE")
+        >>> ev.evaluate({"COFFEE", "MAIL"}), ev.evaluate(set())
+        (True, False)
+        >>> ev == Event("COFFEE", position=7)
+        True
+    """
+
     name: str
     position: int = field(default=0, compare=False)
 
@@ -99,6 +146,19 @@ class Event(Node):
 
 @dataclass(frozen=True)
 class Not(Node):
+    """Negation: true when its operand is false.
+
+    Attributes:
+        operand: the negated sub-formula.
+
+    Example:
+        >>> tree = Not(And((Event("A"), Event("B"))))
+        >>> str(tree)                  # parentheses are added where precedence needs them
+        'NOT (A AND B)'
+        >>> tree.evaluate({"A"}), tree.evaluate({"A", "B"})
+        (True, False)
+    """
+
     operand: Node
     precedence = 3
 
@@ -117,6 +177,19 @@ class Not(Node):
 
 @dataclass(frozen=True)
 class And(Node):
+    """Conjunction: true when every operand is true (``A AND B AND C`` is one node).
+
+    Attributes:
+        operands: the sub-formulas, at least two.
+
+    Example:
+        >>> tree = And((Or((Event("A"), Event("B"))), Event("C")))
+        >>> str(tree)
+        '(A OR B) AND C'
+        >>> tree.evaluate({"B", "C"}), tree.evaluate({"A"})
+        (True, False)
+    """
+
     operands: tuple[Node, ...]
     precedence = 2
 
@@ -138,6 +211,19 @@ class And(Node):
 
 @dataclass(frozen=True)
 class Or(Node):
+    """Disjunction: true when some operand is true; binds loosest.
+
+    Attributes:
+        operands: the sub-formulas, at least two.
+
+    Example:
+        >>> tree = Or((Event("A"), And((Event("B"), Not(Event("C"))))))
+        >>> str(tree)                  # AND binds tighter than OR: no parentheses needed
+        'A OR B AND NOT C'
+        >>> tree == parse_formula("A or (B and not C)").condition
+        True
+    """
+
     operands: tuple[Node, ...]
     precedence = 1
 
@@ -162,12 +248,31 @@ class Or(Node):
 
 @dataclass(frozen=True)
 class Token:
+    """One token of a formula, as produced by :func:`tokenize`.
+
+    Attributes:
+        kind: ``"name"`` (an event, keyword or counter condition), ``"("``, ``")"``,
+            ``"/"``, ``","``, ``"-"``, or ``"end"`` after the last token.
+        text: the characters as written.
+        position: 0-based offset of the token in the formula text.
+
+    Example:
+        >>> tok = tokenize("not A")[0]
+        >>> tok
+        Token(kind='name', text='not', position=0)
+        >>> tok.keyword                # keywords are case-insensitive
+        'NOT'
+        >>> print(tokenize("not A")[1].keyword)
+        None
+    """
+
     kind: str  # "name", "(", ")", "/", ",", "-", "end"
     text: str
     position: int
 
     @property
     def keyword(self) -> str | None:
+        """The upper-cased keyword (AND, OR, NOT, TRUE, FALSE) this token is, else ``None``."""
         upper = self.text.upper()
         return upper if self.kind == "name" and upper in KEYWORDS else None
 
@@ -176,7 +281,28 @@ _SINGLE = {"(": "(", ")": ")", "/": "/", ",": ",", "-": "-"}
 
 
 def tokenize(text: str) -> list[Token]:
-    """Split a formula into tokens, ending with an ``end`` token."""
+    """Split a formula into tokens, ending with an ``end`` token.
+
+    Whitespace only separates tokens. Names are ASCII letters, digits and ``_`` (not starting
+    with a digit); keywords are recognised later, by :attr:`Token.keyword`.
+
+    Args:
+        text: the formula.
+
+    Returns:
+        the tokens, in textual order, the last of kind ``"end"``.
+
+    Raises:
+        FormulaSyntaxError: ``text`` is not a string or has a character outside the grammar
+            (``&``, ``|``, ``!``, ``~`` get a hint to write AND, OR, NOT).
+
+    Example:
+        >>> tokens = tokenize("A and B / (NZ)")
+        >>> [tok.text for tok in tokens]
+        ['A', 'and', 'B', '/', '(', 'NZ', ')', '']
+        >>> tokens[-1]
+        Token(kind='end', text='', position=14)
+    """
     if not isinstance(text, str):
         raise FormulaSyntaxError(
             f"a formula must be a string, got {type(text).__name__} {text!r}", repr(text), 0
@@ -310,6 +436,19 @@ class Formula:
         condition: the event condition's syntax tree.
         counters: one of ``"Z"``, ``"NZ"``, ``"-"`` per counter, or ``None`` when the formula
             has no counter part (no counter condition).
+
+    Example:
+        Made by :func:`parse_formula`; equality ignores how the text was spelt:
+
+        >>> f = parse_formula("COFFEE and not MAIL / (nz, -)")
+        >>> f.counters, sorted(f.events)
+        (('NZ', '-'), ['COFFEE', 'MAIL'])
+        >>> f.key                      # the normalised text machines match dict keys by
+        'COFFEE AND NOT MAIL / ( NZ , - )'
+        >>> f == parse_formula("COFFEE AND NOT MAIL/(NZ,-)")
+        True
+        >>> f.evaluate({"COFFEE"}, counters=(3, 0)), f.evaluate({"COFFEE"}, counters=(0, 0))
+        (True, False)
     """
 
     text: str = field(compare=False)
@@ -327,7 +466,16 @@ class Formula:
         return normalise(self.text)
 
     def evaluate(self, events: Collection[str], counters: Sequence[int] = ()) -> bool:
-        """Whether the formula holds for a set of event names and counter values."""
+        """Whether the formula holds for a set of event names and counter values.
+
+        Args:
+            events: the event names that occur.
+            counters: the counter values, one per counter condition (ignored when the
+                formula has no counter part).
+
+        Raises:
+            ValueError: the number of counter values differs from the counter conditions.
+        """
         if self.counters is not None:
             if len(counters) != len(self.counters):
                 raise ValueError(
@@ -343,6 +491,18 @@ class Formula:
         """Which counter zero-patterns satisfy the counter part.
 
         Pattern ``z`` has bit ``i`` set when counter ``i`` is non-zero.
+
+        Args:
+            n_counters: the machine's number of counters.
+
+        Returns:
+            a boolean array of length ``2 ** n_counters``, indexed by pattern.
+
+        Example:
+            With ``(NZ, -)``, the patterns where counter 0 is non-zero (1 and 3) qualify:
+
+            >>> parse_formula("A / (NZ, -)").zero_mask(2)
+            array([False,  True, False,  True])
         """
         patterns = np.arange(1 << n_counters)
         ok = np.ones(patterns.shape, dtype=bool)
@@ -381,12 +541,23 @@ def parse_formula(
             line under the offending position).
         UnknownEventError: an event is not among ``known_events``.
 
-    >>> parse_formula("A AND").condition
-    Traceback (most recent call last):
-        ...
-    crm.errors.FormulaSyntaxError: expected an event, TRUE, FALSE, NOT or '(' but found the end of the formula at position 5:
-        A AND
-             ^
+    Returns:
+        the parsed :class:`Formula`.
+
+    Example:
+        >>> f = parse_formula("a and not b / (z)", n_counters=1)
+        >>> str(f), f.counters
+        ('a AND NOT b / (Z)', ('Z',))
+
+        A syntax error points at where the formula went wrong:
+
+        >>> parse_formula("A AND")  # doctest: +NORMALIZE_WHITESPACE
+        Traceback (most recent call last):
+            ...
+        crm.errors.FormulaSyntaxError: expected an event, TRUE, FALSE, NOT or '(' but found
+        the end of the formula at position 5:
+            A AND
+                 ^
     """
     try:
         tokens = tokenize(text)
@@ -437,7 +608,15 @@ def _check_events(node: Node, text: str, known: Collection[str]) -> None:
 
 
 def event_positions(node: Node) -> list[Event]:
-    """Every event leaf of a tree, in textual order (used to point at unknown names)."""
+    """Every event leaf of a tree, in textual order (used to point at unknown names).
+
+    A name mentioned twice gives two leaves, each with its own position.
+
+    Example:
+        >>> tree = parse_formula("A OR NOT (B AND A)").condition
+        >>> [(leaf.name, leaf.position) for leaf in event_positions(tree)]
+        [('A', 0), ('B', 10), ('A', 16)]
+    """
     if isinstance(node, Event):
         return [node]
     if isinstance(node, Not):

@@ -34,7 +34,27 @@ MAX_CONFIGURATIONS = 10_000
 
 @dataclass(frozen=True)
 class Edge:
-    """One transition of a machine, as written by the user."""
+    """One transition of a machine, as written by the user.
+
+    ``machine.edges[u]`` lists the edges of state ``u`` in definition order; the first whose
+    formula holds is taken.
+
+    Attributes:
+        source: the state the edge leaves.
+        formula: the parsed :class:`~crm.automaton.formula.Formula`.
+        target: the state it enters (``-1``, or any state without transitions, is terminal).
+        reward: a constant (a ``float``) or a callable ``(s, a, s_prime) -> float``.
+        update: the additive counter update (``()`` for a reward machine).
+
+    Example:
+        >>> rm = RewardMachine(
+        ...     state_transitions={0: {"A": -1, "NOT A": 0}},
+        ...     reward_transitions={0: {"A": 1, "NOT A": 0}},
+        ... )
+        >>> edge = rm.edges[0][0]
+        >>> str(edge.formula), edge.target, edge.reward, edge.reward_is_constant
+        ('A', -1, 1.0, True)
+    """
 
     source: int
     formula: Formula
@@ -44,11 +64,24 @@ class Edge:
 
     @property
     def reward_is_constant(self) -> bool:
+        """Whether the reward is a number rather than a callable ``(s, a, s_prime)``."""
         return not callable(self.reward)
 
 
 class ConstantReward:
-    """A constant reward as a callable ``(s, a, s') -> float`` (the paper's "simple" form)."""
+    """A constant reward as a callable ``(s, a, s') -> float`` (the paper's "simple" form).
+
+    :meth:`Machine.transition` returns one for edges with a constant reward, so that callers
+    always get a callable.
+
+    Args:
+        value: the reward, converted to ``float``.
+
+    Example:
+        >>> reward = ConstantReward(1)
+        >>> reward, reward(None, 0, None)   # the transition is ignored
+        (ConstantReward(1.0), 1.0)
+    """
 
     __slots__ = ("value",)
 
@@ -73,12 +106,39 @@ def _event_names(events: Any) -> list[str] | None:
 class Machine:
     """Shared machinery of :class:`RewardMachine` and :class:`CountingRewardMachine`.
 
+    Use one of those two subclasses (or :meth:`from_dict`, which picks one); the attributes
+    and methods below are common to both.
+
     Attributes:
         states: every state id, non-terminal first (definition order), then terminal ones.
+        nonterminal_states: the states with transitions, in definition order.
         terminal_states: the terminal state ids (``-1`` and every target without an entry).
         events: the event names the formulas mention, in order of first mention; bit ``i``
             of a compiled label stands for ``events[i]``.
+        bit_of: ``bit_of[event]`` is the event's bit in a compiled label.
+        n_counters: the number of counters (0 for a reward machine).
         edges: ``edges[state]`` lists the state's :class:`Edge` objects in definition order.
+
+    Example:
+        A machine defined the paper's way, by overriding the dictionary methods:
+
+        >>> class CoffeeRM(RewardMachine):
+        ...     def _get_state_transitions(self):
+        ...         return {0: {"COFFEE": 1, "NOT COFFEE": 0}, 1: {"OFFICE": -1, "NOT OFFICE": 1}}
+        ...     def _get_reward_transitions(self):
+        ...         return {0: {"COFFEE": 0, "NOT COFFEE": 0}, 1: {"OFFICE": 1, "NOT OFFICE": 0}}
+        >>> rm = CoffeeRM()
+        >>> rm
+        CoffeeRM(states=[0, 1], terminal=[-1], u_0=0, events=['COFFEE', 'OFFICE'])
+        >>> rm.states, rm.is_terminal(-1)
+        ([0, 1, -1], True)
+        >>> rm.label_bits({"OFFICE"})         # bit 1 stands for OFFICE
+        2
+
+        Machines export to plain data and back:
+
+        >>> Machine.from_json(rm.to_json())
+        RewardMachine(states=[0, 1], terminal=[-1], u_0=0, events=['COFFEE', 'OFFICE'])
     """
 
     #: initial machine state; override as a class attribute, a property or ``u_0=``.
@@ -401,10 +461,16 @@ class Machine:
                     formula = f"NOT {absent[0]}"
                 else:
                     formula = "NOT (" + " OR ".join(absent) + ")" if absent else "TRUE"
-                what = f"the events {{{', '.join(events)}}}" if events else "the empty label (no events)"
+                what = (
+                    f"the events {{{', '.join(events)}}}"
+                    if events
+                    else "the empty label (no events)"
+                )
                 where = f" with counters ({', '.join(zeros)})" if self.n_counters else ""
                 example = formula + (f" / ({','.join(zeros)})" if self.n_counters else "")
-                default = "TRUE" if not self.n_counters else "/ (" + ",".join("-" * self.n_counters) + ")"
+                default = (
+                    "TRUE" if not self.n_counters else "/ (" + ",".join("-" * self.n_counters) + ")"
+                )
                 raise MachineDefinitionError(
                     f"{type(self).__name__}: state {state} has no formula for {what}{where}; "
                     f"add an edge such as {example!r}, or end the state with a default edge "
@@ -456,7 +522,16 @@ class Machine:
     # ------------------------------------------------------------------ stepping
 
     def label_bits(self, events: Iterable[Any]) -> int:
-        """The compiled label of an event set (members or names); unmentioned events are ignored."""
+        """The compiled label of an event set (members or names); unmentioned events are ignored.
+
+        Example:
+            >>> rm = RewardMachine(
+            ...     state_transitions={0: {"A": -1, "B": -1, "TRUE": 0}},
+            ...     reward_transitions={0: {"A": 1, "B": 0, "TRUE": 0}},
+            ... )
+            >>> rm.label_bits({"B"}), rm.label_bits({"A", "B", "C"})   # C is not mentioned
+            (2, 3)
+        """
         bits = 0
         for ev in events:
             bit = self.bit_of.get(ev.name if isinstance(ev, enum.Enum) else ev)
@@ -496,6 +571,22 @@ class Machine:
             u: current state id.
             c: current counter values (``()`` for a reward machine).
             events: the label, as enum members or names.
+
+        Returns:
+            the next state, the next counters, and the edge's reward as a callable
+            ``(s, a, s_prime) -> float`` (a :class:`ConstantReward` for a constant).
+
+        Raises:
+            MachineDefinitionError: ``u`` is terminal or unknown, or no formula matches.
+            CounterError: wrong number of counters, or a counter would become negative.
+
+        Example:
+            >>> rm = RewardMachine(
+            ...     state_transitions={0: {"A": -1, "NOT A": 0}},
+            ...     reward_transitions={0: {"A": 1, "NOT A": 0}},
+            ... )
+            >>> rm.transition(0, (), {"A"})
+            (-1, (), ConstantReward(1.0))
         """
         edge = self.edge_index(u, c, self.label_bits(events))
         e = self._flat_edges[edge]
@@ -641,6 +732,30 @@ class Machine:
             data: the exported dictionary.
             rewards: the callables of rewards exported by name.
             events: optional vocabulary (an ``Enum`` or names) to check formulas against.
+
+        Returns:
+            a :class:`RewardMachine` or :class:`CountingRewardMachine`, as ``data["kind"]``
+            says (or ``cls`` itself, when called on a subclass).
+
+        Raises:
+            MachineDefinitionError: unknown kind, a kind that does not fit ``cls``, or a
+                reward callable missing from ``rewards``.
+
+        Example:
+            A callable reward travels by name:
+
+            >>> def speed_bonus(s, a, s_prime):
+            ...     return 2.0 * s_prime
+            >>> rm = RewardMachine(
+            ...     state_transitions={0: {"A": -1, "NOT A": 0}},
+            ...     reward_transitions={0: {"A": speed_bonus, "NOT A": 0}},
+            ... )
+            >>> data = rm.to_dict()
+            >>> data["transitions"]["0"][0]
+            {'formula': 'A', 'to': -1, 'reward': {'callable': 'speed_bonus'}}
+            >>> again = Machine.from_dict(data, rewards={"speed_bonus": speed_bonus})
+            >>> again.transition(0, (), {"A"})[2](None, 0, 3)
+            6.0
         """
         rewards = dict(rewards or {})
         kind = data.get("kind")
@@ -761,7 +876,9 @@ class CountingRewardMachine(Machine):
 
     >>> crm = CountingRewardMachine(
     ...     state_transitions={0: {"A / (-)": 0, "B / (NZ)": 0, "B / (Z)": -1, "/ (-)": 0}},
-    ...     counter_updates={0: {"A / (-)": (1,), "B / (NZ)": (-1,), "B / (Z)": (0,), "/ (-)": (0,)}},
+    ...     counter_updates={
+    ...         0: {"A / (-)": (1,), "B / (NZ)": (-1,), "B / (Z)": (0,), "/ (-)": (0,)}
+    ...     },
     ...     reward_transitions={0: {"A / (-)": 0, "B / (NZ)": 0, "B / (Z)": 1, "/ (-)": 0}},
     ...     counter_bound=2,
     ... )

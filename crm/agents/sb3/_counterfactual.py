@@ -27,10 +27,36 @@ class CounterfactualReplayBuffer(ReplayBuffer):
     envs and ``k`` counterfactual rows each fills ``n * (k + 1)`` consecutive slots; sampling
     is uniform over rows. ``buffer_size`` counts rows.
 
+    The counterfactual agents (``CounterfactualDQN`` etc.) create it themselves; it is
+    built by hand only to customise it (subclass it and pass ``replay_buffer_class=``).
+
     Raises:
         CRMError: ``optimize_memory_usage=True`` (next observations are stored explicitly,
             since a counterfactual row's successor is not the next slot), or a non-``Box``
             observation space.
+
+    Example:
+        One real step with two counterfactual rows fills three slots; the rows get the
+        step's action:
+
+        >>> import numpy as np
+        >>> from gymnasium import spaces
+        >>> from crm.crossproduct import CounterfactualRows
+        >>> buffer = CounterfactualReplayBuffer(
+        ...     100, spaces.Box(0, 1, (3,)), spaces.Discrete(2), device="cpu"
+        ... )
+        >>> rows = CounterfactualRows(
+        ...     obs=np.zeros((2, 3)), next_obs=np.ones((2, 3)),
+        ...     rewards=np.array([0.0, 1.0]), dones=np.array([False, True]),
+        ... )
+        >>> buffer.add(
+        ...     obs=np.zeros(3), next_obs=np.ones(3), action=np.array([1]),
+        ...     reward=np.array([0.0]), done=np.array([False]), infos=[{"counterfactual": rows}],
+        ... )
+        >>> buffer.size(), buffer.counterfactual_rows_added
+        (3, 2)
+        >>> buffer.rewards[:3, 0], buffer.actions[:3, 0, 0]
+        (array([0., 0., 1.], dtype=float32), array([1, 1, 1]))
     """
 
     def __init__(
@@ -75,6 +101,21 @@ class CounterfactualReplayBuffer(ReplayBuffer):
         done: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
+        """Store one vectorised step: the real transitions, then each env's counterfactual rows.
+
+        Args:
+            obs: the observations, one per env.
+            next_obs: the next observations.
+            action: the actions, as SB3 stores them (scaled for ``Box`` actions).
+            reward: the rewards.
+            done: the terminations.
+            infos: the step infos; each must hold ``"counterfactual"``, a
+                :class:`~crm.crossproduct.CounterfactualRows`.
+
+        Raises:
+            CRMError: an info has no counterfactual rows (the env is not a cross-product with
+                counterfactual info switched on, or a wrapper dropped the info).
+        """
         n = self.env_count
         action = np.asarray(action).reshape(n, self.action_dim)
         timeouts = np.array([info.get("TimeLimit.truncated", False) for info in infos])
@@ -114,8 +155,12 @@ class CounterfactualReplayBuffer(ReplayBuffer):
     def _write(self, obs, next_obs, action, reward, done, timeout) -> None:
         count = len(reward)
         if count > self.buffer_size:  # keep the newest rows
-            obs, next_obs, action = obs[-self.buffer_size:], next_obs[-self.buffer_size:], action[-self.buffer_size:]
-            reward, done, timeout = reward[-self.buffer_size:], done[-self.buffer_size:], timeout[-self.buffer_size:]
+            obs, next_obs, action = (
+                obs[-self.buffer_size:], next_obs[-self.buffer_size:], action[-self.buffer_size:]
+            )
+            reward, done, timeout = (
+                reward[-self.buffer_size:], done[-self.buffer_size:], timeout[-self.buffer_size:]
+            )
             count = self.buffer_size
         slots = (self.pos + np.arange(count)) % self.buffer_size
         self.observations[slots, 0] = obs
@@ -163,7 +208,9 @@ class CounterfactualMixin:
         buffer_cls = kwargs.get("replay_buffer_class")
         if buffer_cls is None:
             kwargs["replay_buffer_class"] = CounterfactualReplayBuffer
-        elif not (isinstance(buffer_cls, type) and issubclass(buffer_cls, CounterfactualReplayBuffer)):
+        elif not (
+            isinstance(buffer_cls, type) and issubclass(buffer_cls, CounterfactualReplayBuffer)
+        ):
             raise CRMError(
                 f"{type(self).__name__} stores counterfactual rows through its own replay "
                 f"buffer; replay_buffer_class={getattr(buffer_cls, '__name__', buffer_cls)} "

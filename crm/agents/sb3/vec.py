@@ -25,7 +25,8 @@ class DispatchSubprocVecEnv(SubprocVecEnv):
 
     >>> import gymnasium as gym, gridworlds
     >>> # "gridworlds:" makes each worker import the package that registers the id
-    >>> envs = DispatchSubprocVecEnv([lambda: gym.make("gridworlds:gridworlds/Letter-Count-v0")] * 2)
+    >>> make = lambda: gym.make("gridworlds:gridworlds/Letter-Count-v0")
+    >>> envs = DispatchSubprocVecEnv([make] * 2)
     >>> _ = envs.reset()
     >>> _, _, _, infos = envs.step([0, 1])
     >>> [len(info["counterfactual"].rewards) > 0 for info in infos]
