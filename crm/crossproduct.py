@@ -98,7 +98,8 @@ class CounterfactualRows(NamedTuple):
     """The counterfactual rows of one step, as put in ``info["counterfactual"]``.
 
     One row per configuration other than the real one; ``dones`` is machine termination or
-    ground termination (a time limit is not a terminal). Actions are the step's own.
+    ground termination (a time limit is not a terminal). Actions are the step's own. The
+    arrays are read-only (copy them to change them).
 
     Attributes:
         obs: the observations, one row per configuration.
@@ -133,6 +134,11 @@ class CounterfactualRows(NamedTuple):
     next_obs: np.ndarray
     rewards: np.ndarray
     dones: np.ndarray
+
+    def __deepcopy__(self, memo: dict) -> CounterfactualRows:
+        # read-only arrays made fresh each step: SB3's DummyVecEnv deep-copies every info, and
+        # copying the rows would cost as much as computing them
+        return self
 
 
 def _same(x: Any, y: Any) -> bool:
@@ -284,6 +290,7 @@ class CrossProduct(gym.Env):
         self.counterfactual_info = False
         self._obs_tails: dict[tuple[int, tuple[int, ...]], np.ndarray] = {}
         self._cf_by_label: dict[int, tuple] = {}
+        self._cf_other: dict[tuple, tuple] = {}
 
     @property
     def u(self) -> int:
@@ -555,11 +562,39 @@ class CrossProduct(gym.Env):
         self.counterfactual_info = bool(enabled)
 
     def _counterfactual_rows(self, s, a, s_next, label, ui, c, ground_terminated):
+        key = (label, ui, c)
+        rows = self._cf_other.get(key)
+        if rows is None:
+            rows = self._cf_other_batch(label, ui, c)
+        machine_obs, next_machine_obs, base_rewards, fns, machine_dones = rows
+        rewards = base_rewards.copy()
+        for fn, where in fns:  # each reward callable runs once: its value is the same on all rows
+            rewards[where] = float(fn(s, a, s_next))
+        g = self._n_ground
+        obs = np.empty((len(rewards), g + machine_obs.shape[1]), dtype=np.float32)
+        obs[:, :g] = self._flatten(s)
+        obs[:, g:] = machine_obs
+        next_obs = np.empty_like(obs)
+        next_obs[:, :g] = self._flatten(s_next)
+        next_obs[:, g:] = next_machine_obs
+        dones = np.ones_like(machine_dones) if ground_terminated else machine_dones.copy()
+        for array in (obs, next_obs, rewards, dones):
+            array.flags.writeable = False
+        return CounterfactualRows(obs, next_obs, rewards, dones)
+
+    def _cf_other_batch(self, label: int, ui: int, c: tuple) -> tuple:
+        """The rows of a label's batch other than configuration ``(ui, c)``, cached."""
         batch = self._cf_by_label.get(label) or self._cf_batch(label)
         other = ~((batch[1] == ui) & (batch[2] == c).all(axis=1))
-        obs, next_obs, rewards = self._rows(batch, s, a, s_next, rows=other)
-        dones = batch[9][other] | bool(ground_terminated)
-        return CounterfactualRows(obs, next_obs, rewards, dones)
+        rows = np.flatnonzero(other)
+        position = np.full(len(other), -1)
+        position[rows] = np.arange(len(rows))
+        fns = [(fn, position[where[other[where]]]) for fn, where in batch[8]]
+        sub = (batch[5][rows], batch[6][rows], batch[7][rows], [f for f in fns if len(f[1])],
+               batch[9][rows])
+        if len(self._cf_other) < 1 << 14:
+            self._cf_other[(label, ui, c)] = sub
+        return sub
 
     def _cf_batch(self, label: int) -> tuple:
         """Everything of a counterfactual batch that depends only on the label, cached."""

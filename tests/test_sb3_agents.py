@@ -157,3 +157,48 @@ def test_settings_that_cannot_work_are_refused():
         CounterfactualDQN("MlpPolicy", Corridor())
     with pytest.raises(TypeError, match="DispatchSubprocVecEnv needs cross-product envs"):
         DispatchSubprocVecEnv([Corridor], start_method="fork")
+
+
+@pytest.mark.parametrize("buffer_size", [5, 7, 12, 64])
+def test_buffer_keeps_the_newest_rows_in_order_across_the_wrap(buffer_size):
+    """Steps whose rows fit before the end, straddle it, or exceed the buffer, in a ring."""
+    from gymnasium import spaces
+
+    from crm.crossproduct import CounterfactualRows
+
+    obs_space = spaces.Box(-1e6, 1e6, (2,), np.float32)
+    buf = CounterfactualReplayBuffer(buffer_size, obs_space, spaces.Discrete(3), device="cpu",
+                                     n_envs=2)
+    expected, row_id = [], 0
+    rng = np.random.default_rng(0)
+    for step in range(9):
+        k = [int(rng.integers(0, 4)), int(rng.integers(0, 4))]  # rows per env this step
+        ids = np.arange(row_id, row_id + 2 + sum(k), dtype=np.float32)
+        row_id += len(ids)
+        real, cf = ids[:2], ids[2:]
+        infos, offset = [], 0
+        for e in range(2):
+            mine = cf[offset:offset + k[e]]
+            offset += k[e]
+            infos.append({"counterfactual": CounterfactualRows(
+                np.stack([mine, -mine], 1), np.stack([mine + 0.5, -mine], 1), mine * 10,
+                mine % 2 == 0)})
+        actions = np.array([[step % 3], [(step + 1) % 3]])
+        buf.add(np.stack([real, -real], 1), np.stack([real + 0.5, -real], 1), actions,
+                real * 10, np.zeros(2), infos)
+        expected += [(i, actions[0, 0] if j == 0 else actions[1, 0])
+                     for j, i in enumerate(real)]
+        offset = 0
+        for e in range(2):
+            expected += [(i, actions[e, 0]) for i in cf[offset:offset + k[e]]]
+            offset += k[e]
+    assert buf.counterfactual_rows_added == row_id - 18
+    newest = expected[-buffer_size:]
+    stored = len(newest)
+    order = (np.arange(stored) + (buf.pos if buf.full else 0)) % buffer_size
+    ids = buf.observations[order, 0, 0]
+    np.testing.assert_array_equal(ids, [i for i, _ in newest])
+    np.testing.assert_array_equal(buf.next_observations[order, 0, 0], ids + 0.5)
+    np.testing.assert_array_equal(buf.rewards[order, 0], ids * 10)
+    np.testing.assert_array_equal(buf.actions[order, 0, 0], [a for _, a in newest])
+    assert buf.full == (len(expected) >= buffer_size)

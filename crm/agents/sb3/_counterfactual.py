@@ -118,39 +118,55 @@ class CounterfactualReplayBuffer(ReplayBuffer):
         """
         n = self.env_count
         action = np.asarray(action).reshape(n, self.action_dim)
-        timeouts = np.array([info.get("TimeLimit.truncated", False) for info in infos])
-        blocks_obs = [np.asarray(obs).reshape(n, *self.obs_shape)]
-        blocks_next = [np.asarray(next_obs).reshape(n, *self.obs_shape)]
-        blocks_act = [action]
-        blocks_rew = [np.asarray(reward, dtype=np.float32).reshape(n)]
-        blocks_done = [np.asarray(done, dtype=np.float32).reshape(n)]
-        blocks_timeout = [timeouts.astype(np.float32)]
+        timeouts = np.array([info.get("TimeLimit.truncated", False) for info in infos],
+                            dtype=np.float32)
+        real = (np.asarray(obs).reshape(n, *self.obs_shape),
+                np.asarray(next_obs).reshape(n, *self.obs_shape), action,
+                np.asarray(reward, dtype=np.float32).reshape(n),
+                np.asarray(done, dtype=np.float32).reshape(n), timeouts)
+        rows = []
         for i, info in enumerate(infos):
-            rows = info.get("counterfactual")
-            if rows is None:
+            r = info.get("counterfactual")
+            if r is None:
                 raise CRMError(
                     f"env {i} gave no counterfactual rows in its info; counterfactual agents "
                     "need crm.crossproduct.CrossProduct envs (switched on with "
                     "set_counterfactual_info), and wrappers that keep the info"
                 )
-            k = len(rows.rewards)
-            if k == 0:
-                continue
-            blocks_obs.append(rows.obs.reshape(k, *self.obs_shape))
-            blocks_next.append(rows.next_obs.reshape(k, *self.obs_shape))
-            blocks_act.append(np.repeat(action[i][None], k, axis=0))
-            blocks_rew.append(rows.rewards.astype(np.float32))
-            blocks_done.append(rows.dones.astype(np.float32))
-            blocks_timeout.append(np.zeros(k, dtype=np.float32))
-            self.counterfactual_rows_added += k
-        self._write(
-            np.concatenate(blocks_obs),
-            np.concatenate(blocks_next),
-            np.concatenate(blocks_act),
-            np.concatenate(blocks_rew),
-            np.concatenate(blocks_done),
-            np.concatenate(blocks_timeout),
-        )
+            if len(r.rewards):
+                rows.append((i, r))
+        total = n + sum(len(r.rewards) for _, r in rows)
+        self.counterfactual_rows_added += total - n
+        if self.pos + total <= self.buffer_size:  # the usual case: one contiguous run of slots
+            pos = self._put(self.pos, *real)
+            for i, r in rows:
+                k = len(r.rewards)
+                pos = self._put(pos, r.obs.reshape(k, *self.obs_shape),
+                                r.next_obs.reshape(k, *self.obs_shape), action[i], r.rewards,
+                                r.dones, 0.0)
+            if pos == self.buffer_size:
+                self.full = True
+            self.pos = pos % self.buffer_size
+            return
+        blocks = [real] + [
+            (r.obs.reshape(len(r.rewards), *self.obs_shape),
+             r.next_obs.reshape(len(r.rewards), *self.obs_shape),
+             np.repeat(action[i][None], len(r.rewards), axis=0), r.rewards.astype(np.float32),
+             r.dones.astype(np.float32), np.zeros(len(r.rewards), dtype=np.float32))
+            for i, r in rows]
+        self._write(*(np.concatenate(column) for column in zip(*blocks)))
+
+    def _put(self, pos: int, obs, next_obs, action, reward, done, timeout) -> int:
+        """Write rows into the slots from ``pos`` on (no wrap-around); returns the next slot."""
+        end = pos + len(reward)
+        self.observations[pos:end, 0] = obs
+        self.next_observations[pos:end, 0] = next_obs
+        self.actions[pos:end, 0] = action
+        self.rewards[pos:end, 0] = reward
+        self.dones[pos:end, 0] = done
+        if self.handle_timeout_termination:
+            self.timeouts[pos:end, 0] = timeout
+        return end
 
     def _write(self, obs, next_obs, action, reward, done, timeout) -> None:
         count = len(reward)
