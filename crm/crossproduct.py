@@ -615,6 +615,10 @@ class CrossProduct(gym.Env):
         infos = CounterfactualInfo(machine.states, u_idx, c, next_u, next_c)
         batch = (keep, u_idx, c, next_u, next_c, machine_obs, next_machine_obs, rewards, fns,
                  machine.edge_terminal[edges], infos)
+        # shared by every later batch of this label (infos is returned as is): read-only
+        for array in (*batch[:8], batch[9], *vars(infos).values()):
+            if isinstance(array, np.ndarray):
+                array.flags.writeable = False
         if len(self._cf_by_label) < 1 << 12:
             self._cf_by_label[label] = batch
         return batch

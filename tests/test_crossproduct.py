@@ -286,3 +286,24 @@ def test_detectors_are_collected_once_in_definition_order_with_inheritance():
     assert Child()(0, 0, 0) == {CorridorEvent.LEFT_END, CorridorEvent.RIGHT_END}
     assert Child.event_enum is CorridorEvent
     assert not hasattr(Child, "event") or Child.event is LabellingFunction.event
+
+
+def test_counterfactual_results_cannot_corrupt_the_cached_batches():
+    """What a user gets back is theirs to change, or read-only: never the cache itself."""
+    env = CrossProduct(Corridor(), BounceCount(), CorridorLF())
+    env.set_counterfactual_info()
+    obs, _ = env.reset(seed=0)
+    nxt, _, _, _, info = env.step(1)
+    s, s2 = env.to_ground_obs(obs), env.to_ground_obs(nxt)
+    first = env.generate_counterfactual_experience(s, 1, s2)
+    for array in first[:5]:  # obs, actions, next_obs, rewards, dones: fresh copies
+        array[...] = 0
+    with pytest.raises(ValueError, match="read-only"):
+        first[5].next_machine_state[0] = 99
+    rows = info["counterfactual"]
+    with pytest.raises(ValueError, match="read-only"):
+        rows.rewards[0] = 99.0
+    assert copy.deepcopy(rows) is rows  # immutable, so vec envs' info copies share it
+    again = env.generate_counterfactual_experience(s, 1, s2)
+    assert again[0].any() and np.array_equal(again[5].next_machine_state,
+                                              first[5].next_machine_state)
