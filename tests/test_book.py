@@ -19,8 +19,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 BUILD = ROOT / "scripts" / "build_book.py"
 CHECK = ROOT / "scripts" / "check_book.py"
-# chapter 08 (case study 2) joins when its full-budget results land (issue 4)
-PLANNED_CHAPTERS = range(1, 8)
+PLANNED_CHAPTERS = range(1, 9)
 
 
 def _run(args: list[str], timeout: int) -> subprocess.CompletedProcess:
