@@ -406,6 +406,8 @@ class CrossProduct(gym.Env):
                 f"machine={type(self.machine).__name__}, lf={type(self.lf).__name__}, "
                 f"max_steps={self.max_steps})")
 
+    __str__ = __repr__  # gymnasium.Env's __str__ would hide it behind "<CrossProduct instance>"
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Reset the ground env (``seed`` and ``options`` are passed on) and the machine.
 

@@ -307,3 +307,9 @@ def test_counterfactual_results_cannot_corrupt_the_cached_batches():
     again = env.generate_counterfactual_experience(s, 1, s2)
     assert again[0].any() and np.array_equal(again[5].next_machine_state,
                                               first[5].next_machine_state)
+
+
+def test_printing_an_env_shows_what_it_is_made_of():
+    env = CrossProduct(Corridor(), LeftThenRight(), CorridorLF(), max_steps=10)
+    assert str(env) == repr(env)
+    assert "machine=LeftThenRight" in str(env) and "max_steps=10" in str(env)

@@ -206,3 +206,12 @@ def test_arbitrary_unicode_parses_or_raises_our_error_only(text):
         parse_formula(text)
     except FormulaSyntaxError:
         pass
+
+
+def test_evaluating_with_the_wrong_number_of_counters_is_a_counter_error():
+    from crm.errors import CounterError
+
+    formula = parse_formula("A / (Z, NZ)")
+    assert formula.evaluate({"A"}, (0, 3))
+    with pytest.raises(CounterError, match="2 counter conditions, got 1 counter values"):
+        formula.evaluate({"A"}, (0,))

@@ -307,6 +307,10 @@ def test_dict_and_json_round_trip_with_named_callables():
             assert a[:2] == b[:2] and a[2](0, 0, [3]) == b[2](0, 0, [3])
     plain = rm({0: {"A": -1, "NOT A": 0}}, {0: {"A": 2.5, "NOT A": 0}})
     assert RewardMachine.from_dict(plain.to_dict()).to_dict() == plain.to_dict()
+    # a vocabulary given on import is checked, from JSON as from a dict
+    with pytest.raises(UnknownEventError, match="'A'"):
+        RewardMachine.from_json(plain.to_json(), events=["B", "C"])
+    assert RewardMachine.from_json(plain.to_json(), events=["A", "B"]).to_dict() == plain.to_dict()
 
 
 def test_export_refuses_unnamed_callables_and_import_names_missing_ones():

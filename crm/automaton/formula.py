@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from crm.errors import FormulaSyntaxError, UnknownEventError
+from crm.errors import CounterError, FormulaSyntaxError, UnknownEventError
 
 KEYWORDS = frozenset({"AND", "OR", "NOT", "TRUE", "FALSE"})
 COUNTER_CONDITIONS = ("Z", "NZ", "-")
@@ -474,11 +474,12 @@ class Formula:
                 formula has no counter part).
 
         Raises:
-            ValueError: the number of counter values differs from the counter conditions.
+            CounterError: the number of counter values differs from the counter conditions
+                (a ``ValueError`` too).
         """
         if self.counters is not None:
             if len(counters) != len(self.counters):
-                raise ValueError(
+                raise CounterError(
                     f"formula {self.text!r} has {len(self.counters)} counter conditions, "
                     f"got {len(counters)} counter values"
                 )

@@ -807,9 +807,10 @@ class Machine:
         return machine
 
     @classmethod
-    def from_json(cls, text: str, rewards: Mapping[str, RewardFn] | None = None) -> Machine:
-        """Build a machine from :meth:`to_json` text."""
-        return cls.from_dict(json.loads(text), rewards=rewards)
+    def from_json(cls, text: str, rewards: Mapping[str, RewardFn] | None = None,
+                  events: Any = None) -> Machine:
+        """Build a machine from :meth:`to_json` text (arguments as :meth:`from_dict`)."""
+        return cls.from_dict(json.loads(text), rewards=rewards, events=events)
 
     # ------------------------------------------------------------------ drawing
 
