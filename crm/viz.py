@@ -407,18 +407,14 @@ def draw(
     )
 
     label_box = dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.9)
+
+    def edge_text(anchor, s, color):
+        ax.text(*anchor, s, ha="center", va="center", fontsize=fontsize, color=color,
+                bbox=label_box, zorder=7)
+
     for kind, u, v, rad, anchor, s in final:
         if kind == "note":
-            ax.text(
-                *anchor,
-                s,
-                ha="center",
-                va="center",
-                fontsize=fontsize,
-                color="#990000",
-                bbox=label_box,
-                zorder=7,
-            )
+            edge_text(anchor, s, "#990000")
             continue
         if kind == "loop":
             x, y = pos[u]
@@ -433,16 +429,7 @@ def draw(
                     color="#b45f06",
                 )
             )
-            ax.text(
-                *anchor,
-                s,
-                ha="center",
-                va="center",
-                fontsize=fontsize,
-                color="#7f3f00",
-                bbox=label_box,
-                zorder=7,
-            )
+            edge_text(anchor, s, "#7f3f00")
             continue
         colour = "#cc4125" if v in shared else "#38761d"
         ax.add_patch(
@@ -459,16 +446,7 @@ def draw(
             )
         )
         if s is not None:
-            ax.text(
-                *anchor,
-                s,
-                ha="center",
-                va="center",
-                fontsize=fontsize,
-                color="#274e13",
-                bbox=label_box,
-                zorder=7,
-            )
+            edge_text(anchor, s, "#274e13")
     for u, (x, y) in pos.items():
         terminal = machine.is_terminal(u)
         colour = "#d9ead3" if u == machine.u_0 else ("#f4cccc" if terminal else "#ffffff")
