@@ -349,10 +349,13 @@ HYPERPARAMS: dict[int, dict[str, dict[str, Any]]] = {
                     gamma=0.99, policy_kwargs=dict(net_arch=[128, 128])),
     },
     2: {
+        # DDPG's deterministic actor was unstable with TD3's 64-64 networks (C-DDPG solved 1
+        # of 5 seeds, climbing and falling back); 256-256 solved both pilot seeds (10, 11,
+        # outside the study) where 64-64 failed both, at learning rate 1e-3 and 3e-4 alike
         "DDPG": dict(
             n_envs=4, reward_scale=0.1, learning_rate=1e-3, buffer_size=1_200_000,
             learning_starts=5_000, batch_size=256, gamma=0.99, train_freq=1, gradient_steps=1,
-            action_noise_sigma=0.3, policy_kwargs=dict(net_arch=[64, 64]),
+            action_noise_sigma=0.3, policy_kwargs=dict(net_arch=[256, 256]),
         ),
         "TD3": dict(
             n_envs=4, reward_scale=0.1, learning_rate=1e-3, buffer_size=1_200_000,
@@ -937,7 +940,9 @@ def run_case_study(
     a process pool (spawned, one torch thread each). If ``out_dir`` is given, every finished
     run's rows are appended to ``out_dir/case<N>_curves.csv`` as it finishes (so an
     interrupted study keeps what it finished; with ``resume=True`` runs already in that file
-    are not run again) and the figure ``case<N>_curves.png`` is drawn at the end.
+    are not run again, otherwise they are replaced; runs of other algorithms or seeds in the
+    file are kept) and the figure ``case<N>_curves.png`` of every run in the file is drawn at
+    the end.
     ``hyperparams`` maps a (standard) algorithm name to overrides of :data:`HYPERPARAMS`.
 
     Args:
@@ -988,16 +993,22 @@ def run_case_study(
         raise ValueError("no seeds to run")
     csv_path = None if out_dir is None else Path(out_dir) / f"case{c.case}_curves.csv"
     done: dict[str, dict[int, dict[str, np.ndarray]]] = {a: {} for a in algos}
+    others: dict[str, dict[int, dict[str, np.ndarray]]] = {}  # runs in the file, not ours
     if csv_path is not None and csv_path.exists():
-        if resume:
-            previous = read_csv(csv_path).get(c.case, {})
-            for a, stacked in previous.items():
-                if a in done:
-                    for i, s in enumerate(stacked["seeds"]):
-                        done[a][int(s)] = {k: (stacked[k] if k == "steps" else stacked[k][i])
-                                           for k in CURVE_KEYS}
-        else:
-            csv_path.unlink()
+        previous = read_csv(csv_path).get(c.case, {})
+        for a, stacked in previous.items():
+            for i, s in enumerate(stacked["seeds"]):
+                curve = {k: (stacked[k] if k == "steps" else stacked[k][i]) for k in CURVE_KEYS}
+                if a in done and int(s) in seed_list:
+                    if resume:
+                        done[a][int(s)] = curve
+                else:
+                    others.setdefault(a, {})[int(s)] = curve
+        # the file keeps the other runs; the runs of this call are (re)written below
+        write_csv([r for a in others for s in sorted(others[a]) for r in
+                   _rows(c.case, a, s, others[a][s])]
+                  + [r for a in done for s in sorted(done[a]) for r in
+                     _rows(c.case, a, s, done[a][s])], csv_path)
     kwargs = dict(eval_every=eval_every, eval_episodes=eval_episodes,
                   eval_max_steps=eval_max_steps)
     jobs = [
@@ -1034,11 +1045,15 @@ def run_case_study(
     outer.close()
     results = {a: stack_curves(done[a]) for a in algos if done[a]}
     if csv_path is not None:
-        # rewrite in a stable order (algorithm, seed, step), whatever the finishing order
-        rows = [r for a in algos for s in sorted(done[a]) for r in _rows(c.case, a, s, done[a][s])]
-        write_csv(rows, csv_path)
+        # rewrite in a stable order (algorithm, seed, step), whatever the finishing order;
+        # runs of other algorithms or seeds already in the file are kept
+        order = list(c.algos) + [a for a in {**others, **done} if a not in c.algos]
+        runs = {a: {**others.get(a, {}), **done.get(a, {})} for a in order}
+        write_csv([r for a in order for s in sorted(runs[a]) for r in
+                   _rows(c.case, a, s, runs[a][s])], csv_path)
         if plot:
-            plot_curves(results, c, path=csv_path.with_suffix(".png"))
+            plot_curves({a: stack_curves(runs[a]) for a in order if runs[a]}, c,
+                        path=csv_path.with_suffix(".png"))
     return results
 
 

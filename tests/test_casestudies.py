@@ -207,6 +207,24 @@ def test_resume_keeps_finished_runs(tmp_path, monkeypatch):
     assert len(cs.read_csv(tmp_path / "case2_curves.csv")[2]["PPO"]["seeds"]) == 1
 
 
+def test_a_run_of_some_algorithms_keeps_the_other_runs_in_the_file(tmp_path, monkeypatch):
+    """Rerunning one algorithm (say, with new settings) replaces its runs and nothing else."""
+    kw = dict(steps=64, out_dir=tmp_path, progress_bar=False, plot=False, **TINY)
+    cs.run_case_study(2, ["PPO", "A2C"], seeds=[0, 1], **kw)
+    before = cs.read_csv(tmp_path / "case2_curves.csv")[2]
+    calls = []
+    real = cs._train_job
+    monkeypatch.setattr(cs, "_train_job", lambda job: calls.append(job[1:3]) or real(job))
+    cs.run_case_study(2, ["PPO"], seeds=[1], **kw)  # no resume: PPO seed 1 is run again
+    assert calls == [("PPO", 1)]
+    after = cs.read_csv(tmp_path / "case2_curves.csv")[2]
+    assert set(after) == {"PPO", "A2C"}
+    assert list(after["PPO"]["seeds"]) == [0, 1] and list(after["A2C"]["seeds"]) == [0, 1]
+    for key in ("return_mean", "success_rate"):
+        np.testing.assert_array_equal(after["A2C"][key], before["A2C"][key])
+        np.testing.assert_array_equal(after["PPO"][key], before["PPO"][key])  # seeded: same
+
+
 def test_read_csv_refuses_a_foreign_file(tmp_path):
     bad = tmp_path / "x.csv"
     bad.write_text("a,b\n1,2\n")
