@@ -11,7 +11,9 @@ For case N this writes, in ``--out`` (default ``notebooks/results``):
 - ``caseN_curves.png``: mean ± 1 std over seeds of success rate, progress and return;
 - ``caseN_summary.txt``: the final-performance table;
 - ``caseN_run.json``: what was run (command, budget, seeds, hyper-parameters, wall time,
-  machine, git commit), so that the committed results say how they were made.
+  machine, git commit), so that the committed results say how they were made; earlier
+  invocations that wrote into the same CSV (``--resume``, or ``--algos`` rerunning some
+  algorithms) are kept under ``"earlier"``.
 
 The budget defaults to ``crm.casestudies.CASES[N].steps`` (tiny under ``CRM_FAST=1``).
 Finished runs are appended to the CSV as they finish; ``--resume`` skips those already there.
@@ -91,9 +93,10 @@ def main(argv: list[str] | None = None) -> int:
         resume=args.resume,
     )
     wall = time.time() - t0
-    table = cs.summary_table(results)
-    print(table)
     stem = f"case{case.case}"
+    # the summary covers every run in the CSV (earlier invocations' included)
+    table = cs.summary_table(cs.read_csv(out / f"{stem}_curves.csv")[case.case])
+    print(table)
     (out / f"{stem}_summary.txt").write_text(table + "\n", encoding="utf-8")
     words = [sys.argv[0], *(sys.argv[1:] if argv is None else argv)]
     fast = cs.fast_mode()
@@ -122,8 +125,11 @@ def main(argv: list[str] | None = None) -> int:
         "git_commit": _git_commit(),
         "finished": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
-    (out / f"{stem}_run.json").write_text(json.dumps(meta, indent=2, default=str) + "\n",
-                                          encoding="utf-8")
+    meta_path = out / f"{stem}_run.json"
+    if meta_path.exists():  # earlier invocations that wrote runs into the same CSV
+        earlier = json.loads(meta_path.read_text(encoding="utf-8"))
+        meta["earlier"] = earlier.pop("earlier", []) + [earlier]
+    meta_path.write_text(json.dumps(meta, indent=2, default=str) + "\n", encoding="utf-8")
     print(f"wrote {out / (stem + '_curves.csv')}, .png, _summary.txt, _run.json "
           f"in {wall / 60:.1f} min", flush=True)
     return 0
