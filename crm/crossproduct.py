@@ -527,16 +527,12 @@ class CrossProduct(gym.Env):
         actions = np.repeat(np.asarray(action)[None], len(rewards), axis=0)
         return obs, actions, next_obs, rewards, batch[9].copy(), batch[10]
 
-    def _rows(self, batch: tuple, s: Any, a: Any, s_next: Any, rows: Any = None):
-        """Observations, next observations and rewards of a cached batch (or some of its rows)."""
+    def _rows(self, batch: tuple, s: Any, a: Any, s_next: Any):
+        """Observations, next observations and rewards of a cached batch."""
         _, u_idx, c, next_u, next_c, machine_obs, next_machine_obs, rewards, fns, _, _ = batch
         rewards = rewards.copy()
         for fn, where in fns:  # each reward callable runs once: its value is the same on all rows
             rewards[where] = float(fn(s, a, s_next))
-        if rows is not None:
-            u_idx, c, next_u, next_c = u_idx[rows], c[rows], next_u[rows], next_c[rows]
-            machine_obs, next_machine_obs = machine_obs[rows], next_machine_obs[rows]
-            rewards = rewards[rows]
         n = len(u_idx)
         if self._custom_obs:
             states = self.machine.states
@@ -564,36 +560,23 @@ class CrossProduct(gym.Env):
         self.counterfactual_info = bool(enabled)
 
     def _counterfactual_rows(self, s, a, s_next, label, ui, c, ground_terminated):
-        key = (label, ui, c)
-        rows = self._cf_other.get(key)
-        if rows is None:
-            rows = self._cf_other_batch(label, ui, c)
-        machine_obs, next_machine_obs, base_rewards, fns, machine_dones = rows
-        rewards = base_rewards.copy()
-        for fn, where in fns:  # each reward callable runs once: its value is the same on all rows
-            rewards[where] = float(fn(s, a, s_next))
-        g = self._n_ground
-        obs = np.empty((len(rewards), g + machine_obs.shape[1]), dtype=np.float32)
-        obs[:, :g] = self._flatten(s)
-        obs[:, g:] = machine_obs
-        next_obs = np.empty_like(obs)
-        next_obs[:, :g] = self._flatten(s_next)
-        next_obs[:, g:] = next_machine_obs
-        dones = np.ones_like(machine_dones) if ground_terminated else machine_dones.copy()
+        sub = self._cf_other.get((label, ui, c)) or self._cf_other_batch(label, ui, c)
+        obs, next_obs, rewards = self._rows(sub, s, a, s_next)
+        dones = np.ones_like(sub[9]) if ground_terminated else sub[9].copy()
         for array in (obs, next_obs, rewards, dones):
             array.flags.writeable = False
         return CounterfactualRows(obs, next_obs, rewards, dones)
 
     def _cf_other_batch(self, label: int, ui: int, c: tuple) -> tuple:
-        """The rows of a label's batch other than configuration ``(ui, c)``, cached."""
+        """A label's batch without configuration ``(ui, c)`` (same layout), cached."""
         batch = self._cf_by_label.get(label) or self._cf_batch(label)
         other = ~((batch[1] == ui) & (batch[2] == c).all(axis=1))
         rows = np.flatnonzero(other)
         position = np.full(len(other), -1)
         position[rows] = np.arange(len(rows))
         fns = [(fn, position[where[other[where]]]) for fn, where in batch[8]]
-        sub = (batch[5][rows], batch[6][rows], batch[7][rows], [f for f in fns if len(f[1])],
-               batch[9][rows])
+        sub = (None, *(array[rows] for array in batch[1:8]), [f for f in fns if len(f[1])],
+               batch[9][rows], None)
         if len(self._cf_other) < 1 << 14:
             self._cf_other[(label, ui, c)] = sub
         return sub

@@ -313,3 +313,26 @@ def test_printing_an_env_shows_what_it_is_made_of():
     env = CrossProduct(Corridor(), LeftThenRight(), CorridorLF(), max_steps=10)
     assert str(env) == repr(env)
     assert "machine=LeftThenRight" in str(env) and "max_steps=10" in str(env)
+
+
+def test_counterfactual_info_rows_use_a_subclass_encoding():
+    """The rows SB3 agents store go through the same _get_obs as the env's observations."""
+    class ScaledCP(CrossProduct):
+        def _get_obs(self, ground_obs, u, c):
+            return np.array([ground_obs[0] / 6, self.machine.index[u], *c], dtype=np.float32)
+
+        def _to_ground_obs(self, obs):
+            return np.array([round(obs[0] * 6)])
+
+    env = ScaledCP(Corridor(), BounceCount(), CorridorLF())
+    env.set_counterfactual_info()
+    obs, _ = env.reset(seed=0)
+    nxt, _, _, _, info = env.step(1)
+    rows = info["counterfactual"]
+    assert rows.obs.shape == (3, 3) and rows.next_obs.shape == (3, 3)
+    batch = env.generate_counterfactual_experience(env.to_ground_obs(obs), 1,
+                                                   env.to_ground_obs(nxt))
+    real = (batch[0] == obs).all(axis=1)
+    np.testing.assert_array_equal(rows.obs, batch[0][~real])
+    np.testing.assert_array_equal(rows.next_obs, batch[2][~real])
+    np.testing.assert_array_equal(rows.rewards, batch[3][~real])
