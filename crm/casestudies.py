@@ -1004,11 +1004,18 @@ def run_case_study(
                         done[a][int(s)] = curve
                 else:
                     others.setdefault(a, {})[int(s)] = curve
-        # the file keeps the other runs; the runs of this call are (re)written below
-        write_csv([r for a in others for s in sorted(others[a]) for r in
-                   _rows(c.case, a, s, others[a][s])]
-                  + [r for a in done for s in sorted(done[a]) for r in
-                     _rows(c.case, a, s, done[a][s])], csv_path)
+
+    def runs_in_file() -> dict[str, dict[int, dict[str, np.ndarray]]]:
+        """The file's runs: the other ones and this call's, in a stable order."""
+        order = list(c.algos) + [a for a in {**others, **done} if a not in c.algos]
+        return {a: {**others.get(a, {}), **done.get(a, {})} for a in order}
+
+    def write_runs(runs: Mapping[str, Mapping[int, Mapping[str, np.ndarray]]]) -> None:
+        write_csv([r for a in runs for s in sorted(runs[a]) for r in
+                   _rows(c.case, a, s, runs[a][s])], csv_path)
+
+    if csv_path is not None and csv_path.exists():
+        write_runs(runs_in_file())  # the runs this call (re)makes are appended as they finish
     kwargs = dict(eval_every=eval_every, eval_episodes=eval_episodes,
                   eval_max_steps=eval_max_steps)
     jobs = [
@@ -1047,12 +1054,10 @@ def run_case_study(
     if csv_path is not None:
         # rewrite in a stable order (algorithm, seed, step), whatever the finishing order;
         # runs of other algorithms or seeds already in the file are kept
-        order = list(c.algos) + [a for a in {**others, **done} if a not in c.algos]
-        runs = {a: {**others.get(a, {}), **done.get(a, {})} for a in order}
-        write_csv([r for a in order for s in sorted(runs[a]) for r in
-                   _rows(c.case, a, s, runs[a][s])], csv_path)
+        runs = runs_in_file()
+        write_runs(runs)
         if plot:
-            plot_curves({a: stack_curves(runs[a]) for a in order if runs[a]}, c,
+            plot_curves({a: stack_curves(r) for a, r in runs.items() if r}, c,
                         path=csv_path.with_suffix(".png"))
     return results
 
