@@ -1,31 +1,12 @@
-"""The ``crm`` command line: ``crm run EXPERIMENT [options]``.
+"""Tabular experiments: Q-learning vs counterfactual Q-learning against the exact optimum.
 
-Experiments live in :data:`EXPERIMENTS`, a dict ``name -> Experiment``; adding an entry adds a
-sub-command. The built-in ones train tabular Q-learning and counterfactual Q-learning over
-several seeds and compare them with the exact optimum (:mod:`crm.solve`):
-
-* ``crm run office`` -- the four OfficeWorld tasks (``gridworlds.office``);
-* ``crm run letter`` -- the LetterWorld counting task (``gridworlds.letter``).
-
-Each of those writes ``curves.csv`` (one row per task, agent, seed and curve point) and
-``curves.png`` (learning curves normalised by the optimum, mean and min-max spread over seeds)
-to ``--out`` and prints a summary table. With the environment variable ``CRM_FAST=1`` the
-default budgets shrink to a few seconds (for tests).
-
-The paper's two PuckWorld case studies train SB3 agents and their counterfactual versions
-(:mod:`crm.casestudies`; notebooks 07 and 08 show the committed full-budget results):
-
-* ``crm run puck-rm`` -- case study 1, the sequential task (RM), DQN / C-DQN / A2C / PPO;
-* ``crm run puck-crm`` -- case study 2, the counting task (CRM), DDPG / TD3 / SAC, their
-  counterfactual versions, A2C and PPO.
-
-They write ``caseN_curves.csv``, ``caseN_curves.png`` and ``caseN_summary.txt`` to ``--out``.
-
->>> sorted(EXPERIMENTS)
-['letter', 'office', 'puck-crm', 'puck-rm']
->>> main(["run", "office", "--help"])  # doctest: +ELLIPSIS
-usage: crm run office [-h] ...
-0
+:class:`TabularExperiment` trains both agents on a family of tabular tasks over several seeds
+and normalises their reward per step by the exact epsilon-greedy optimum
+(:mod:`crm.solve`). :data:`OFFICE` (``crm run office``) and :data:`LETTER`
+(``crm run letter``) are the built-in ones. Each writes ``curves.csv`` (one row per task,
+agent, seed and curve point) and ``curves.png`` (normalised learning curves, mean and min-max
+spread over seeds) and prints a summary table. With ``CRM_FAST=1`` the default budgets shrink
+to a few seconds (for tests).
 """
 
 from __future__ import annotations
@@ -36,58 +17,17 @@ import functools
 import os
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from crm.errors import closest
+from crm.experiments.cases import fast_mode as fast
 
-__all__ = ["EXPERIMENTS", "CaseStudyExperiment", "Experiment", "TabularExperiment", "main"]
+__all__ = ["AGENTS", "LETTER", "OFFICE", "TabularExperiment", "positive_int"]
 
-
-def fast() -> bool:
-    """Whether ``CRM_FAST=1`` asks for shrunken budgets."""
-    return os.environ.get("CRM_FAST") == "1"
-
-
-def _no_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add no options (the default of :attr:`Experiment.add_arguments`)."""
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """A sub-command of ``crm run``.
-
-    Register one by adding it to :data:`EXPERIMENTS` under the sub-command's name.
-
-    Attributes:
-        help: one line for ``crm run --help``.
-        run: called with the parsed arguments; returns the exit status.
-        add_arguments: called with the sub-command's ``argparse`` parser to add its options
-            (default: adds none).
-
-    Example:
-        >>> def hello(args):
-        ...     print(f"hello, {args.name}")
-        ...     return 0
-        >>> experiment = Experiment("print a greeting", hello,
-        ...                         lambda parser: parser.add_argument("--name", default="world"))
-        >>> from unittest import mock
-        >>> with mock.patch.dict(EXPERIMENTS, {"hello": experiment}):  # restored afterwards
-        ...     main(["run", "hello", "--name", "crm"])
-        hello, crm
-        0
-    """
-
-    help: str
-    run: Callable[[argparse.Namespace], int]
-    add_arguments: Callable[[argparse.ArgumentParser], None] = _no_arguments
-
-
-# ----------------------------------------------------------------------------- tabular runs
 
 AGENTS = {"QL": "QLearningAgent", "CQL": "CounterfactualQLearningAgent"}
 
@@ -166,16 +106,16 @@ class TabularExperiment:
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         """Add ``--seeds``, ``--steps``, ``--every``, ``--out``, ``--jobs``, ``--no-progress``."""
         steps, seeds, every = self.fast if fast() else (self.steps, self.seeds, self.every)
-        parser.add_argument("--seeds", type=_positive, default=seeds,
+        parser.add_argument("--seeds", type=positive_int, default=seeds,
                             help=f"seeds per task and agent (default {seeds})")
-        parser.add_argument("--steps", type=_positive, default=steps,
+        parser.add_argument("--steps", type=positive_int, default=steps,
                             help=f"training steps per run (default {steps})")
-        parser.add_argument("--every", type=_positive, default=every,
+        parser.add_argument("--every", type=positive_int, default=every,
                             help=f"curve resolution and averaging window in steps "
                                  f"(default {every})")
         parser.add_argument("--out", type=Path, default=Path(self.out),
                             help=f"output folder (default {self.out})")
-        parser.add_argument("--jobs", type=_positive, default=1 if fast() else
+        parser.add_argument("--jobs", type=positive_int, default=1 if fast() else
                             min(2, os.cpu_count() or 1),
                             help="parallel training processes (default: up to 2)")
         parser.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -321,7 +261,8 @@ def _steps(value: float, budget: int) -> str:
     return f"> {budget}" if not np.isfinite(value) else f"{value:,.0f}"
 
 
-def _positive(text: str) -> int:
+def positive_int(text: str) -> int:
+    """``argparse`` type: a positive integer."""
     value = int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
@@ -347,147 +288,3 @@ OFFICE = TabularExperiment("office", _office_tasks, steps=50_000, seeds=5, every
 LETTER = TabularExperiment("letter", _letter_tasks, steps=50_000, seeds=5, every=500,
                            out="results/letter", solve_kwargs={"counter_bound": 40},
                            baseline="random", description="the LetterWorld counting task")
-
-
-# ------------------------------------------------------------------------- deep case studies
-
-
-@dataclass(frozen=True)
-class CaseStudyExperiment:
-    """A PuckWorld case study of :mod:`crm.casestudies` as a sub-command.
-
-    Calling it with the parsed arguments of :meth:`add_arguments` runs
-    :func:`crm.casestudies.run_case_study` and writes ``case<N>_curves.csv``,
-    ``case<N>_curves.png`` and ``case<N>_summary.txt`` (the summary table) to ``--out``.
-
-    Attributes:
-        case: the case study's number in :data:`crm.casestudies.CASES`.
-
-    Example:
-        >>> experiment = CaseStudyExperiment(2)
-        >>> experiment.study.name, experiment.study.published_steps
-        ('puck-crm', 50000)
-        >>> parser = argparse.ArgumentParser()
-        >>> experiment.add_arguments(parser)
-        >>> args = parser.parse_args(["--algos", "SAC, CounterfactualSAC", "--seeds", "2"])
-        >>> args.algos, args.seeds, args.out.as_posix()
-        (('SAC', 'CounterfactualSAC'), 2, 'results/puck-crm')
-    """
-
-    case: int
-
-    @property
-    def study(self):
-        """The :class:`crm.casestudies.CaseStudy` this sub-command runs."""
-        from crm import casestudies
-
-        return casestudies.CASES[self.case]
-
-    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
-        """Add ``--seeds``, ``--steps``, ``--algos``, ``--out``, ``--jobs``, ``--resume``, ..."""
-        from crm import casestudies
-
-        study = self.study
-        steps = casestudies.default_steps(study)
-        seeds = 1 if fast() else 5
-        parser.add_argument("--seeds", type=_positive, default=seeds,
-                            help=f"seeds per algorithm (default {seeds})")
-        parser.add_argument("--steps", type=_positive, default=steps,
-                            help=f"environment steps per run (default {steps}; the paper's: "
-                                 f"{study.published_steps})")
-        parser.add_argument("--algos", type=self._algos, default=study.algos,
-                            help="comma-separated algorithms (default: "
-                                 f"{','.join(study.algos)})")
-        parser.add_argument("--out", type=Path, default=Path("results") / study.name,
-                            help=f"output folder (default results/{study.name})")
-        parser.add_argument("--jobs", type=_positive, default=1 if fast() else
-                            min(2, os.cpu_count() or 1),
-                            help="parallel training processes (default: up to 2)")
-        parser.add_argument("--resume", action="store_true",
-                            help="keep the runs already in the output's CSV")
-        parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-
-    def _algos(self, text: str) -> tuple[str, ...]:
-        names = tuple(a.strip() for a in text.split(",") if a.strip())
-        for name in names:
-            if name not in self.study.algos:
-                hint = closest(name, self.study.algos)
-                raise argparse.ArgumentTypeError(
-                    f"{name!r} is not an algorithm of {self.study.name}"
-                    + (f" (did you mean {hint!r}?)" if hint else "")
-                    + f"; choose from {', '.join(self.study.algos)}")
-        return names or self.study.algos
-
-    def __call__(self, args: argparse.Namespace) -> int:
-        from crm import casestudies
-
-        study = self.study
-        print(f"{study.title}: {', '.join(args.algos)}; {args.seeds} seed(s) x {args.steps} "
-              f"steps (paper: {study.published_steps})", flush=True)
-        start = time.perf_counter()
-        results = casestudies.run_case_study(
-            study.case, args.algos, args.seeds, args.steps, args.out,
-            progress_bar=not args.no_progress, workers=args.jobs, resume=args.resume)
-        table = casestudies.summary_table(results)
-        summary = args.out / f"case{study.case}_summary.txt"
-        summary.write_text(table + "\n", encoding="utf-8")
-        print(table)
-        print(f"wrote {args.out / f'case{study.case}_curves.csv'}, .png and {summary.name} in "
-              f"{time.perf_counter() - start:.0f} s")
-        return 0
-
-
-#: ``crm run`` sub-commands; add an entry to add one.
-EXPERIMENTS: dict[str, Experiment] = {
-    **{experiment.title: Experiment(
-        f"Q-learning vs counterfactual Q-learning on {experiment.description}, against the "
-        "exact optimum",
-        experiment, experiment.add_arguments)
-       for experiment in (OFFICE, LETTER)},
-    "puck-rm": Experiment("case study 1: SB3 agents vs counterfactual DQN on the sequential "
-                          "PuckWorld task (an RM)",
-                          CaseStudyExperiment(1), CaseStudyExperiment(1).add_arguments),
-    "puck-crm": Experiment("case study 2: SB3 agents vs counterfactual DDPG/TD3/SAC on the "
-                           "counting PuckWorld task (a CRM)",
-                           CaseStudyExperiment(2), CaseStudyExperiment(2).add_arguments),
-}
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``crm`` console script.
-
-    Args:
-        argv: the arguments (default: ``sys.argv[1:]``).
-
-    Returns:
-        The exit status: the experiment's, 0 after ``--help``, 2 after a usage error (whose
-        message goes to stderr).
-
-    Example:
-        >>> main(["run", "--help"])  # doctest: +ELLIPSIS
-        usage: crm run [-h] EXPERIMENT ...
-        <BLANKLINE>
-        Run an experiment and write its results.
-        ...
-        0
-        >>> main(["run", "puck-rm", "--algos", "SAC"])  # SAC is not a case-1 algorithm
-        2
-    """
-    parser = argparse.ArgumentParser(prog="crm", description=__doc__.split("\n\n")[0])
-    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    run = commands.add_parser("run", help="run an experiment",
-                              description="Run an experiment and write its results.")
-    experiments = run.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT")
-    for name, experiment in EXPERIMENTS.items():
-        sub = experiments.add_parser(name, help=experiment.help, description=experiment.help)
-        experiment.add_arguments(sub)
-        sub.set_defaults(run=experiment.run)
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exit_:  # --help and usage errors
-        return int(exit_.code or 0)
-    return args.run(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,343 @@
+"""The ``crm`` command line: ``crm run EXPERIMENT [options]`` and ``crm tune CASE --algo A``.
+
+Experiments live in :data:`EXPERIMENTS`, a dict ``name -> Experiment``; adding an entry adds a
+sub-command of ``crm run``:
+
+* ``crm run office`` / ``crm run letter`` -- tabular Q-learning vs counterfactual Q-learning
+  against the exact optimum (:mod:`crm.experiments.tabular`);
+* ``crm run puck-rm`` -- case study 1, the sequential task (RM): DQN, C-DQN, A2C, PPO;
+* ``crm run puck-crm`` -- case study 2, the counting task (CRM): DDPG, TD3, SAC, their
+  counterfactual versions, A2C and PPO.
+
+A case study is a sweep (:mod:`crm.experiments.sweep`): 10 seeds at the paper's budget by
+default, on local worker processes (``--workers``) or on Ray (``--backend ray``, optionally
+``--address auto``); every finished run is written at once under ``--out``/``runs``, and
+``--resume`` runs only what is missing. At the end (and with ``--report-only``) the folder
+gets ``curves.csv``, ``summary.md`` and figures (:mod:`crm.experiments.report`).
+
+``crm tune puck-rm --algo CounterfactualDQN --trials 20`` runs an Optuna study
+(:mod:`crm.experiments.tune`) in a SQLite file that several processes can share.
+
+>>> sorted(EXPERIMENTS)
+['letter', 'office', 'puck-crm', 'puck-rm']
+>>> main(["run", "office", "--help"])  # doctest: +ELLIPSIS
+usage: crm run office [-h] ...
+0
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from crm.errors import closest
+from crm.experiments.cases import CASES, CaseStudy, fast_mode, get_case
+from crm.experiments.tabular import LETTER, OFFICE, positive_int
+
+__all__ = ["EXPERIMENTS", "CaseStudyExperiment", "Experiment", "main"]
+
+
+def _no_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add no options (the default of :attr:`Experiment.add_arguments`)."""
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A sub-command of ``crm run``.
+
+    Register one by adding it to :data:`EXPERIMENTS` under the sub-command's name.
+
+    Attributes:
+        help: one line for ``crm run --help``.
+        run: called with the parsed arguments; returns the exit status.
+        add_arguments: called with the sub-command's ``argparse`` parser to add its options
+            (default: adds none).
+
+    Example:
+        >>> def hello(args):
+        ...     print(f"hello, {args.name}")
+        ...     return 0
+        >>> experiment = Experiment("print a greeting", hello,
+        ...                         lambda parser: parser.add_argument("--name", default="world"))
+        >>> from unittest import mock
+        >>> with mock.patch.dict(EXPERIMENTS, {"hello": experiment}):  # restored afterwards
+        ...     main(["run", "hello", "--name", "crm"])
+        hello, crm
+        0
+    """
+
+    help: str
+    run: Callable[[argparse.Namespace], int]
+    add_arguments: Callable[[argparse.ArgumentParser], None] = _no_arguments
+
+
+def _algos_of(case: CaseStudy) -> Callable[[str], tuple[str, ...]]:
+    def parse(text: str) -> tuple[str, ...]:
+        names = tuple(a.strip() for a in text.split(",") if a.strip())
+        for name in names:
+            if name not in case.algos:
+                hint = closest(name, case.algos)
+                raise argparse.ArgumentTypeError(
+                    f"{name!r} is not an algorithm of {case.name}"
+                    + (f" (did you mean {hint!r}?)" if hint else "")
+                    + f"; choose from {', '.join(case.algos)}")
+        return names or case.algos
+
+    return parse
+
+
+def _variant(text: str) -> str:
+    from gridworlds.puck import VARIANTS
+
+    if text not in VARIANTS:
+        hint = closest(text, list(VARIANTS))
+        raise argparse.ArgumentTypeError(
+            f"unknown variant {text!r}" + (f" (did you mean {hint!r}?)" if hint else "")
+            + f"; choose from {', '.join(VARIANTS)}")
+    return text
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    """``10`` -> seeds 0..9; ``3,7,8`` or ``10-19`` -> those seeds."""
+    try:
+        if "," in text:
+            return tuple(int(s) for s in text.split(",") if s.strip())
+        if "-" in text.strip("-"):
+            lo, hi = text.split("-")
+            return tuple(range(int(lo), int(hi) + 1))
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--seeds takes a count (10), a list (0,3,7) or a range (10-19), got {text!r}"
+        ) from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"--seeds must be at least 1, got {n}")
+    return tuple(range(n))
+
+
+@dataclass(frozen=True)
+class CaseStudyExperiment:
+    """A PuckWorld case study as a sub-command of ``crm run``: a sweep, then its report.
+
+    Attributes:
+        case: the case study's number in :data:`~crm.experiments.cases.CASES`.
+
+    Example:
+        >>> experiment = CaseStudyExperiment(2)
+        >>> parser = argparse.ArgumentParser()
+        >>> experiment.add_arguments(parser)
+        >>> args = parser.parse_args(["--algos", "SAC, CounterfactualSAC", "--seeds", "10-12"])
+        >>> args.algos, args.seeds, args.variant, args.out.as_posix()
+        (('SAC', 'CounterfactualSAC'), (10, 11, 12), 'published', 'results/puck-crm')
+    """
+
+    case: int
+
+    @property
+    def study(self) -> CaseStudy:
+        """The :class:`~crm.experiments.cases.CaseStudy` this sub-command runs."""
+        return CASES[self.case]
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        """Add the sweep's options (seeds, steps, algorithms, variant, backend, resume...)."""
+        study = self.study
+        seeds = 1 if fast_mode() else 10
+        steps = study.budget()
+        parser.add_argument("--seeds", type=_seeds, default=tuple(range(seeds)),
+                            help=f"a count, list or range of seeds (default {seeds}: "
+                                 f"0..{seeds - 1})")
+        parser.add_argument("--steps", type=positive_int, default=steps,
+                            help=f"environment steps per run (default {steps:,}; the paper's "
+                                 f"{study.published_steps:,})")
+        parser.add_argument("--algos", type=_algos_of(study), default=study.algos,
+                            help=f"comma-separated algorithms (default: {','.join(study.algos)})")
+        parser.add_argument("--variant", type=_variant, default=study.variant,
+                            help=f"PuckWorld variant (default {study.variant}; see "
+                                 f"gridworlds.puck.VARIANTS)")
+        parser.add_argument("--hyperparams", type=Path, default=None,
+                            help="JSON file {algorithm: {setting: value}} of overrides")
+        parser.add_argument("--out", type=Path, default=Path("results") / study.name,
+                            help=f"output folder (default results/{study.name})")
+        parser.add_argument("--backend", choices=("local", "ray"), default="local",
+                            help="local worker processes (default) or a Ray runtime")
+        parser.add_argument("--workers", "--jobs", type=positive_int, default=1 if fast_mode()
+                            else 2, help="parallel runs (default 2)")
+        parser.add_argument("--address", default=None,
+                            help="with --backend ray: join this cluster (auto, ray://host:port)")
+        mode = parser.add_mutually_exclusive_group()
+        mode.add_argument("--resume", action="store_true",
+                          help="keep the finished runs in --out and run only the missing ones")
+        mode.add_argument("--overwrite", action="store_true",
+                          help="rerun and replace runs already in --out")
+        mode.add_argument("--report-only", action="store_true",
+                          help="run nothing: write the report of the runs in --out")
+        parser.add_argument("--no-progress", action="store_true", help="no progress display")
+
+    def __call__(self, args: argparse.Namespace) -> int:
+        from crm.experiments.report import write_report
+        from crm.experiments.sweep import Sweep, SweepError, run_sweep
+
+        study = self.study
+        if not args.report_only:
+            overrides = None
+            if args.hyperparams is not None:
+                overrides = json.loads(args.hyperparams.read_text(encoding="utf-8"))
+            try:
+                sweep = Sweep.make(study, args.algos, args.seeds, args.steps,
+                                   variant=args.variant, overrides=overrides)
+            except ValueError as exc:
+                print(f"crm run {study.name}: {exc}", file=sys.stderr)
+                return 2
+            print(f"{study.title} ({args.variant} variant): {', '.join(args.algos)}; "
+                  f"{len(args.seeds)} seed(s) x {args.steps:,} steps (paper: "
+                  f"{study.published_steps:,}); {args.backend} backend, {args.workers} "
+                  f"worker(s); runs in {args.out / 'runs'}", flush=True)
+            start = time.perf_counter()
+            try:
+                report = run_sweep(sweep, args.out, backend=args.backend, workers=args.workers,
+                                   address=args.address, resume=args.resume,
+                                   overwrite=args.overwrite, progress=not args.no_progress)
+            except SweepError as exc:
+                print(f"crm run {study.name}: {exc}", file=sys.stderr)
+                return 2
+            except KeyboardInterrupt:
+                print(f"\ninterrupted: the finished runs are in {args.out / 'runs'}; rerun "
+                      f"with --resume to run only the missing ones", file=sys.stderr)
+                return 130
+            print(f"{len(report.ran)} run(s) made, {len(report.done) - len(report.ran)} "
+                  f"found in {time.perf_counter() - start:.0f} s", flush=True)
+            for key, error in report.failed:
+                print(f"  FAILED {key}: {error}", file=sys.stderr)
+        files = write_report(args.out)
+        print(files["summary"].read_text(encoding="utf-8"))
+        print("wrote " + ", ".join(str(p) for p in files.values()))
+        if args.report_only:
+            return 0
+        return 0 if report.ok else 1
+
+
+def _tune_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("case", type=get_case, help="puck-rm or puck-crm")
+    parser.add_argument("--algo", required=True, help="the algorithm to tune")
+    parser.add_argument("--trials", type=positive_int, required=True,
+                        help="finished trials the study should hold")
+    parser.add_argument("--steps", type=positive_int, default=None,
+                        help="environment steps per trial (default: the case's budget)")
+    parser.add_argument("--seeds", type=_seeds, default=None,
+                        help="tuning seeds (default: 1000); the final sweeps use 0..99")
+    parser.add_argument("--variant", type=_variant, default=None)
+    parser.add_argument("--metric", default=None,
+                        help="the tuning metric (default: the case's primary metric)")
+    parser.add_argument("--eval-every", type=positive_int, default=None,
+                        help="steps between evaluation points (default: the case's)")
+    parser.add_argument("--eval-episodes", type=positive_int, default=None,
+                        help="greedy episodes per evaluation point (default: the case's)")
+    parser.add_argument("--storage", default=None,
+                        help="Optuna RDB URL (default sqlite:///results/tune/<case>.db)")
+    parser.add_argument("--study-name", default=None)
+    parser.add_argument("--backend", choices=("local", "ray"), default="local")
+    parser.add_argument("--workers", type=positive_int, default=1,
+                        help="parallel trials (processes sharing the study)")
+    parser.add_argument("--record", type=Path, default=None,
+                        help="also write the study (trials, best settings) to this JSON file")
+
+
+def _tune(args: argparse.Namespace) -> int:
+    from crm.experiments import tune
+
+    case = args.case
+    if args.algo not in case.algos:
+        hint = closest(args.algo, case.algos)
+        print(f"crm tune: {args.algo!r} is not an algorithm of {case.name}"
+              + (f" (did you mean {hint!r}?)" if hint else ""), file=sys.stderr)
+        return 2
+    from crm.experiments.cases import Evaluation
+
+    default = case.default_evaluation()
+    evaluation = Evaluation(every=args.eval_every or default.every,
+                            episodes=args.eval_episodes or default.episodes,
+                            max_steps=default.max_steps, last=default.last)
+    try:
+        study = tune.tune(case, args.algo, args.trials, steps=args.steps,
+                          seeds=args.seeds or tune.TUNING_SEEDS[:1], variant=args.variant,
+                          evaluation=evaluation, metric=args.metric,
+                          storage=args.storage, name=args.study_name, backend=args.backend,
+                          workers=args.workers)
+    except ValueError as exc:
+        print(f"crm tune: {exc}", file=sys.stderr)
+        return 2
+    best = study.best_trial
+    finished = [t for t in study.trials if t.state.is_finished()]
+    print(f"study {study.study_name}: {len(finished)} trials; best #{best.number} "
+          f"value {best.value:.4g}: {json.dumps(tune.best_overrides(study))}")
+    if args.record is not None:
+        args.record.parent.mkdir(parents=True, exist_ok=True)
+        args.record.write_text(json.dumps(tune.describe(study), indent=1) + "\n",
+                               encoding="utf-8")
+        print(f"wrote {args.record}")
+    return 0
+
+
+#: ``crm run`` sub-commands; add an entry to add one.
+EXPERIMENTS: dict[str, Experiment] = {
+    **{experiment.title: Experiment(
+        f"Q-learning vs counterfactual Q-learning on {experiment.description}, against the "
+        "exact optimum",
+        experiment, experiment.add_arguments)
+       for experiment in (OFFICE, LETTER)},
+    "puck-rm": Experiment("case study 1: SB3 agents vs counterfactual DQN on the sequential "
+                          "PuckWorld task (an RM)",
+                          CaseStudyExperiment(1), CaseStudyExperiment(1).add_arguments),
+    "puck-crm": Experiment("case study 2: SB3 agents vs counterfactual DDPG/TD3/SAC on the "
+                           "counting PuckWorld task (a CRM)",
+                           CaseStudyExperiment(2), CaseStudyExperiment(2).add_arguments),
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``crm`` console script.
+
+    Args:
+        argv: the arguments (default: ``sys.argv[1:]``).
+
+    Returns:
+        The exit status: the experiment's, 0 after ``--help``, 2 after a usage error (whose
+        message goes to stderr).
+
+    Example:
+        >>> main(["run", "--help"])  # doctest: +ELLIPSIS
+        usage: crm run [-h] EXPERIMENT ...
+        <BLANKLINE>
+        Run an experiment and write its results.
+        ...
+        0
+        >>> main(["run", "puck-rm", "--algos", "SAC"])  # SAC is not a case-1 algorithm
+        2
+    """
+    parser = argparse.ArgumentParser(prog="crm", description=__doc__.split("\n\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    run = commands.add_parser("run", help="run an experiment",
+                              description="Run an experiment and write its results.")
+    experiments = run.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT")
+    for name, experiment in EXPERIMENTS.items():
+        sub = experiments.add_parser(name, help=experiment.help, description=experiment.help)
+        experiment.add_arguments(sub)
+        sub.set_defaults(run=experiment.run)
+    tune = commands.add_parser("tune", help="tune an algorithm's hyper-parameters (Optuna)",
+                               description="Tune an algorithm of a case study with Optuna.")
+    _tune_arguments(tune)
+    tune.set_defaults(run=_tune)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:  # --help and usage errors
+        return int(exit_.code or 0)
+    return args.run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

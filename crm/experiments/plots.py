@@ -1,0 +1,168 @@
+"""Figures of a sweep: learning curves (IQM over seeds with a 95% CI band), final-performance
+intervals and performance profiles. Pyplot-free (each function makes its own ``Figure``), so
+nothing leaks into a notebook's state; legends sit outside the plotting area."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from crm.experiments.cases import ALGORITHMS, algorithm_label
+from crm.experiments.results import Curves
+from crm.experiments.stats import CURVE_REPS, curve_iqm, interval_estimate, performance_profile
+
+__all__ = ["TITLES", "plot_curves", "plot_final", "plot_profiles"]
+
+#: axis titles of the curve metrics
+TITLES = {"success_rate": "task success rate", "progress": "task progress",
+          "return_mean": "episode return", "episode_length": "episode length"}
+
+_COLOURS = {"DQN": "#1f77b4", "DDPG": "#9467bd", "TD3": "#2ca02c", "SAC": "#d62728",
+            "A2C": "#7f7f7f", "PPO": "#ff7f0e"}
+
+
+def _style(algo: str) -> dict:
+    base = ALGORITHMS.get(algo, algo)
+    counterfactual = base != algo
+    return {"color": _COLOURS.get(base), "lw": 2.2 if counterfactual else 1.6,
+            "ls": "-" if counterfactual or base in ("A2C", "PPO") else "--"}
+
+
+def _figure(width: float, height: float, dpi: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path: str | os.PathLike | None):
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path)
+    return fig
+
+
+def plot_curves(curves: Mapping[str, Curves], metrics: Sequence[str] = ("success_rate",
+                "return_mean"), title: str | None = None, path: str | os.PathLike | None = None,
+                reps: int = CURVE_REPS, dpi: float = 100):
+    """Each algorithm's IQM over seeds per evaluation point, with its 95% CI band.
+
+    Counterfactual agents are solid lines, their standard counterparts dashed in the same
+    colour. One panel per metric, stacked; the legend is below the panels.
+
+    Returns:
+        The matplotlib ``Figure`` (saved to ``path`` as PNG if given).
+
+    Example:
+        >>> from crm.experiments.results import stack_runs
+        >>> from crm.experiments.runs import METRICS, RunResult, RunSpec
+        >>> def run(algo, seed):
+        ...     m = {k: np.linspace(0, seed / 2, 3) for k in METRICS}
+        ...     spec = RunSpec.make(1, algo, seed=seed, steps=100)
+        ...     return RunResult(spec, np.array([0, 50, 100]), m, np.zeros(3), 1.0)
+        >>> curves = stack_runs([run(a, s) for a in ("DQN", "CounterfactualDQN") for s in (0, 1)])
+        >>> fig = plot_curves(curves, ["success_rate"], reps=200)
+        >>> fig.axes[0].get_title(), [t.get_text() for t in fig.legends[0].get_texts()]
+        ('task success rate', ['DQN (n=2)', 'C-DQN (n=2)'])
+    """
+    fig = _figure(8.0, 3.4 * len(metrics) + 0.8, dpi)
+    axes = fig.subplots(len(metrics), 1, squeeze=False)[:, 0]
+    for ax, metric in zip(axes, metrics):
+        for algo, c in curves.items():
+            iqm, low, high = curve_iqm(c, metric, reps=reps)
+            if metric in ("success_rate", "progress"):
+                low, high = np.clip(low, 0, 1), np.clip(high, 0, 1)
+            style = _style(algo)
+            ax.plot(c.steps, iqm, label=f"{algorithm_label(algo)} (n={len(c.seeds)})", **style)
+            ax.fill_between(c.steps, low, high, color=style["color"], alpha=0.15, lw=0)
+        ax.set_title(TITLES.get(metric, metric), fontsize=12)
+        ax.set_xlabel("environment steps", fontsize=11)
+        ax.tick_params(labelsize=10)
+        ax.grid(alpha=0.3)
+        if metric in ("success_rate", "progress"):
+            ax.set_ylim(-0.03, 1.03)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)),
+               fontsize=11, frameon=False)
+    if title:
+        fig.suptitle(f"{title}\nIQM over seeds, shaded: 95% stratified-bootstrap CI",
+                     fontsize=12)
+    return _save(fig, path)
+
+
+def plot_final(curves: Mapping[str, Curves], metric: str, title: str | None = None,
+               path: str | os.PathLike | None = None, reps: int = CURVE_REPS,
+               dpi: float = 100):
+    """Final performance per algorithm: the IQM and its 95% CI, with every seed as a dot.
+
+    Example:
+        >>> from crm.experiments.results import stack_runs
+        >>> from crm.experiments.runs import METRICS, RunResult, RunSpec
+        >>> m = {k: np.ones(2) for k in METRICS}
+        >>> runs = [RunResult(RunSpec.make(2, "SAC", seed=s, steps=10), np.array([0, 10]), m,
+        ...                   np.zeros(2), 1.0) for s in range(3)]
+        >>> plot_final(stack_runs(runs), "success_rate", reps=100).axes[0].get_xlabel()
+        'final task success rate (IQM, 95% CI; dots: seeds)'
+    """
+    fig = _figure(7.0, 0.55 * len(curves) + 1.4, dpi)
+    ax = fig.subplots()
+    names = list(curves)
+    for i, algo in enumerate(names):
+        final = curves[algo].final(metric)
+        e = interval_estimate(final, reps=reps)
+        colour = _style(algo)["color"]
+        ax.plot([e.low, e.high], [i, i], color=colour, lw=6, alpha=0.45, solid_capstyle="butt")
+        ax.plot([e.value], [i], "|", color="k", ms=14, mew=2)
+        jitter = (np.arange(len(final)) - (len(final) - 1) / 2) * 0.04
+        ax.plot(final, i + jitter, "o", color=colour, ms=3.5, alpha=0.8)
+    ax.set_yticks(range(len(names)), [algorithm_label(a) for a in names], fontsize=11)
+    ax.invert_yaxis()
+    ax.set_xlabel(f"final {TITLES.get(metric, metric)} (IQM, 95% CI; dots: seeds)", fontsize=11)
+    ax.grid(axis="x", alpha=0.3)
+    if title:
+        ax.set_title(title, fontsize=12)
+    return _save(fig, path)
+
+
+def plot_profiles(curves: Mapping[str, Curves], metric: str, title: str | None = None,
+                  path: str | os.PathLike | None = None, reps: int = CURVE_REPS,
+                  dpi: float = 100):
+    """Performance profiles of the final scores: the fraction of runs above each threshold
+    (with its 95% CI band), thresholds spanning every run's score.
+
+    Example:
+        >>> from crm.experiments.results import stack_runs
+        >>> from crm.experiments.runs import METRICS, RunResult, RunSpec
+        >>> m = {k: np.ones(2) for k in METRICS}
+        >>> runs = [RunResult(RunSpec.make(2, "SAC", seed=s, steps=10), np.array([0, 10]), m,
+        ...                   np.zeros(2), 1.0) for s in range(3)]
+        >>> plot_profiles(stack_runs(runs), "success_rate", reps=100).axes[0].get_ylabel()
+        'fraction of runs with score > τ'
+    """
+    finals = {a: c.final(metric) for a, c in curves.items()}
+    everything = np.concatenate(list(finals.values()))
+    lo, hi = float(everything.min()), float(everything.max())
+    if metric in ("success_rate", "progress"):
+        lo, hi = 0.0, 1.0
+    taus = np.linspace(lo - 1e-9, hi, 101)
+    profiles = performance_profile(finals, taus, reps=reps)
+    fig = _figure(7.0, 4.6, dpi)
+    ax = fig.subplots()
+    for algo, (point, low, high) in profiles.items():
+        style = _style(algo)
+        ax.plot(taus, point, label=algorithm_label(algo), **style)
+        ax.fill_between(taus, low, high, color=style["color"], alpha=0.12, lw=0)
+    ax.set_xlabel(f"final {TITLES.get(metric, metric)} τ", fontsize=11)
+    ax.set_ylabel("fraction of runs with score > τ", fontsize=11)
+    ax.set_ylim(-0.03, 1.03)
+    ax.grid(alpha=0.3)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=10,
+               frameon=False)
+    if title:
+        ax.set_title(title, fontsize=12)
+    return _save(fig, path)

@@ -1,0 +1,98 @@
+"""A sweep's folder turned into its tables and figures.
+
+:func:`write_report` reads every finished run of an output folder (its
+:class:`~crm.experiments.sweep.RunStore`), stacks them per algorithm (refusing to mix
+settings) and writes, beside the ``runs/`` folder:
+
+- ``curves.csv``: one row per (algorithm, seed, evaluation point);
+- ``summary.md``: final performance and AUC as IQM [95% CI] and mean ± std over seeds,
+  the seeds solved, and P(counterfactual > standard) with its CI;
+- ``curves.png`` (IQM learning curves with 95% CI bands), ``final.png`` (final performance
+  per algorithm, every seed a dot) and ``profiles.png`` (performance profiles).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from crm.experiments.cases import get_case
+from crm.experiments.plots import plot_curves, plot_final, plot_profiles
+from crm.experiments.results import Curves, stack_runs, write_csv
+from crm.experiments.stats import REPS, summary_table
+from crm.experiments.sweep import RunStore
+
+__all__ = ["load_curves", "write_report"]
+
+
+def load_curves(out: str | os.PathLike) -> dict[str, Curves]:
+    """Every finished run of an output folder, stacked per algorithm.
+
+    Raises:
+        FileNotFoundError: the folder holds no runs.
+        ValueError: runs of one algorithm with different settings.
+    """
+    runs = RunStore(out).results()
+    if not runs:
+        raise FileNotFoundError(f"no finished runs under {Path(out) / 'runs'}")
+    return stack_runs(runs)
+
+
+def _metrics(case) -> list[str]:
+    primary = case.primary_metric
+    return [primary] + [m for m in ("success_rate", "return_mean", "episode_length")
+                        if m != primary]
+
+
+def write_report(out: str | os.PathLike, reps: int = REPS) -> dict[str, Path]:
+    """Write ``curves.csv``, ``summary.md`` and the figures of a sweep's folder.
+
+    Returns:
+        ``{name: path}`` of the files written.
+
+    Example:
+        >>> import tempfile
+        >>> from crm.experiments.cases import Evaluation
+        >>> from crm.experiments.sweep import Sweep, run_sweep
+        >>> sweep = Sweep.make("puck-rm", ["DQN", "CounterfactualDQN"], seeds=2, steps=32,
+        ...                    evaluation=Evaluation(every=16, episodes=1, max_steps=8, last=2))
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     _ = run_sweep(sweep, tmp, progress=False)
+        ...     files = write_report(tmp, reps=200)
+        ...     table = files["summary"].read_text()
+        >>> sorted(files)
+        ['csv', 'curves', 'final', 'profiles', 'summary']
+        >>> "| C-DQN > DQN |" in table
+        True
+    """
+    out = Path(out)
+    runs = RunStore(out).results()
+    if not runs:
+        raise FileNotFoundError(f"no finished runs under {out / 'runs'}")
+    curves = stack_runs(runs)
+    first = next(iter(curves.values())).spec
+    case = get_case(first.case)
+    order = [a for a in case.algos if a in curves] + [a for a in curves if a not in case.algos]
+    curves = {a: curves[a] for a in order}
+    metrics = _metrics(case)
+    title = f"{case.title} ({first.variant} variant), {first.steps:,} steps per run"
+    files = {"csv": write_csv(runs, out / "curves.csv")}
+    seeds = sorted({s for c in curves.values() for s in c.seeds})
+    e = first.evaluation
+    header = (f"# {title}\n\n{len(runs)} runs, seeds {seeds[0]}..{seeds[-1]}; final = mean of "
+              f"the last {e.last} evaluation points (each {e.episodes}"
+              f" greedy episodes on held-out start states, every {e.every:,} "
+              f"steps); AUC = the curve's mean over training; IQM = interquartile mean over "
+              f"seeds; CI = 95% percentile bootstrap over seeds ({reps:,} replications).\n\n")
+    table = summary_table(curves, metrics, reps=reps, solved_at=0.9)
+    files["summary"] = out / "summary.md"
+    files["summary"].write_text(header + table + "\n", encoding="utf-8")
+    figure_reps = min(reps, 2000)
+    files["curves"] = out / "curves.png"
+    plot_curves(curves, metrics[:2], title=title, path=files["curves"], reps=figure_reps)
+    files["final"] = out / "final.png"
+    plot_final(curves, case.primary_metric, title=title, path=files["final"], reps=figure_reps)
+    files["profiles"] = out / "profiles.png"
+    plot_profiles(curves, case.primary_metric, title=title, path=files["profiles"],
+                  reps=figure_reps)
+    return files

@@ -1,0 +1,174 @@
+"""Finished runs gathered into curves per algorithm, and written as one CSV.
+
+:func:`stack_runs` aligns the runs of each algorithm by the *step values* of their
+evaluation points and refuses to mix runs whose settings (other than the seed) or whose
+evaluation steps differ: a curve is never an average over different budgets.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from crm.experiments.runs import METRICS, RunResult, RunSpec
+
+__all__ = ["CSV_COLUMNS", "Curves", "read_csv", "stack_runs", "write_csv"]
+
+
+@dataclass(frozen=True)
+class Curves:
+    """The runs of one algorithm, stacked: one row per seed, one column per evaluation point.
+
+    Example:
+        >>> import numpy as np
+        >>> from crm.experiments.runs import RunSpec
+        >>> def run(seed, success):
+        ...     metrics = {m: np.zeros(3) for m in METRICS}
+        ...     metrics["success_rate"] = np.array(success)
+        ...     spec = RunSpec.make(2, "SAC", seed=seed, steps=100)
+        ...     return RunResult(spec, np.array([0, 50, 100]), metrics, np.zeros(3), 1.0)
+        >>> curves = stack_runs([run(1, [0, 1, 1.0]), run(0, [0, 0, 0.5])])["SAC"]
+        >>> curves.seeds, curves.steps.tolist(), curves["success_rate"].shape
+        ((0, 1), [0, 50, 100], (2, 3))
+        >>> curves.final("success_rate", last=2).tolist()  # mean of the last two points
+        [0.25, 1.0]
+    """
+
+    algo: str
+    spec: RunSpec  #: the first seed's spec (every run shares it but for the seed)
+    seeds: tuple[int, ...]
+    steps: np.ndarray  #: (T,) environment steps of the evaluation points
+    metrics: Mapping[str, np.ndarray]  #: :data:`~crm.experiments.runs.METRICS` -> (S, T)
+    train_seconds: np.ndarray  #: (S, T)
+    cpu_seconds: np.ndarray  #: (S,)
+
+    def __getitem__(self, metric: str) -> np.ndarray:
+        return self.metrics[metric]
+
+    def final(self, metric: str, last: int | None = None) -> np.ndarray:
+        """Final performance per seed: the mean of the last ``last`` points (default: the
+        spec's ``evaluation.last``)."""
+        k = self.spec.evaluation.last if last is None else last
+        return self.metrics[metric][:, -k:].mean(axis=1)
+
+    def auc(self, metric: str) -> np.ndarray:
+        """Per seed: the area under the curve divided by the budget (the mean value over
+        training; a sample-efficiency summary)."""
+        x = self.steps.astype(np.float64)
+        span = x[-1] - x[0]
+        y = self.metrics[metric]
+        return np.trapezoid(y, x, axis=1) / span if span > 0 else y[:, -1]
+
+
+def stack_runs(results: Iterable[RunResult]) -> dict[str, Curves]:
+    """Group runs by algorithm and stack their curves (algorithms in first-seen order).
+
+    Raises:
+        ValueError: two runs of one algorithm differ in a setting other than the seed, or
+            in their evaluation steps (the message names the runs and the differences).
+    """
+    by_algo: dict[str, list[RunResult]] = {}
+    for r in results:
+        by_algo.setdefault(r.spec.algo, []).append(r)
+    out = {}
+    for algo, runs in by_algo.items():
+        runs = sorted(runs, key=lambda r: r.spec.seed)
+        first = runs[0]
+        for r in runs[1:]:
+            same = RunSpec.from_dict({**r.spec.to_dict(), "seed": first.spec.seed})
+            if same != first.spec:
+                diff = "; ".join(d for d in first.spec.differences(r.spec)
+                                 if not d.startswith("seed:"))
+                raise ValueError(f"{algo}: seeds {first.spec.seed} and {r.spec.seed} were run "
+                                 f"with different settings ({diff}); their curves cannot be "
+                                 f"averaged")
+            if not np.array_equal(r.steps, first.steps):
+                raise ValueError(
+                    f"{algo}: seed {r.spec.seed} was evaluated at other steps than seed "
+                    f"{first.spec.seed} ({_span(r.steps)} vs {_span(first.steps)}); curves are "
+                    f"aligned by step value, so they cannot be stacked")
+        out[algo] = Curves(
+            algo=algo, spec=first.spec, seeds=tuple(r.spec.seed for r in runs),
+            steps=first.steps.copy(),
+            metrics={m: np.stack([r.metrics[m] for r in runs]) for m in METRICS},
+            train_seconds=np.stack([r.train_seconds for r in runs]),
+            cpu_seconds=np.array([r.cpu_seconds for r in runs]),
+        )
+    return out
+
+
+def _span(steps: np.ndarray) -> str:
+    return f"{len(steps)} points, {int(steps[0])}..{int(steps[-1])}" if len(steps) else "none"
+
+
+#: the columns of a results CSV, one row per (algorithm, seed, evaluation point).
+CSV_COLUMNS: tuple[str, ...] = ("case", "variant", "algo", "seed", "steps", *METRICS,
+                                "train_seconds")
+
+
+def write_csv(results: Iterable[RunResult], path: str | os.PathLike) -> Path:
+    """Write runs as one CSV (rows sorted by algorithm, seed and step; floats exact).
+
+    The CSV is for reading the numbers elsewhere; the run files remain the record.
+
+    Example:
+        >>> import tempfile
+        >>> from crm.experiments.runs import RunSpec
+        >>> spec = RunSpec.make(1, "DQN", seed=0, steps=10)
+        >>> run = RunResult(spec, np.array([0, 10]), {m: np.ones(2) for m in METRICS},
+        ...                 np.array([0.0, 2.5]), 3.0)
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     path = write_csv([run], Path(tmp) / "curves.csv")
+        ...     lines = path.read_text().splitlines()
+        ...     back = read_csv(path)
+        >>> lines[0]
+        'case,variant,algo,seed,steps,return_mean,return_std,success_rate,progress,episode_length,train_seconds'
+        >>> lines[2]
+        'puck-rm,published,DQN,0,10,1.0,1.0,1.0,1.0,1.0,2.5'
+        >>> back["DQN"][0]["steps"].tolist()
+        [0, 10]
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    runs = sorted(results, key=lambda r: (r.spec.algo, r.spec.seed))
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as f:
+        writer = csv.writer(f)
+        writer.writerow(CSV_COLUMNS)
+        for r in runs:
+            for i, step in enumerate(r.steps):
+                writer.writerow([r.spec.case, r.spec.variant, r.spec.algo, r.spec.seed, int(step),
+                                 *(repr(float(r.metrics[m][i])) for m in METRICS),
+                                 repr(float(r.train_seconds[i]))])
+    os.replace(tmp, path)
+    return path
+
+
+def read_csv(path: str | os.PathLike) -> dict[str, dict[int, dict[str, np.ndarray]]]:
+    """Read a CSV of :func:`write_csv`: ``{algo: {seed: {column: array}}}``.
+
+    Raises:
+        ValueError: the header is not :data:`CSV_COLUMNS`.
+    """
+    with Path(path).open(newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        if tuple(reader.fieldnames or ()) != CSV_COLUMNS:
+            raise ValueError(f"{path}: columns {reader.fieldnames}, expected {list(CSV_COLUMNS)}")
+        rows: dict[str, dict[int, list[dict]]] = {}
+        for row in reader:
+            rows.setdefault(row["algo"], {}).setdefault(int(row["seed"]), []).append(row)
+    out: dict[str, dict[int, dict[str, np.ndarray]]] = {}
+    for algo, seeds in rows.items():
+        for seed, points in seeds.items():
+            points.sort(key=lambda p: int(p["steps"]))
+            out.setdefault(algo, {})[seed] = {
+                "steps": np.array([int(p["steps"]) for p in points], dtype=np.int64),
+                **{k: np.array([float(p[k]) for p in points])
+                   for k in (*METRICS, "train_seconds")},
+            }
+    return out
