@@ -1,8 +1,10 @@
-"""The ``crm`` command line (budgets shrunk by CRM_FAST=1, set in conftest.py)."""
+"""The ``crm`` command line (crm/experiments/cli.py; budgets shrunk by CRM_FAST=1, set in
+conftest.py)."""
 
 from __future__ import annotations
 
 import csv
+import json
 import os
 import re
 import subprocess
@@ -11,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from crm import cli
+from crm.experiments import cli
+from crm.experiments.tabular import OFFICE
 from crm.solve import solve
 from gridworlds.office import make_office_task
 
@@ -24,13 +27,13 @@ def read_csv(path):
 
 
 def test_fast_budgets_are_in_force():
-    assert os.environ.get("CRM_FAST") == "1" and cli.fast()
+    assert os.environ.get("CRM_FAST") == "1" and cli.fast_mode()
 
 
 def test_run_office_writes_curves_plot_and_summary(tmp_path, capsys):
     assert cli.main(["run", "office", "--out", str(tmp_path), "--no-progress"]) == 0
     out = capsys.readouterr().out
-    steps, seeds, every = cli.OFFICE.fast
+    steps, seeds, every = OFFICE.fast
     rows = read_csv(tmp_path / "curves.csv")
     assert len(rows) == 4 * 2 * seeds * (steps // every)
     assert {r["task"] for r in rows} == {"Coffee", "Mail", "CoffeeMail", "Patrol"}
@@ -86,30 +89,54 @@ def test_experiments_are_a_dict_of_sub_commands(monkeypatch, capsys):
 
 def test_console_script_and_module_entry_points():
     pyproject = (ROOT / "pyproject.toml").read_text()
-    assert re.search(r'\[project\.scripts\]\s+crm = "crm\.cli:main"', pyproject)
-    done = subprocess.run([sys.executable, "-m", "crm.cli", "run", "letter", "--help"],
-                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert re.search(r'\[project\.scripts\]\s+crm = "crm\.experiments\.cli:main"', pyproject)
+    done = subprocess.run([sys.executable, "-m", "crm.experiments.cli", "run", "letter",
+                           "--help"], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert done.returncode == 0 and "--seeds" in done.stdout and "--jobs" in done.stdout
 
 
 def test_run_puck_crm_trains_the_chosen_algorithms(tmp_path, capsys):
-    from crm import casestudies
+    from crm.experiments.report import load_curves
 
     out = tmp_path / "puck"
     assert cli.main(["run", "puck-crm", "--out", str(out), "--no-progress",
                      "--algos", "CounterfactualTD3,PPO", "--steps", "200"]) == 0
-    rows = read_csv(out / "case2_curves.csv")
-    assert {r["algo"] for r in rows} == {"CounterfactualTD3", "PPO"} and {r["seed"] for r in rows} == {"0"}
-    assert {int(r["steps"]) for r in rows if r["algo"] == "CounterfactualTD3"} == {0, 200}
-    summary = (out / "case2_summary.txt").read_text()
-    assert summary.strip() == casestudies.summary_table(casestudies.read_csv(
-        out / "case2_curves.csv")[2]).strip()
-    assert "C-TD3" in capsys.readouterr().out
-    assert (out / "case2_curves.png").read_bytes()[:4] == b"\x89PNG"
+    curves = load_curves(out)
+    assert set(curves) == {"CounterfactualTD3", "PPO"}
+    assert curves["CounterfactualTD3"].seeds == (0,)
+    assert curves["CounterfactualTD3"].steps.tolist() == [0, 200]
+    printed = capsys.readouterr().out
+    assert "C-TD3" in printed and (out / "summary.md").read_text() in printed
+    assert (out / "curves.png").read_bytes()[:4] == b"\x89PNG"
+    # the same folder again: refused without --resume, nothing to do with it
+    assert cli.main(["run", "puck-crm", "--out", str(out), "--no-progress",
+                     "--algos", "CounterfactualTD3,PPO", "--steps", "200"]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert cli.main(["run", "puck-crm", "--out", str(out), "--no-progress", "--resume",
+                     "--algos", "CounterfactualTD3,PPO", "--steps", "200"]) == 0
+    assert "0 run(s) made, 2 found" in capsys.readouterr().out
+    assert cli.main(["run", "puck-crm", "--out", str(out), "--report-only"]) == 0
 
 
-def test_run_puck_rm_refuses_an_unknown_algorithm(capsys):
+def test_run_puck_rm_refuses_an_unknown_algorithm_and_variant(capsys):
     assert cli.main(["run", "puck-rm", "--algos", "CounterfactualDQM"]) == 2
     err = capsys.readouterr().err
     assert "'CounterfactualDQM' is not an algorithm of puck-rm" in err
     assert "did you mean 'CounterfactualDQN'" in err
+    assert cli.main(["run", "puck-rm", "--variant", "pubished"]) == 2
+    assert "did you mean 'published'" in capsys.readouterr().err
+    assert cli.main(["run", "puck-rm", "--seeds", "x"]) == 2
+    assert "a count (10), a list (0,3,7) or a range (10-19)" in capsys.readouterr().err
+
+
+def test_tune_command_records_the_study(tmp_path, capsys):
+    record = tmp_path / "study.json"
+    assert cli.main(["tune", "puck-crm", "--algo", "CounterfactualSAC", "--trials", "2",
+                     "--steps", "32", "--eval-every", "16", "--eval-episodes", "1",
+                     "--storage", f"sqlite:///{tmp_path / 't.db'}", "--record",
+                     str(record)]) == 0
+    assert "best #" in capsys.readouterr().out
+    data = json.loads(record.read_text())
+    assert len(data["trials"]) == 2 and data["attrs"]["metric"] == "success_rate"
+    assert cli.main(["tune", "puck-crm", "--algo", "PPO", "--trials", "1"]) == 2
+    assert "no search space" in capsys.readouterr().err

@@ -546,9 +546,11 @@ def test_pickled_cross_product_continues_identically():
 
 
 def test_register_is_idempotent_and_ids_exist():
-    assert ENV_IDS == ("gridworlds/PuckWorld-v0", "gridworlds/PuckWorldContinuous-v0",
-                       "gridworlds/PuckWorld-Sequence-v0",
-                       "gridworlds/PuckWorldContinuous-Count-v0")
+    names = ("PuckWorld", "PuckWorldContinuous", "PuckWorld-Sequence", "PuckWorldContinuous-Count")
+    assert ENV_IDS == tuple(f"gridworlds/{n}-v{v}" for v in (1, 0) for n in names)
+    for n in names:  # v1: the published variant, v0: the walled arena
+        assert gym.spec(f"gridworlds/{n}-v1").kwargs["variant"] == "published"
+        assert gym.spec(f"gridworlds/{n}-v0").kwargs["variant"] == "arena"
     assert set(ENV_IDS) <= set(gridworlds.ENV_IDS)
     specs = {i: gym.spec(i) for i in ENV_IDS}
     puck.register()
@@ -588,3 +590,130 @@ def test_registered_kwargs_reach_the_world_and_the_machine():
         _, _, terminated, truncated, _ = env.step(np.zeros(2, dtype=np.float32))
     assert truncated and not terminated
     assert env.render().shape == (400, 400, 3)
+
+
+# ---------------------------------------------------------------------------------------------
+# Variants
+# ---------------------------------------------------------------------------------------------
+
+
+def published_step(pos, vel, adv, dv, axis_speed, adversary_step):
+    """The published examples' step equations, per step units (one env step = one unit):
+    velocity += action, clipped to 0.15 per axis, position += velocity, wrapped to the square;
+    the adversary steps ``adversary_step`` along each axis towards the agent (from the
+    positions at the start of the step, as documented for our variant)."""
+    dx, dy = np.sign(pos - adv)
+    adv = adv + adversary_step * np.array([dx, dy])
+    vel = np.clip(vel + dv, -axis_speed, axis_speed)
+    pos = pos + vel
+    pos = np.where(np.abs(pos) > 1.0, (pos + 1.0) % 2.0 - 1.0, pos)
+    return pos, vel, adv
+
+
+@pytest.mark.parametrize("continuous", [False, True])
+def test_published_variant_follows_the_published_step_equations(continuous):
+    env = PuckWorld(continuous=continuous, variant="published", velocity_noise=0.0)
+    obs, _ = env.reset(seed=0)
+    parts = unpack_obs(obs)
+    assert parts.agent_pos.tolist() == [0.0, 0.0] and np.allclose(parts.adversary_pos, 0.8)
+    # start off the 0.05 grid, so that no position lands exactly on the seam x = +-1 (where
+    # float rounding alone decides the side, and with it the adversary's direction)
+    start = (0.0123, 0.0271)
+    obs, _ = env.reset(seed=0, options={"agent_pos": start})
+    pos, vel, adv = np.array(start), np.zeros(2), np.array([0.8, 0.8])
+    rng = np.random.default_rng(3)
+    moves = [(0.05, 0.0), (-0.05, 0.0), (0.0, 0.05), (0.0, -0.05)]
+    for _ in range(300):
+        if continuous:
+            action = rng.uniform(-1, 1, 2).astype(np.float32)
+            dv = 0.1 * action.astype(np.float64)
+        else:
+            action = int(rng.integers(4))
+            dv = np.array(moves[action])
+        pos, vel, adv = published_step(pos, vel, adv, dv, 0.15,
+                                       0.005 if continuous else 0.0005)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        parts = unpack_obs(obs)
+        gap = (parts.agent_pos - pos + 1.0) % 2.0 - 1.0  # on the torus, -1 and 1 are one line
+        assert np.allclose(gap, 0.0, atol=1e-5)
+        assert np.allclose(parts.agent_vel * 0.1, vel, atol=1e-6)  # ours: per time unit
+        assert np.allclose(parts.adversary_pos, adv, atol=1e-5)
+        assert not terminated and not truncated and reward == 0.0  # never ends by itself
+
+
+def test_published_discrete_targets_are_random_apart_and_relocate_after_the_label():
+    env = PuckWorld(variant="published")
+    starts = []
+    for seed in range(30):
+        obs, _ = env.reset(seed=seed)
+        t = unpack_obs(obs).target_pos
+        starts.append(t.copy())
+        for i in range(3):
+            for j in range(i):
+                assert np.hypot(*(t[i] - t[j])) >= 0.45
+    assert np.std(np.array(starts)[:, :, 0]) > 0.3  # spread over the square, not at corners
+    continuous = PuckWorld(continuous=True, variant="published")
+    obs, _ = continuous.reset(seed=0)
+    assert np.allclose(unpack_obs(obs).target_pos, puck.TARGET_STARTS)
+    lf = PuckWorldLF()
+    near = {"agent_pos": (0.0, 0.0), "agent_vel": (0.5, 0.0),
+            "target_pos": [(0.1, 0.0), (-0.8, 0.8), (0.8, -0.8)], "target_vel": np.zeros((3, 2))}
+    s, _ = env.reset(seed=1, options=near)
+    s2, *_ = env.step(0)
+    assert lf(s, 0, s2) >= {T1}
+    assert np.allclose(unpack_obs(s2).target_pos[0], (0.1, 0.0))  # labelled where reached
+    s3, *_ = env.step(0)
+    assert not np.allclose(unpack_obs(s3).target_pos[0], (0.1, 0.0))  # then relocated
+
+
+def test_paper_variant_ends_the_episode_in_the_adversary_zone():
+    opts = {"agent_pos": (0.75, 0.75), "agent_vel": (0.0, 0.0)}
+    for variant, ends in (("published", False), ("paper", True)):
+        env = PuckWorld(variant=variant, velocity_noise=0.0)
+        env.reset(seed=0, options=opts)
+        _, _, terminated, _, _ = env.step(0)
+        assert terminated is ends
+    assert PuckWorld(variant="paper").adversary_terminates
+
+
+def test_wrap_around_keeps_the_overshoot_and_walls_bounce():
+    env = PuckWorld(variant="published", velocity_noise=0.0)
+    env.reset(seed=0, options={"agent_pos": (0.95, 0.0), "agent_vel": (1.0, 0.0)})
+    obs, *_ = env.step(0)  # +0.05 -> 1.05 + ... wraps to -0.9 (with the thrust 0.05 -> -0.85)
+    assert unpack_obs(obs).agent_pos[0] == pytest.approx(-2.0 + 0.95 + 0.15, abs=1e-6)
+    walls = PuckWorld(variant="arena", start_jitter=0.0)
+    walls.reset(seed=0, options={"agent_pos": (0.9, 0.0), "agent_vel": (1.0, 0.0)})
+    for _ in range(5):
+        obs, *_ = walls.step(0)
+    assert unpack_obs(obs).agent_pos[0] < 0.96 and unpack_obs(obs).agent_vel[0] < 0
+
+
+def test_variants_and_their_parameters_are_checked():
+    assert PuckWorld(variant="published").action_space == gym.spaces.Discrete(4)
+    assert PuckWorld().action_space == gym.spaces.Discrete(5)
+    assert PuckWorld(variant="published", drag=0.9).drag == 0.9
+    with pytest.raises(ValueError, match="did you mean 'published'"):
+        PuckWorld(variant="pubished")
+    with pytest.raises(TypeError, match="unknown PuckWorld parameter"):
+        PuckWorld(variant="published", wraparound=True)
+    with pytest.raises(ValueError, match="boundary must be one of"):
+        puck.PuckConfig(boundary="torus")
+    with pytest.raises(InvalidActionError, match="0..3"):
+        env = PuckWorld(variant="published")
+        env.reset(seed=0)
+        env.step(4)
+    cfg = puck.puck_config("published", continuous=True)
+    assert PuckWorld(continuous=True, config=cfg).config == cfg
+
+
+@pytest.mark.parametrize("variant", ["published", "paper"])
+@pytest.mark.parametrize("continuous", [False, True])
+def test_variant_observations_stay_in_space(variant, continuous):
+    env = PuckWorld(continuous=continuous, variant=variant)
+    env.action_space.seed(0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(2000):
+        assert env.observation_space.contains(obs)
+        obs, _, terminated, _, _ = env.step(env.action_space.sample())
+        if terminated:
+            obs, _ = env.reset()
