@@ -310,9 +310,9 @@ def role_of(obj) -> str:
         return "exc" if issubclass(obj, BaseException) else "class"
     if inspect.ismodule(obj):
         return "mod"
-    if callable(obj):
+    if inspect.isroutine(obj):
         return "func"
-    return "data"
+    return "data"  # constants, and instances (even callable ones, such as an experiment)
 
 
 def title(text: str, char: str = "=") -> str:
