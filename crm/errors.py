@@ -146,6 +146,51 @@ class MachineDefinitionError(CRMError):
     """
 
 
+class TaskFileError(MachineDefinitionError):
+    """A task file (the JAIR reward-machine format) is malformed.
+
+    The message names the file and the line, shows the line and puts a caret under the
+    offending character.
+
+    Attributes:
+        reason: what is wrong, without the location.
+        source: the file's path, or ``"<text>"`` for text given directly.
+        line: the 1-based line number.
+        column: the 0-based character offset in the line (``None``: the whole line).
+        line_text: the line as written.
+
+    Example:
+        >>> from crm.automaton import Machine
+        >>> try:
+        ...     Machine.from_jair("0\\n[1]\\n(0,1,'a&&b',ConstantRewardFunction(1))\\n")
+        ... except TaskFileError as err:
+        ...     print(err.line, err.column)
+        ...     print(err)
+        3 8
+        <text>, line 3: expected a proposition, True, False or '!' but found '&':
+            (0,1,'a&&b',ConstantRewardFunction(1))
+                    ^
+    """
+
+    def __init__(
+        self,
+        reason: str,
+        source: str,
+        line: int,
+        line_text: str,
+        column: int | None = None,
+    ):
+        self.reason = reason
+        self.source = source
+        self.line = line
+        self.line_text = line_text
+        self.column = column
+        text = f"{source}, line {line}: {reason}:\n    {line_text}"
+        if column is not None:
+            text += "\n    " + " " * column + "^"
+        super().__init__(text)
+
+
 class CounterError(CRMError):
     """Counter arity is wrong, or a counter would become negative.
 

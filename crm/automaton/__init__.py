@@ -1,5 +1,11 @@
 """Machines and their formula language: :class:`RewardMachine`, :class:`CountingRewardMachine`."""
 
+from crm.automaton.equivalence import (
+    Counterexample,
+    equivalent,
+    find_counterexample,
+    minimise,
+)
 from crm.automaton.formula import Formula, normalise, parse_formula
 from crm.automaton.machine import (
     ConstantReward,
@@ -11,11 +17,15 @@ from crm.automaton.machine import (
 
 __all__ = [
     "ConstantReward",
+    "Counterexample",
     "CountingRewardMachine",
     "Edge",
     "Formula",
     "Machine",
     "RewardMachine",
+    "equivalent",
+    "find_counterexample",
+    "minimise",
     "normalise",
     "parse_formula",
 ]

@@ -812,6 +812,31 @@ class Machine:
         """Build a machine from :meth:`to_json` text (arguments as :meth:`from_dict`)."""
         return cls.from_dict(json.loads(text), rewards=rewards, events=events)
 
+    @classmethod
+    def from_jair(cls, source: Any, propositions: Any = None, *,
+                  semantics: str = "falls-off") -> RewardMachine:
+        """Read a task file of the JAIR reward-machine code, without ``eval``.
+
+        See :func:`crm.automaton.jair.read_jair` for the arguments, the two terminal
+        semantics (``"falls-off"``, theirs; ``"explicit"``, ours) and the errors.
+
+        Example:
+            >>> rm = Machine.from_jair("0\\n[1]\\n(0,0,'!a',ConstantRewardFunction(0))\\n"
+            ...                        "(0,1,'a',ConstantRewardFunction(1))\\n")
+            >>> rm.transition(0, (), {"a"})[0], rm.events
+            (-1, ['a'])
+        """
+        from crm.automaton.jair import read_jair
+
+        machine_cls = cls if issubclass(cls, RewardMachine) else RewardMachine
+        return read_jair(source, propositions, semantics=semantics, machine_cls=machine_cls)
+
+    def to_jair(self, propositions: Any = None) -> str:
+        """The machine as a JAIR task file (see :func:`crm.automaton.jair.write_jair`)."""
+        from crm.automaton.jair import write_jair
+
+        return write_jair(self, propositions)
+
     # ------------------------------------------------------------------ drawing
 
     def to_dot(self) -> str:
