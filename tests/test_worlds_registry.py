@@ -1,4 +1,4 @@
-"""Registry-driven checks over every id in ``gridworlds.ENV_IDS`` (letter, office, puck).
+"""Registry-driven checks over every id in ``gridworlds.ENV_IDS`` (letter, office, craft, puck).
 
 Each id is built with ``gymnasium.make`` and must pass Gymnasium's and Stable-Baselines3's
 environment checkers without a single warning, be deterministic under a seed, survive a
@@ -22,7 +22,7 @@ N_STEPS = 60
 
 def test_every_world_contributes_ids():
     assert len(ENV_IDS) == len(set(ENV_IDS))
-    for prefix in ("gridworlds/Letter", "gridworlds/Office", "gridworlds/Puck"):
+    for prefix in ("gridworlds/Letter", "gridworlds/Office", "gridworlds/Craft", "gridworlds/Puck"):
         assert any(i.startswith(prefix) for i in ENV_IDS), prefix
     for env_id in ENV_IDS:
         assert env_id in gymnasium.registry, env_id
@@ -30,7 +30,7 @@ def test_every_world_contributes_ids():
 
 def test_register_is_idempotent():
     specs = {i: gymnasium.spec(i) for i in ENV_IDS}
-    for module in (gridworlds.letter, gridworlds.office, gridworlds.puck):
+    for module in (gridworlds.letter, gridworlds.office, gridworlds.craft, gridworlds.puck):
         module.register()
     assert {i: gymnasium.spec(i) for i in ENV_IDS} == specs
 

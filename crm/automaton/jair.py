@@ -18,9 +18,10 @@ Their reader ``eval``s every line; :func:`read_jair` parses the literal lines wi
 tokenizer instead, so nothing in a file is ever executed, and reports a malformed line
 with its number and a caret (:class:`~crm.errors.TaskFileError`).
 
-**Terminal semantics.** In their code a state whose edges all fail to hold on a label *falls off* the machine: it
-moves to the terminal state with reward 0 (a reward that was never declared). OfficeWorld's
-tasks rely on it: every edge requires ``!n``, so touching a decoration ends the episode.
+**Terminal semantics.** In their code a state whose edges all fail to hold on a label
+*falls off* the machine: it moves to the terminal state with reward 0 (a reward that was
+never declared). OfficeWorld's tasks rely on it: every edge requires ``!n``, so touching a
+decoration ends the episode.
 ``crm`` machines must be complete, so the fall-off is written out as one more edge per
 incomplete state, holding on exactly the labels no edge of the file covers, with reward 0.
 Where it leads is the ``semantics`` argument:
