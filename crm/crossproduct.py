@@ -288,6 +288,9 @@ class CrossProduct(gym.Env):
         self.c = tuple(machine.c_0)
         self.steps = 0
         self.counterfactual_info = False
+        #: the installed potential-based shaping (see :meth:`set_reward_shaping`), or None.
+        self.reward_shaping: Any = None
+        self._state_ids = np.asarray(machine.states, dtype=np.int64)
         self._obs_tails: dict[tuple[int, tuple[int, ...]], np.ndarray] = {}
         self._cf_by_label: dict[int, tuple] = {}
         self._cf_other: dict[tuple, tuple] = {}
@@ -463,6 +466,10 @@ class CrossProduct(gym.Env):
             c = tuple(v + d for v, d in zip(c, machine._py_update[edge]))
             if min(c) < 0:
                 machine.transition(self.u, self.c, events)  # raises the descriptive CounterError
+        if self.reward_shaping is not None:
+            unshaped = reward
+            reward += self.reward_shaping.term(self.u, self.c, machine.states[
+                machine._py_target[edge]], c, bool(g_terminated))
         cf_rows = None
         if self.counterfactual_info:
             cf_rows = self._counterfactual_rows(s, action, s_next, label, self._ui, self.c,
@@ -483,6 +490,8 @@ class CrossProduct(gym.Env):
             counters=self.c,
             ground_reward=ground_reward,
         )
+        if self.reward_shaping is not None:
+            info["unshaped_reward"] = unshaped
         if cf_rows is not None:
             info["counterfactual"] = cf_rows
         if terminated or truncated:
@@ -501,7 +510,8 @@ class CrossProduct(gym.Env):
     # ------------------------------------------------------------------ counterfactuals
 
     def generate_counterfactual_experience(
-        self, ground_obs: Any, action: Any, next_ground_obs: Any
+        self, ground_obs: Any, action: Any, next_ground_obs: Any, *,
+        ground_terminated: bool = False,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, CounterfactualInfo]:
         """What this ground transition would have been in every counterfactual configuration.
 
@@ -511,10 +521,19 @@ class CrossProduct(gym.Env):
         is the same one; otherwise the labelling function runs once. Configurations with no
         edge for this label are left out.
 
+        Args:
+            ground_obs: the ground observation before the transition.
+            action: the action, as the env received it.
+            next_ground_obs: the ground observation after it.
+            ground_terminated: the ground env terminated on this transition: every row is
+                then terminal, and shaped (see :meth:`set_reward_shaping`) with potential 0
+                after it.
+
         Returns:
             ``(obs, actions, next_obs, rewards, dones, infos)``: arrays with one row per
-            configuration; ``dones`` is machine termination only (a time limit is not a
-            terminal); ``infos`` a :class:`CounterfactualInfo`.
+            configuration; ``dones`` is machine termination (a time limit is not a terminal),
+            or every row with ``ground_terminated``; ``infos`` a :class:`CounterfactualInfo`;
+            rewards are shaped when a shaping is installed.
         """
         last = self._last
         if (last is not None and _same(ground_obs, last[0]) and _same(next_ground_obs, last[2])
@@ -523,16 +542,22 @@ class CrossProduct(gym.Env):
         else:
             label = self._label(self.lf(ground_obs, action, next_ground_obs))
         batch = self._cf_by_label.get(label) or self._cf_batch(label)
-        obs, next_obs, rewards = self._rows(batch, ground_obs, action, next_ground_obs)
+        obs, next_obs, rewards = self._rows(batch, ground_obs, action, next_ground_obs,
+                                            ground_terminated)
         actions = np.repeat(np.asarray(action)[None], len(rewards), axis=0)
-        return obs, actions, next_obs, rewards, batch[9].copy(), batch[10]
+        dones = np.ones_like(batch[9]) if ground_terminated else batch[9].copy()
+        return obs, actions, next_obs, rewards, dones, batch[10]
 
-    def _rows(self, batch: tuple, s: Any, a: Any, s_next: Any):
-        """Observations, next observations and rewards of a cached batch."""
+    def _rows(self, batch: tuple, s: Any, a: Any, s_next: Any, ground_terminated: bool = False):
+        """Observations, next observations and (shaped) rewards of a cached batch."""
         _, u_idx, c, next_u, next_c, machine_obs, next_machine_obs, rewards, fns, _, _ = batch
         rewards = rewards.copy()
         for fn, where in fns:  # each reward callable runs once: its value is the same on all rows
             rewards[where] = float(fn(s, a, s_next))
+        if self.reward_shaping is not None:
+            ids = self._state_ids
+            rewards += self.reward_shaping.terms(ids[u_idx], c, ids[next_u], next_c,
+                                                 ground_terminated)
         n = len(u_idx)
         if self._custom_obs:
             states = self.machine.states
@@ -550,6 +575,34 @@ class CrossProduct(gym.Env):
         next_obs[:, g:] = next_machine_obs
         return obs, next_obs, rewards
 
+    def set_reward_shaping(self, shaping: Any) -> None:
+        """Install potential-based reward shaping (or remove it with ``None``).
+
+        ``shaping`` is a :class:`crm.shaping.PotentialShaping` (:func:`crm.shaping.shape`
+        builds and installs the JAIR one), or any object with its ``term`` and ``terms``
+        methods. The env's reward, each counterfactual row's reward (with the row's own
+        configuration) and what :func:`crm.solve.solve` solves become the shaped ones; the
+        unshaped reward of a step is kept in ``info["unshaped_reward"]``.
+
+        Raises:
+            TypeError: ``shaping`` has no ``term``/``terms`` methods.
+
+        Example:
+            >>> from gridworlds.office import make_office_task
+            >>> from crm.shaping import PotentialShaping
+            >>> env = make_office_task("Coffee")
+            >>> env.set_reward_shaping(PotentialShaping(env.machine, {(0, ()): 1.0}, 0.9))
+            >>> _ = env.reset(seed=0)
+            >>> round(env.step(0)[1], 6)              # 0.9 * Phi(0) - Phi(0)
+            -0.1
+        """
+        if shaping is not None and not (callable(getattr(shaping, "term", None))
+                                        and callable(getattr(shaping, "terms", None))):
+            raise TypeError(
+                f"a reward shaping needs term() and terms() methods (see "
+                f"crm.shaping.PotentialShaping), got {type(shaping).__name__}")
+        self.reward_shaping = shaping
+
     def set_counterfactual_info(self, enabled: bool = True) -> None:
         """Put each step's counterfactual rows into ``info["counterfactual"]``.
 
@@ -561,7 +614,7 @@ class CrossProduct(gym.Env):
 
     def _counterfactual_rows(self, s, a, s_next, label, ui, c, ground_terminated):
         sub = self._cf_other.get((label, ui, c)) or self._cf_other_batch(label, ui, c)
-        obs, next_obs, rewards = self._rows(sub, s, a, s_next)
+        obs, next_obs, rewards = self._rows(sub, s, a, s_next, bool(ground_terminated))
         dones = np.ones_like(sub[9]) if ground_terminated else sub[9].copy()
         for array in (obs, next_obs, rewards, dones):
             array.flags.writeable = False

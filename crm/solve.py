@@ -243,7 +243,9 @@ def solve(
     Returns:
         a :class:`Solution`. The ground env's own termination is not modelled (tabular worlds
         here never terminate; the machine ends episodes). The time limit does not change the
-        optimal values (as for a learner that bootstraps on truncation).
+        optimal values (as for a learner that bootstraps on truncation). With a reward
+        shaping installed on the cross-product (:mod:`crm.shaping`), the shaped task is
+        solved.
 
     Raises:
         TypeError: the env is not a cross-product over a tabular world with discrete actions.
@@ -264,6 +266,7 @@ def solve(
     bound = getattr(machine, "counter_bound", None) if counter_bound is None else counter_bound
     n_actions, a0 = int(cp.action_space.n), int(cp.action_space.start)
     n_u = len(machine.nonterminal_states)
+    shaping = getattr(cp, "reward_shaping", None)  # solve the shaped task when one is installed
 
     @functools.cache
     def obs_of(i: int) -> Any:
@@ -313,6 +316,8 @@ def solve(
                 r = machine.reward(edge, obs_of(g), a + a0, obs_of(j))
                 target = machine.edge_target[edge]
                 c2 = tuple(int(v) + int(d) for v, d in zip(c, machine.edge_update[edge]))
+                if shaping is not None:
+                    r += shaping.term(u, c, machine.states[target], c2)
                 dst = _TERMINAL if target >= n_u else visit((j, machine.states[target], c2))
                 rows.append((src, a, p, r, dst))
 

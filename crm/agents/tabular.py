@@ -389,11 +389,11 @@ class CounterfactualQLearningAgent(QLearningAgent):
 
     def _learn_step(self, s, g, k, a, r, s2, g2, k2, terminated, info) -> None:
         cp = self.cp
+        # the ground env ended the episode: every configuration's row is terminal
+        ground_ended = bool(terminated) and not cp.machine.is_terminal(info["machine_state"])
         _, _, _, rewards, dones, infos = cp.generate_counterfactual_experience(
-            s, a + self._action_start, s2)
+            s, a + self._action_start, s2, ground_terminated=ground_ended)
         ks, k2s, members = self._cf_ids(infos)
-        if terminated and not cp.machine.is_terminal(info["machine_state"]):
-            dones = np.ones_like(dones)  # the ground env ended the episode, in every configuration
         if k not in members:
             ks, k2s = np.append(ks, k), np.append(k2s, k2)
             rewards, dones = np.append(rewards, r), np.append(dones, terminated)

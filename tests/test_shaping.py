@@ -1,0 +1,256 @@
+"""Automated reward shaping: the machine's values, policy invariance proved with the exact
+solver (Ng et al.'s theorem, checked state by state), the shaped env, counterfactual rows and
+agents."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+import torch
+from helpers import Corridor, CorridorLF, LeftThenRight
+
+from crm.agents.tabular import CounterfactualQLearningAgent, QLearningAgent
+from crm.automaton import RewardMachine
+from crm.crossproduct import CrossProduct
+from crm.shaping import PotentialShaping, machine_values, shape
+from crm.solve import solve
+from gridworlds.letter import LetterCountTask, make_letter_task
+from gridworlds.office import TASKS, make_office_task
+
+torch.set_num_threads(1)
+
+#: edges from each state to the goal along the best path, per office task
+#: (the machine may take any label: CoffeeMail's state 0 reaches state 3 on {COFFEE, MAIL})
+DISTANCE = {"Coffee": {0: 2, 1: 1}, "Mail": {0: 2, 1: 1},
+            "CoffeeMail": {0: 2, 1: 2, 2: 2, 3: 1}, "Patrol": {0: 4, 1: 3, 2: 2, 3: 1}}
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_machine_values_are_the_discounted_distance_to_the_reward(task):
+    values = machine_values(TASKS[task](), 0.9)
+    assert {u: v for (u, _), v in values.items()} == pytest.approx(
+        {u: 0.9 ** (d - 1) for u, d in DISTANCE[task].items()})
+
+
+def test_machine_values_with_costs_and_counters():
+    rm = RewardMachine(  # -1 per step until B; B pays 5 and ends; A pays 2 but loops
+        state_transitions={0: {"B": -1, "A": 0, "TRUE": 0}},
+        reward_transitions={0: {"B": 5, "A": 2, "TRUE": -1}})
+    assert machine_values(rm, 0.5) == pytest.approx({(0, ()): 5.0})  # 2/(1-0.5) = 4 < 5
+    assert machine_values(rm, 0.8) == pytest.approx({(0, ()): 10.0})  # looping on A: 2/0.2
+    count = LetterCountTask()  # -0.1 per step, +1 at the end: n A's need n+1 C's after B
+    values = machine_values(count, 0.9)
+    assert values[(1, (0,))] == pytest.approx(1.0)
+    for n in range(1, 6):
+        expected = sum(-0.1 * 0.9 ** i for i in range(n)) + 0.9 ** n
+        assert values[(1, (n,))] == pytest.approx(expected)
+    # state 0: B straight away, whatever the count
+    assert values[(0, (3,))] == pytest.approx(-0.1 + 0.9 * values[(1, (3,))])
+    assert len(values) == len(count.counterfactual_configurations())
+    with pytest.raises(ValueError, match=r"in \[0, 1\)"):
+        machine_values(count, 1.0)
+
+
+# ----------------------------------------------------------------------------- invariance
+
+
+def potential_of_states(solution, shaping):
+    return np.array([shaping.potential(u, c) for _, u, c in solution.states])
+
+
+def invariance_holds(unshaped, shaped, shaping, tol=1e-7):
+    """Ng et al.: Q'(s, a) = Q(s, a) - Phi(s) everywhere, so the shaped greedy policy is
+    greedy, hence optimal, for the unshaped task too."""
+    assert shaped.states == unshaped.states  # shaping does not change the product
+    phi = potential_of_states(unshaped, shaping)
+    same_q = np.allclose(shaped.q, unshaped.q - phi[:, None], atol=tol)
+    rows = np.arange(len(unshaped))
+    optimal = unshaped.q[rows, shaped.policy] >= unshaped.values - tol
+    return same_q and bool(optimal.all())
+
+
+def shaped_solution(make, **kwargs):
+    env = make()
+    shaping = shape(env, **kwargs)
+    return solve(env), shaping, env
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+@pytest.mark.parametrize("kwargs", [{}, {"scale": 1.0}, {"value_discount": 0.5, "scale": 3.0}])
+def test_policy_invariance_on_every_office_task(task, kwargs):
+    unshaped = solve(make_office_task(task))
+    shaped, shaping, env = shaped_solution(lambda: make_office_task(task), **kwargs)
+    assert invariance_holds(unshaped, shaped, shaping)
+    assert not np.allclose(shaped.q, unshaped.q)  # the shaping did change the rewards
+    # run the shaped optimal policy on the shaped env: the task's own reward is the optimum
+    obs, info = env.reset(seed=0)
+    total, steps, done = 0.0, 0, False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(shaped.predict(obs, info))
+        total, steps, done = total + info["unshaped_reward"], steps + 1, terminated or truncated
+    assert (total, steps) == (1.0, unshaped.expected_steps)
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"scale": 1.0}])
+def test_policy_invariance_on_a_counting_task(kwargs):
+    make = lambda: make_letter_task("count")  # noqa: E731  (stochastic world, counters to 10)
+    unshaped = solve(make())
+    shaped, shaping, _ = shaped_solution(make, **kwargs)
+    assert unshaped.cut > 0  # configurations above the bound were cut in both
+    assert len({c for _, _, c in unshaped.states}) > 5
+    assert invariance_holds(unshaped, shaped, shaping)
+    assert shaped.start_value == pytest.approx(
+        unshaped.start_value - shaping.potential(0, (0,)))
+
+
+class NotAPotential:
+    """A bonus for every step spent in state 0 (it is never taken back): not potential-based."""
+
+    def term(self, u, c, next_u, next_c, ground_terminated=False):
+        return 0.5 if u == next_u == 0 else 0.0
+
+    def terms(self, u, c, next_u, next_c, ground_terminated=False):
+        return np.array([self.term(*row) for row in zip(u, c, next_u, next_c)])
+
+    def potential(self, u, c=()):
+        return 0.0
+
+
+def test_the_invariance_check_can_fail():
+    env = make_office_task("Coffee")
+    env.set_reward_shaping(NotAPotential())
+    shaped = solve(env)
+    assert not invariance_holds(solve(make_office_task("Coffee")), shaped, NotAPotential())
+
+
+# ----------------------------------------------------------------------------- the shaped env
+
+
+def test_step_rewards_and_rows_are_shaped_with_their_own_configuration():
+    plain, env = make_office_task("CoffeeMail"), make_office_task("CoffeeMail")
+    shaping = shape(env, scale=1.0)
+    for cp in (plain, env):
+        cp.set_counterfactual_info()
+        cp.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        a = int(rng.integers(4))
+        before = (env.u, env.c)
+        obs, r, term, trunc, info = env.step(a)
+        _, r0, *_, info0 = plain.step(a)
+        assert info["unshaped_reward"] == r0
+        assert r == pytest.approx(r0 + 0.9 * shaping.potential(info["machine_state"])
+                                  - shaping.potential(*before))
+        rows, rows0 = info["counterfactual"], info0["counterfactual"]
+        assert rows.rewards.shape == rows0.rewards.shape
+        for k in range(len(rows.rewards)):
+            _, u, c = env.decode_obs(rows.obs[k])
+            _, u2, c2 = env.decode_obs(rows.next_obs[k])
+            phi2 = 0.0 if env.machine.is_terminal(u2) else shaping.potential(u2, c2)
+            assert rows.rewards[k] == pytest.approx(rows0.rewards[k] + 0.9 * phi2
+                                                    - shaping.potential(u, c))
+        if term or trunc:
+            env.reset()
+            plain.reset()
+
+
+def test_generate_counterfactual_experience_is_shaped_and_knows_ground_termination():
+    env = CrossProduct(Corridor(slip=0.0, terminal_at=4), LeftThenRight(), CorridorLF())
+    plain = CrossProduct(Corridor(slip=0.0, terminal_at=4), LeftThenRight(), CorridorLF())
+    shaping = shape(env, scale=1.0)
+    s, s2 = np.array([3]), np.array([4])
+    *_, rewards, dones, infos = env.generate_counterfactual_experience(s, 1, s2)
+    *_, rewards0, _, _ = plain.generate_counterfactual_experience(s, 1, s2)
+    phi = np.array([shaping.potential(u) for u in infos.machine_state])
+    phi2 = np.array([shaping.potential(u) for u in infos.next_machine_state])
+    assert np.allclose(rewards, rewards0 + 0.9 * phi2 - phi) and not dones.any()
+    *_, rewards, dones, _ = env.generate_counterfactual_experience(s, 1, s2,
+                                                                   ground_terminated=True)
+    assert np.allclose(rewards, rewards0 - phi) and dones.all()
+    # the real step: the ground env terminates at 4, so the next potential is 0
+    env.reset(seed=0)
+    _, r, terminated, _, info = env.step(1)
+    assert terminated and not env.machine.is_terminal(info["machine_state"])
+    assert r == pytest.approx(info["unshaped_reward"] - shaping.potential(0))
+
+
+def test_removing_shaping_and_errors():
+    env = make_office_task("Coffee")
+    shape(env)
+    env.set_reward_shaping(None)
+    env.reset(seed=0)
+    *_, info = env.step(0)
+    assert "unshaped_reward" not in info
+    with pytest.raises(TypeError, match=r"term\(\) and terms\(\)"):
+        env.set_reward_shaping(lambda *a: 0.0)
+    with pytest.raises(TypeError, match="CrossProduct"):
+        shape(Corridor())
+    with pytest.raises(ValueError, match="discount_factor"):
+        PotentialShaping(LetterCountTask(), {}, discount_factor=1.5)
+    with pytest.raises(ValueError, match="finite"):
+        PotentialShaping(LetterCountTask(), {(0, (0,)): np.inf})
+    with pytest.raises(TypeError, match="machine"):
+        PotentialShaping("task", {})
+
+
+def test_shaped_envs_pickle():
+    env = make_letter_task("count")
+    shape(env)
+    env.reset(seed=0)
+    env.step(0)
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone.reward_shaping.potentials == env.reward_shaping.potentials
+    assert clone.step(1)[1] == env.step(1)[1]
+
+
+# ----------------------------------------------------------------------------- agents
+
+
+@pytest.mark.parametrize(("cls", "budget"), [(QLearningAgent, 30_000),
+                                             (CounterfactualQLearningAgent, 15_000)])
+def test_tabular_agents_learn_the_optimum_with_shaping(cls, budget):
+    env = make_office_task("Coffee")
+    shape(env)
+    agent = cls(env, seed=0)
+    for _ in range(budget // 3000):  # (seed 0 gets there in 12k and 6k steps)
+        agent.learn(total_steps=3000, progress_bar=False)
+        if agent.evaluate(1, seed=0, max_steps=100).lengths.tolist() == [15]:
+            break
+    h = agent.evaluate(3, seed=1, max_steps=100)
+    assert h.lengths.tolist() == [15] * 3
+    assert h.returns.tolist() != [1.0] * 3  # what the agent saw: the shaped return
+
+
+def test_counterfactual_tabular_update_uses_the_shaped_rows():
+    env = make_office_task("CoffeeMail")
+    shaping = shape(env)
+    agent = CounterfactualQLearningAgent(env, learning_rate=1.0, initial_q=0.0, seed=0)
+    agent.learn(total_steps=1, progress_bar=False)  # one step from the start, every state
+    k = {u: agent.configurations.index((u, ())) for u in (0, 1, 2, 3)}
+    q = agent.q[agent._ground_index(np.array([2, 1])), :, :]
+    moved = np.flatnonzero(q[k[0]])
+    assert len(moved) == 1  # the one action taken
+    for u in (0, 1, 2, 3):
+        expected = 0.9 * shaping.potential(u) - shaping.potential(u)  # an empty cell: stay in u
+        assert q[k[u], moved[0]] == pytest.approx(expected)
+
+
+def test_counterfactual_dqn_stores_shaped_rows():
+    from crm.agents.sb3 import CounterfactualDQN
+
+    env = make_office_task("Coffee")
+    shaping = shape(env)
+    agent = CounterfactualDQN("MlpPolicy", env, learning_starts=1000, buffer_size=1000,
+                              seed=0, device="cpu")
+    agent.learn(total_timesteps=20)
+    buffer = agent.replay_buffer
+    n = buffer.size()
+    assert n == 40  # every step: the real row and the other state's row
+    for i in range(n):
+        _, u, _ = env.decode_obs(buffer.observations[i, 0])
+        _, u2, _ = env.decode_obs(buffer.next_observations[i, 0])
+        unshaped = 0.0  # no coffee and no office within 20 steps of the start
+        assert buffer.rewards[i, 0] == pytest.approx(
+            unshaped + 0.9 * shaping.potential(u2) - shaping.potential(u), abs=1e-6)
