@@ -1,0 +1,316 @@
+"""Hierarchical reward machines (HRM): options for the machine's edges, a controller over them.
+
+The method of Toro Icarte et al. (`JAIR 2022 <https://arxiv.org/abs/2010.03950>`_, section
+4.3), tabular. The machine is decomposed into *options*, one per edge between two different
+configurations -- for a reward machine, per pair of states ``u -> u'`` (``u != u'``) that some
+label connects; for a counting reward machine, per pair of configurations ``(u, c) ->
+(u', c')``, so that a counter increment is a subgoal too. An option can start in its source
+configuration and ends as soon as the configuration changes (or the episode ends).
+
+* Each option has its own Q-table over (ground state, action), learnt off-policy: at every
+  step, *every* option that starts in the current configuration is updated with that step,
+  with the option reward ``r + r_max`` if the configuration became the option's target,
+  ``r + r_min`` if it became another one, and ``r`` if it did not change; ``r`` is the
+  machine's reward (unshaped: ``info["unshaped_reward"]`` when a shaping is installed).
+* The controller learns which option to run in (ground state, configuration) by SMDP
+  Q-learning on the env's reward (shaped when a shaping is installed, :mod:`crm.shaping`):
+  when an option started at ``(s, k)`` ends after ``tau`` steps with discounted reward ``R``,
+  ``Q(s, k, o) += alpha (R + gamma**tau max_o' Q(s', k', o') - Q(s, k, o))`` (no bootstrap
+  at a terminal step; an option cut off by the time limit bootstraps).
+
+Both levels act epsilon-greedily. **Known plateau**: the options are *myopic*. Each learns
+the shortest way to its own target from wherever it starts, regardless of what the task
+needs next: in OfficeWorld's "coffee and mail, then the office", the coffee option goes to
+the coffee machine nearest to the agent, not the one on the way to the mail room and the
+office. The controller can only chain such options, so HRM learns fast but converges to the
+best *composition of myopic options*, which can be worse than the optimal policy: the JAIR
+curves plateau at about 0.93 of the optimum on the office tasks (0.72 on the single task t3)
+and 0.88 on CraftWorld, where counterfactual Q-learning reaches 1.
+
+>>> from gridworlds.office import make_office_task
+>>> agent = HRMAgent(make_office_task("Coffee"), seed=0)
+>>> [(o.start[0], o.target[0]) for o in agent.options_at(0, ())]   # coffee, or fail
+[(0, 1), (0, -2)]
+>>> history = agent.learn(total_steps=2000, progress_bar=False)
+>>> history.rewards.size, agent.num_timesteps
+(2000, 2000)
+"""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from crm.agents.tabular import QLearningAgent
+
+__all__ = ["HRMAgent", "Option"]
+
+Configuration = tuple[int, tuple[int, ...]]
+
+
+@dataclass(frozen=True)
+class Option:
+    """An option of :class:`HRMAgent`: reach configuration ``target`` from ``start``.
+
+    Attributes:
+        start: the machine configuration ``(u, c)`` the option can start in.
+        target: the configuration it tries to reach (one step of the machine away).
+
+    Example:
+        >>> from gridworlds.office import make_office_task
+        >>> agent = HRMAgent(make_office_task("Patrol"))
+        >>> agent.options_at(2, ())[0]
+        Option(start=(2, ()), target=(3, ()))
+    """
+
+    start: Configuration
+    target: Configuration
+
+
+class HRMAgent(QLearningAgent):
+    """Tabular hierarchical RM learning: a controller over one option per machine edge.
+
+    See the module docstring for the method and its known plateau.
+
+    Args:
+        env: a :class:`~crm.crossproduct.CrossProduct` (possibly wrapped) with a ``Discrete``
+            action space and a finitely encodable ground observation, as for
+            :class:`~crm.agents.tabular.QLearningAgent`.
+        epsilon: exploration rate of both the controller and the options.
+        learning_rate: step size of both levels.
+        discount_factor: discount of both levels.
+        initial_q: initial value of every controller and option entry.
+        r_max: added to the option reward when the option reaches its target.
+        r_min: added when the configuration changes to something else.
+        seed: seed of the agent's Generator (and of the env's first reset).
+
+    Raises:
+        TypeError: as :class:`~crm.agents.tabular.QLearningAgent`.
+        ValueError: a hyper-parameter is out of range, or ``r_max < r_min``.
+
+    Example:
+        HRM learns the coffee task quickly, and its greedy policy delivers:
+
+        >>> from gridworlds.office import make_office_task
+        >>> agent = HRMAgent(make_office_task("Coffee"), seed=0)
+        >>> _ = agent.learn(total_steps=20_000, progress_bar=False)
+        >>> agent.evaluate(1, seed=0, max_steps=200).returns.tolist()
+        [1.0]
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        epsilon: float = 0.1,
+        learning_rate: float = 0.5,
+        discount_factor: float = 0.9,
+        *,
+        initial_q: float = 2.0,
+        r_max: float = 1.0,
+        r_min: float = 0.0,
+        seed: int | None = None,
+    ) -> None:
+        for name, value in (("r_max", r_max), ("r_min", r_min)):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+                    np.isfinite(value)):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        if r_max < r_min:
+            raise ValueError(f"r_max ({r_max}) must not be below r_min ({r_min})")
+        self.r_max, self.r_min = float(r_max), float(r_min)
+        #: every option created so far; ids are positions in this list.
+        self.options: list[Option] = []
+        self._options_of: dict[Configuration, np.ndarray] = {}
+        self._option_id: dict[Option, int] = {}
+        self._controller = np.zeros((0, 0))
+        self._policies = np.zeros((0, 0, 0))
+        super().__init__(env, epsilon, learning_rate, discount_factor, initial_q=initial_q,
+                         seed=seed)
+        n_ground = self.q.shape[0]
+        self._controller = np.full((n_ground, 0), self.initial_q)
+        self._policies = np.full((0, n_ground, self.n_actions), self.initial_q)
+        self._running: dict[str, Any] | None = None
+        self._last_next: tuple[int, Configuration] | None = None
+        self._config_of: list[Configuration] = []
+
+    # ------------------------------------------------------------------ options
+
+    def options_at(self, u: int, c: Any = ()) -> list[Option]:
+        """The options that can start in configuration ``(u, c)`` (created on first sight).
+
+        Returns:
+            one :class:`Option` per configuration the machine can move to in one step, in
+            the order of the machine's edges (none from a terminal state).
+        """
+        return [self.options[i] for i in self._options_for((int(u), tuple(int(v) for v in c)))]
+
+    def _options_for(self, config: Configuration) -> np.ndarray:
+        ids = self._options_of.get(config)
+        if ids is not None:
+            return ids
+        machine = self.cp.machine
+        u, c = config
+        found: list[int] = []
+        if not machine.is_terminal(u):
+            ui = machine.index[u]
+            pattern = sum(1 << j for j, v in enumerate(c) if v)
+            edges = machine.table[ui, :, pattern]
+            for edge in sorted(set(edges[edges >= 0].tolist())):
+                c2 = tuple(int(v) + int(d) for v, d in zip(c, machine.edge_update[edge]))
+                target = (machine.states[machine.edge_target[edge]], c2)
+                if target == config or min(c2, default=0) < 0:
+                    continue
+                option = Option(config, target)
+                if option not in self._option_id:
+                    self._option_id[option] = len(self.options)
+                    self.options.append(option)
+                if self._option_id[option] not in found:
+                    found.append(self._option_id[option])
+        ids = np.array(found, dtype=np.int64)
+        self._options_of[config] = ids
+        self._grow_options()
+        return ids
+
+    def _grow_options(self) -> None:
+        n_o = len(self.options)
+        n_g = self._controller.shape[0]
+        if self._controller.shape[1] < n_o:
+            grown = np.full((n_g, 2 * n_o), self.initial_q)
+            grown[:, :self._controller.shape[1]] = self._controller
+            self._controller = grown
+            policies = np.full((2 * n_o, n_g, self.n_actions), self.initial_q)
+            policies[:self._policies.shape[0]] = self._policies
+            self._policies = policies
+
+    def _grow(self, i: int, k: int) -> None:
+        super()._grow(i, k)
+        n_g = self.q.shape[0]
+        if self._controller.shape[0] < n_g:
+            grown = np.full((n_g, self._controller.shape[1]), self.initial_q)
+            grown[:self._controller.shape[0]] = self._controller
+            self._controller = grown
+            policies = np.full((self._policies.shape[0], n_g, self.n_actions), self.initial_q)
+            policies[:, :self._policies.shape[1]] = self._policies
+            self._policies = policies
+
+    def _configuration(self, k: int) -> Configuration:
+        configs = self._config_of
+        if k >= len(configs):
+            configs[:] = self.configurations
+        return configs[k]
+
+    def option_values(self, option: Option, ground_obs: Any) -> np.ndarray:
+        """The option's action values at a ground observation (a copy).
+
+        Example:
+            >>> from gridworlds.office import make_office_task
+            >>> agent = HRMAgent(make_office_task("Coffee"), initial_q=0.5)
+            >>> agent.option_values(agent.options_at(0)[0], (2, 1))
+            array([0.5, 0.5, 0.5, 0.5])
+        """
+        g = self._ground_index(ground_obs)
+        return self._policies[self._option_id[option], g].copy()
+
+    def controller_values(self, ground_obs: Any, u: int, c: Any = ()) -> dict[Option, float]:
+        """The controller's value of each option that can start in ``(u, c)`` at a ground
+        observation.
+
+        Example:
+            >>> from gridworlds.office import make_office_task
+            >>> agent = HRMAgent(make_office_task("Coffee"))
+            >>> list(agent.controller_values((2, 1), 1).values())    # office, or fail
+            [2.0, 2.0]
+        """
+        options = self.options_at(u, c)
+        g = self._ground_index(ground_obs)
+        return {o: float(self._controller[g, self._option_id[o]]) for o in options}
+
+    # ------------------------------------------------------------------ acting
+
+    def _pick(self, values: np.ndarray, epsilon: float) -> int:
+        """Epsilon-greedy index into ``values`` (ties broken at random)."""
+        if epsilon and self.rng.random() < epsilon:
+            return int(self.rng.random() * len(values))
+        best = np.flatnonzero(values == values.max())
+        return int(best[0]) if len(best) == 1 else int(best[int(self.rng.random() * len(best))])
+
+    def _choose_option(self, g: int, config: Configuration, epsilon: float) -> int | None:
+        ids = self._options_for(config)
+        if not len(ids):
+            return None
+        return int(ids[self._pick(self._controller[g, ids], epsilon)])
+
+    def _act(self, g: int, k: int, epsilon: float) -> int:
+        config = self._configuration(k)
+        running = self._running
+        if running is None or running["start"] != config:
+            option = self._choose_option(g, config, epsilon)
+            running = self._running = {"option": option, "start": config, "g": g,
+                                       "reward": 0.0, "discount": 1.0}
+        option = running["option"]
+        if option is None:  # no edge leaves this configuration: act at random
+            return int(self.rng.random() * self.n_actions)
+        return self._pick(self._policies[option, g], epsilon)
+
+    def predict(self, obs: Any, info: dict | None = None) -> int:
+        """The greedy action: the controller's best option here, then that option's action.
+
+        Stateless: the option is chosen afresh at every call (an interrupted option);
+        :meth:`evaluate` runs options to their end instead.
+        """
+        _, g, k = self._indices(obs, info)
+        option = self._choose_option(g, self._configuration(k), 0.0)
+        if option is None:
+            return self._action_start
+        return self._pick(self._policies[option, g], 0.0) + self._action_start
+
+    # ------------------------------------------------------------------ learning
+
+    def _learn_step(self, s, g, k, a, r, s2, g2, k2, terminated, info) -> None:
+        gamma, alpha = self.discount_factor, self.learning_rate
+        config, next_config = self._configuration(k), self._configuration(k2)
+        changed = next_config != config
+        # every option that starts here learns from this step, off-policy
+        ids = self._options_for(config)
+        if len(ids):
+            r_machine = float(info.get("unshaped_reward", r)) if info else r
+            targets = [self.options[i].target for i in ids]
+            bonus = np.array([self.r_max if t == next_config else self.r_min if changed
+                              else 0.0 for t in targets])
+            done = changed or terminated
+            bootstrap = 0.0 if done else self._policies[ids, g2].max(axis=1) * gamma
+            rows = self._policies[ids, g, a]
+            self._policies[ids, g, a] = rows + alpha * (r_machine + bonus + bootstrap - rows)
+        # the controller: accumulate the running option's reward; update when it ends
+        self._last_next = (g2, next_config)
+        running = self._running
+        if running is None:
+            return
+        running["reward"] += running["discount"] * r
+        running["discount"] *= gamma
+        if changed or terminated:
+            self._close_option(g2, next_config, terminated)
+
+    def _close_option(self, g2: int, next_config: Configuration, terminated: bool) -> None:
+        running, self._running = self._running, None
+        if running is None or running["option"] is None:
+            return
+        target = running["reward"]
+        if not terminated:
+            ids = self._options_for(next_config)
+            if len(ids):
+                target += running["discount"] * self._controller[g2, ids].max()
+        g, o = running["g"], running["option"]
+        self._controller[g, o] += self.learning_rate * (target - self._controller[g, o])
+
+    def _episode(self, learn: bool, budget: int | None, rewards: list) -> tuple[float, int, bool]:
+        self._running = None
+        self._last_next = None
+        out = super()._episode(learn, budget, rewards)
+        if learn and self._running is not None and self._last_next is not None:
+            self._close_option(*self._last_next, False)  # cut off by a time limit: bootstrap
+        self._running = None
+        return out
