@@ -87,7 +87,10 @@ Registered ids
 * ``gridworlds/Craft-Plank-v0``, ``-Stick-``, ``-Cloth-``, ``-Rope-``, ``-Bridge-``,
   ``-Bed-``, ``-Axe-``, ``-Shears-``, ``-Gold-``, ``-Gem-v0`` -- the cross-product of the
   world with each task (``CrossProduct(CraftWorld(map_id), task_machine(task), CraftLF(),
-  max_steps=1000)``), built by :func:`make_craft_task`.
+  max_steps=1000)``), built by :func:`make_craft_task`;
+* ``gridworlds/Craft-MultiTask-v0`` -- all ten tasks over one world, one per episode in
+  round-robin order (a :class:`crm.multitask.MultiTaskCrossProduct`, the paper's
+  multi-task experiment), built by :func:`make_craft_multitask`.
 
 Every id takes ``map_id=0..10`` (default 0) and ``render_mode`` (``"ansi"`` or
 ``"rgb_array"``); the task ids also take ``max_steps``.
@@ -107,6 +110,7 @@ from gymnasium import spaces
 from crm.automaton import RewardMachine
 from crm.crossproduct import CrossProduct
 from crm.label import LabellingFunction, event
+from crm.multitask import MultiTaskCrossProduct
 
 __all__ = [
     "ENV_IDS",
@@ -118,6 +122,7 @@ __all__ = [
     "CraftTask",
     "CraftWorld",
     "load_map",
+    "make_craft_multitask",
     "make_craft_task",
     "register",
     "task_machine",
@@ -528,9 +533,31 @@ def make_craft_task(
     return CrossProduct(world, machine, CraftLF(map_id=map_id), max_steps=max_steps)
 
 
+def make_craft_multitask(
+    map_id: int = 0, render_mode: str | None = None, max_steps: int | None = TIME_LIMIT,
+    tasks: tuple[str, ...] | None = None,
+) -> MultiTaskCrossProduct:
+    """Entry point of ``gridworlds/Craft-MultiTask-v0``: the ten tasks (or ``tasks``), one
+    per episode, round-robin, over one CraftWorld map.
+
+    Example:
+        >>> env = make_craft_multitask(map_id=2)
+        >>> [env.reset()[1]["task"] for _ in range(3)]
+        ['Plank', 'Stick', 'Cloth']
+        >>> len(env.machine.nonterminal_states)        # every state of every task
+        40
+    """
+    names = tuple(TASKS) if tasks is None else tuple(tasks)
+    world = CraftWorld(map_id=map_id, render_mode=render_mode)
+    return MultiTaskCrossProduct(world, [task_machine(n) for n in names], CraftLF(map_id=map_id),
+                                 max_steps=max_steps, names=names)
+
+
 BARE_ID = "gridworlds/Craft-v0"
+MULTITASK_ID = "gridworlds/Craft-MultiTask-v0"
 #: every id registered by this module.
-ENV_IDS: tuple[str, ...] = (BARE_ID,) + tuple(f"gridworlds/Craft-{name}-v0" for name in TASKS)
+ENV_IDS: tuple[str, ...] = ((BARE_ID,) + tuple(f"gridworlds/Craft-{name}-v0" for name in TASKS)
+                            + (MULTITASK_ID,))
 
 
 def register() -> None:
@@ -543,3 +570,5 @@ def register() -> None:
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=f"{__name__}:make_craft_task",
                          kwargs={"task": name})
+    if MULTITASK_ID not in gym.registry:
+        gym.register(id=MULTITASK_ID, entry_point=f"{__name__}:make_craft_multitask")

@@ -220,7 +220,9 @@ def test_registered_ids_take_map_id_and_time_limit():
     assert env.unwrapped.lf.map_id == 5
     bare = gymnasium.make("gridworlds/Craft-v0", map_id=7)
     assert bare.unwrapped.map_id == 7 and bare.spec.max_episode_steps == 1000
-    assert len([i for i in gridworlds.ENV_IDS if i.startswith("gridworlds/Craft")]) == 11
+    assert len([i for i in gridworlds.ENV_IDS if i.startswith("gridworlds/Craft")]) == 12
+    multi = gymnasium.make("gridworlds/Craft-MultiTask-v0", map_id=4).unwrapped
+    assert multi.machine.names == list(TASKS) and multi.ground_env.map_id == 4
 
 
 def test_ansi_rendering_shows_the_agent():
