@@ -202,6 +202,53 @@ class Solution:
         normaliser of learning curves, with ``epsilon=0.1``)."""
         return self.statistics(epsilon, max_steps).reward_per_step
 
+    def episode_reward_per_step(self, epsilon: float = 0.1, max_steps: int | None | str = "env",
+                                tol: float = 1e-12) -> float:
+        """Expected reward per step *of an episode* (return / length, averaged over episodes)
+        of the epsilon-greedy optimal policy, exactly, by propagation.
+
+        :meth:`reward_per_step` is the long-run rate ``E[return] / E[length]``; this is
+        ``E[return / length]``, the statistic of a learning curve that averages each
+        episode's reward per step. They differ when episode lengths vary: short failed
+        episodes (reward 0) weigh as much as long successful ones here.
+
+        Args:
+            epsilon: exploration rate; ties between optimal actions are split evenly.
+            max_steps: episode time limit (``"env"``: the cross-product's; needed, or the
+                episodes must surely end).
+            tol: surviving probability mass below which propagation stops.
+
+        Example:
+            >>> from gridworlds.office import make_office_task
+            >>> solution = solve(make_office_task("Coffee"))
+            >>> round(solution.reward_per_step(0.1), 4), round(
+            ...     solution.episode_reward_per_step(0.1), 4)
+            (0.0548, 0.0525)
+            >>> solution.episode_reward_per_step(0.0) == solution.reward_per_step(0.0)
+            True
+        """
+        horizon = self.env.max_steps if max_steps == "env" else max_steps
+        src, action, prob, reward, dst, start = self._model
+        n = len(self.states)
+        weight = self.action_probabilities(epsilon)[src, action] * prob
+        alive, success = dst >= 0, dst == _TERMINAL
+        mass, paid = start.copy(), np.zeros(n)  # P(at s), E[return so far; at s]
+        total = 0.0
+        for t in range(1, (horizon if horizon is not None else 10**6) + 1):
+            if mass.sum() < tol:
+                break
+            flow = mass[src] * weight
+            reward_flow = paid[src] * weight + flow * reward
+            total += reward_flow[success].sum() / t
+            if horizon is not None and t == horizon:
+                total += reward_flow[alive].sum() / t  # truncated episodes end here too
+                break
+            mass = np.bincount(dst[alive], weights=flow[alive], minlength=n)
+            paid = np.bincount(dst[alive], weights=reward_flow[alive], minlength=n)
+        else:
+            return float("nan")
+        return float(total)
+
 
 def _check_model(env: gym.Env) -> tuple[CrossProduct, Any]:
     cp = getattr(env, "unwrapped", None)

@@ -155,3 +155,29 @@ def test_errors():
 def test_discount_one_on_a_task_that_surely_ends():
     solution = solve(make_office_task("Coffee"), discount_factor=1.0)
     assert solution.start_value == pytest.approx(1.0)  # every policy that delivers is optimal
+
+
+def test_episode_reward_per_step_against_monte_carlo():
+    """E[return / length] of the epsilon-greedy optimal policy (ties split evenly), by
+    sampling the policy's own action probabilities."""
+    env = make_office_task("CoffeeMail")
+    solution = solve(env)
+    exact = solution.episode_reward_per_step(0.1)
+    cumulative = np.cumsum(solution.action_probabilities(0.1), axis=1)
+    world = env.ground_env.unwrapped
+    rng = np.random.default_rng(0)
+    rates = []
+    obs, info = env.reset(seed=0)
+    for _ in range(1200):
+        ret, n, done = 0.0, 0, False
+        while not done:
+            row = solution.index[(world.obs_to_index(env.to_ground_obs(obs)),
+                                  info["machine_state"], ())]
+            action = min(int(np.searchsorted(cumulative[row], rng.random())), 3)
+            obs, r, term, trunc, info = env.step(action)
+            ret, n, done = ret + r, n + 1, term or trunc
+        rates.append(ret / n)
+        obs, info = env.reset()
+    se = np.std(rates) / np.sqrt(len(rates))
+    assert abs(np.mean(rates) - exact) < 3 * se
+    assert exact < 0.95 * solution.reward_per_step(0.1)  # the two statistics differ here

@@ -1,0 +1,120 @@
+"""The JAIR evaluation protocol: curves from recorded episodes, normalisation, every method
+at a tiny budget, and the published-curve reader."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from crm.agents.tabular import CounterfactualQLearningAgent, QLearningAgent
+from crm.jair_protocol import (
+    METHODS,
+    WINDOWS,
+    ProtocolCurves,
+    TaskSet,
+    normalised_curve,
+    read_published_curve,
+    run_one,
+    run_protocol,
+)
+from gridworlds.craft import CraftLF, CraftWorld, task_machine
+from gridworlds.office import CoffeeTask, MailTask, OfficeLF, OfficeWorld
+
+COFFEE = TaskSet("office-t1", OfficeWorld, lambda: [CoffeeTask()], OfficeLF)
+TWO = TaskSet("office-2", OfficeWorld, lambda: [CoffeeTask(), MailTask()], OfficeLF,
+              task_names=("coffee", "mail"))
+
+
+def brute_force_curve(ends, rates, total_steps, window, n_points):
+    out = []
+    for j in range(1, n_points + 1):
+        t = round(j * total_steps / n_points)
+        seen = [r for e, r in zip(ends, rates) if e <= t][-window:]
+        out.append(sum(seen) / len(seen) if seen else 0.0)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_curve_is_the_running_mean_of_the_last_window_episodes(seed):
+    rng = np.random.default_rng(seed)
+    ends = np.sort(rng.integers(1, 1000, size=int(rng.integers(0, 60))))
+    rates = rng.random(len(ends))
+    window, n_points = int(rng.integers(1, 20)), int(rng.integers(1, 120))
+    steps, values = normalised_curve(ends, rates, 1000, window, n_points)
+    assert len(steps) == n_points and steps[-1] == 1000
+    assert values == pytest.approx(brute_force_curve(ends, rates, 1000, window, n_points))
+
+
+def history_curve(agent_cls, task_set, seed, total_steps, window, tasks_of):
+    """The same run, by hand: the agent's own History, normalised per task."""
+    norms = task_set.normalisers()
+    agent = agent_cls(task_set.make_env(), seed=seed)
+    h = agent.learn(total_steps=total_steps, progress_bar=False)
+    rates = [r / n / norms[tasks_of(i)] for i, (r, n) in enumerate(zip(h.returns, h.lengths))]
+    return normalised_curve(h.steps, np.array(rates), total_steps, window)[1]
+
+
+@pytest.mark.parametrize(("method", "cls"), [("ql", QLearningAgent),
+                                             ("crm", CounterfactualQLearningAgent)])
+def test_a_run_matches_the_agents_own_history(method, cls):
+    _, values = run_one(COFFEE, method, seed=3, total_steps=4000, window=20)
+    assert values == pytest.approx(history_curve(cls, COFFEE, 3, 4000, 20, lambda i: "0"))
+    # multi-task: episodes alternate coffee, mail, ... (the first reset is seeded)
+    _, values = run_one(TWO, method, seed=3, total_steps=4000, window=20)
+    names = ("coffee", "mail")
+    assert values == pytest.approx(history_curve(cls, TWO, 3, 4000, 20, lambda i: names[i % 2]))
+    assert values.max() > 0
+
+
+def test_a_converged_agent_scores_about_one():
+    steps, values = run_one(COFFEE, "crm", seed=0, total_steps=20_000, window=100)
+    assert 0.9 <= values[-1] <= 1.1
+    # the long-run rate as normaliser puts the same agent lower (failed episodes are short)
+    rate = COFFEE.normalisers(statistic="rate")
+    episode = COFFEE.normalisers()
+    assert episode["0"] < rate["0"]
+
+
+def test_every_method_runs_and_the_band_is_ordered():
+    for method in METHODS:
+        curves = run_protocol(TWO, method, seeds=[0, 1, 2], total_steps=1500, window=10)
+        assert isinstance(curves, ProtocolCurves) and curves.method == method
+        assert curves.runs.shape == (3, 100) and np.isfinite(curves.runs).all()
+        p25, p50, p75 = curves.percentiles
+        assert (p25 <= p50).all() and (p50 <= p75).all()
+        assert set(curves.normalisers) == {"office-2/coffee", "office-2/mail"}
+    same = run_protocol(TWO, "hrm-rs", seeds=[2], total_steps=1500, window=10)
+    assert np.array_equal(same.runs[0], curves.runs[2])  # a seed reproduces its run
+
+
+def test_several_task_sets_are_runs_too():
+    maps = [TaskSet(f"craft-M{m}", lambda m=m: CraftWorld(m), lambda: [task_machine("Plank")],
+                    lambda m=m: CraftLF(m)) for m in (1, 2)]
+    curves = run_protocol(maps, "crm", seeds=[0, 1], total_steps=600, window=5, n_points=10)
+    assert curves.runs.shape == (4, 10) and curves.task_sets == ("craft-M1", "craft-M2")
+    assert curves.normalisers["craft-M1/0"] != curves.normalisers["craft-M2/0"]
+    assert curves.steps.tolist() == list(range(60, 601, 60))
+
+
+def test_windows_and_argument_errors():
+    assert WINDOWS[("office", True)] == 400 and WINDOWS[("craft", True)] == 1000
+    with pytest.raises(ValueError, match="unknown method"):
+        run_protocol(COFFEE, "dqn", seeds=[0], total_steps=10, window=1)
+    with pytest.raises(ValueError, match="total_steps"):
+        run_one(COFFEE, "ql", seed=0, total_steps=0, window=1)
+    with pytest.raises(ValueError, match="at least one seed"):
+        run_protocol(COFFEE, "ql", seeds=[], total_steps=10, window=1)
+    with pytest.raises(ValueError, match="statistic"):
+        COFFEE.normalisers(statistic="median")
+    assert COFFEE.names == ("0",) and not COFFEE.multi_task and TWO.multi_task
+
+
+def test_published_curves(tmp_path):
+    path = tmp_path / "office-crm.txt"
+    path.write_text("1.0\t0.0054\t0.0093\t0.0154\n2.0\t0.0122\t0.0183\t0.0228\n\n")
+    steps, bands = read_published_curve(path)
+    assert steps.tolist() == [1000, 2000] and bands.shape == (3, 2)
+    assert bands[:, 1].tolist() == [0.0122, 0.0183, 0.0228]
+    path.write_text("1.0\t0.1\t0.2\n")
+    with pytest.raises(ValueError, match="line 1: expected four numbers"):
+        read_published_curve(path)
