@@ -374,7 +374,14 @@ def run_protocol(
         ValueError: an unknown method, no seeds, or a non-positive budget or window.
 
     Example:
-        See the module docstring.
+        Q-learning on the office coffee task, three seeds, a tiny budget:
+
+        >>> from gridworlds.office import CoffeeTask, OfficeLF, OfficeWorld
+        >>> coffee = TaskSet("office-t1", OfficeWorld, lambda: [CoffeeTask()], OfficeLF)
+        >>> curves = run_protocol(coffee, "ql", seeds=[0, 1, 2], total_steps=2000, window=10,
+        ...                       n_points=20)
+        >>> curves.runs.shape, curves.seeds, curves.task_sets
+        ((3, 20), (0, 1, 2), ('office-t1',))
     """
     _check(method, total_steps, window)
     sets = [task_sets] if isinstance(task_sets, TaskSet) else list(task_sets)
