@@ -218,7 +218,7 @@ def load_map(map_id: int = 0) -> tuple[str, ...]:
 
 # ----------------------------------------------------------------------------- drawing
 
-CELL_PIXELS = 12
+CELL_PIXELS = 14
 _FLOOR = (250, 250, 246)
 _GRID = (226, 226, 220)
 _WALL = (60, 60, 68)
@@ -236,6 +236,20 @@ COLOURS: dict[CraftEvent, tuple[int, int, int]] = {
 }
 
 
+# 5x5 letters drawn (scaled 2x) on the object tiles: the map letters
+_FONT = {
+    "a": (".###.", "#...#", "#####", "#...#", "#...#"),
+    "b": ("####.", "#...#", "####.", "#...#", "####."),
+    "c": (".####", "#....", "#....", "#....", ".####"),
+    "d": ("####.", "#...#", "#...#", "#...#", "####."),
+    "e": ("#####", "#....", "####.", "#....", "#####"),
+    "f": ("#####", "#....", "####.", "#....", "#...."),
+    "g": (".####", "#....", "#.###", "#...#", ".###."),
+    "h": ("#...#", "#...#", "#####", "#...#", "#...#"),
+}
+_INK = (25, 25, 25)
+
+
 @functools.cache
 def _background(map_id: int) -> np.ndarray:
     cs = CELL_PIXELS
@@ -250,6 +264,10 @@ def _background(map_id: int) -> np.ndarray:
                 cell[:] = _WALL
             elif ch in _BY_LETTER:
                 cell[1:-1, 1:-1] = COLOURS[_BY_LETTER[ch]]
+                glyph = np.kron(np.array([[b == "#" for b in row] for row in _FONT[ch]]),
+                                np.ones((2, 2), dtype=bool))
+                off = (cs - glyph.shape[0]) // 2
+                cell[off:off + glyph.shape[0], off:off + glyph.shape[1]][glyph] = _INK
     img.setflags(write=False)
     return img
 
@@ -258,7 +276,7 @@ def _agent_mask() -> np.ndarray:
     cs = CELL_PIXELS
     centre = (cs - 1) / 2.0
     rr, cc = np.mgrid[0:cs, 0:cs]
-    return np.hypot(rr - centre, cc - centre) <= cs * 0.3
+    return np.hypot(rr - centre, cc - centre) <= cs * 0.32
 
 
 _AGENT_MASK = _agent_mask()

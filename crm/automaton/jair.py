@@ -14,7 +14,7 @@ A task file of `reward_machines <https://github.com/RodrigoToroIcarte/reward_mac
 The DNF uses ``|`` (or), ``&`` (and), ``!`` (not), ``True`` and ``False`` over
 single-character propositions; a proposition holds when its character is in the step's
 event string. Edges of a state are tried in file order and the first that holds is taken.
-Their reader ``eval``s every line; :func:`read_jair` parses the literal lines with a small
+Their reader runs ``eval`` on every line; :func:`read_jair` parses the literal lines with a small
 tokenizer instead, so nothing in a file is ever executed, and reports a malformed line
 with its number and a caret (:class:`~crm.errors.TaskFileError`).
 
@@ -34,6 +34,16 @@ Where it leads is the ``semantics`` argument:
 
 Both pay the same rewards on every label sequence and end episodes at the same steps
 (:func:`crm.automaton.equivalence.equivalent` says so); only the terminal state ids differ.
+
+**Their office tasks and ours.** Read with ``propositions=OfficeEvent``, the four JAIR office
+files are equivalent to :mod:`gridworlds.office`'s tasks (same rewards on every label
+sequence, episodes ending on the same steps) under both semantics. With
+``same_terminals=True`` (:func:`~crm.automaton.equivalence.find_counterexample`), the
+``"explicit"`` reading is identical to ours and the ``"falls-off"`` one differs on touching a
+decoration only: theirs ends in ``-1``, ours in the failure terminal ``-2``. On labels the
+world never emits, one difference remains: in t3 (coffee and mail), the label {coffee,
+mail} moves their machine to "has mail, needs coffee" (the mail edge comes first in the
+file) and ours to "has both".
 
 Other rules of their reader, kept: edges that leave a listed terminal state are ignored.
 Departures, each a :class:`~crm.errors.TaskFileError` (their reader would misbehave
