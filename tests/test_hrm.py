@@ -20,8 +20,11 @@ from gridworlds.office import OBJECTS, OfficeEvent, OfficeWorld, make_office_tas
 
 def test_one_option_per_edge_between_different_configurations():
     agent = HRMAgent(make_office_task("CoffeeMail"))
-    assert [o.target for o in agent.options_at(0)] == [(3, ()), (1, ()), (2, ()), (-2, ())]
-    assert [o.target for o in agent.options_at(3)] == [(-1, ()), (-2, ())]
+    assert [o.target for o in agent.options_at(0)] == [(3, ()), (1, ()), (2, ())]
+    assert [o.target for o in agent.options_at(3)] == [(-1, ())]
+    with_failures = HRMAgent(make_office_task("CoffeeMail"), failure_options=True)
+    assert [o.target for o in with_failures.options_at(0)] == [(3, ()), (1, ()), (2, ()),
+                                                               (-2, ())]
     assert agent.options_at(-1) == []
     assert all(o.start != o.target for o in agent.options)
     # counting machines: a counter increment is a subgoal too
@@ -68,6 +71,22 @@ def test_every_option_of_the_configuration_is_updated_off_policy():
     # the controller: the discounted sum of the three rewards, then gamma^3 max Q in state 1
     expected = -0.1 + 0.9 * -0.1 + 0.81 * 0.5 + 0.9 ** 3 * 0.0
     assert agent.controller_values([3], 0) == {to_left: pytest.approx(expected)}
+
+
+@pytest.mark.parametrize("mode", ["all", "current"])
+def test_all_options_learn_from_every_possible_step_in_all_mode(mode):
+    env = corridor_env()
+    agent = HRMAgent(env, learning_rate=1.0, initial_q=0.0, r_max=10.0, r_min=-10.0,
+                     option_learning=mode, seed=0)
+    to_left, (to_right,) = agent.options_at(0)[0], agent.options_at(1)
+    drive(agent, env, [0, 0, 0, 1])  # to the left end (state 1), then one step right
+    # the right-end option learnt from the steps taken in state 0 only in "all" mode,
+    # as if the machine had been in state 1: -0.1 per step, no change
+    assert agent.option_values(to_right, [3])[0] == (-0.1 if mode == "all" else 0.0)
+    # after the label LEFT_END the machine can only be in state 1: the state-0 option does
+    # not learn from the next step (in either mode)
+    assert agent.option_values(to_left, [0])[1] == 0.0
+    assert agent.option_values(to_right, [0])[1] == pytest.approx(-0.1)
 
 
 def test_an_option_that_ends_elsewhere_gets_r_min():
@@ -159,5 +178,7 @@ def test_predict_same_seed_and_arguments():
         HRMAgent(env, r_max=0.0, r_min=1.0)
     with pytest.raises(ValueError, match="finite"):
         HRMAgent(env, r_min=float("nan"))
+    with pytest.raises(ValueError, match="option_learning"):
+        HRMAgent(env, option_learning="some")
     with pytest.raises(TypeError, match="CrossProduct"):
         HRMAgent(OfficeWorld())

@@ -12,11 +12,25 @@ configuration and ends as soon as the configuration changes (or the episode ends
   with the option reward ``r + r_max`` if the configuration became the option's target,
   ``r + r_min`` if it became another one, and ``r`` if it did not change; ``r`` is the
   machine's reward (unshaped: ``info["unshaped_reward"]`` when a shaping is installed).
+  With ``option_learning="all"`` (the default, as the JAIR code does), every option learns
+  from the step instead, as if the machine were in the option's start configuration: its
+  edge, reward and next configuration come from that configuration and the step's label
+  (the option policies only see the ground state). Options of other machine states, and in
+  multi-task learning of other tasks (:mod:`crm.multitask`), then learn at once. As in the
+  JAIR code, an option is left out when its start configuration cannot be the current one
+  given the previous step's label (no configuration moves to it on that label); every option
+  learns on an episode's first step. A ground termination ends every option (with
+  ``r_min`` unless it reached its target).
 * The controller learns which option to run in (ground state, configuration) by SMDP
   Q-learning on the env's reward (shaped when a shaping is installed, :mod:`crm.shaping`):
   when an option started at ``(s, k)`` ends after ``tau`` steps with discounted reward ``R``,
   ``Q(s, k, o) += alpha (R + gamma**tau max_o' Q(s', k', o') - Q(s, k, o))`` (no bootstrap
   at a terminal step; an option cut off by the time limit bootstraps).
+
+Edges into a terminal state that pay nothing (``<= 0``, a constant) -- failure edges, such as
+touching a decoration in OfficeWorld -- get no option unless ``failure_options=True``: in the
+JAIR code failure is not an edge but a "fall-off" (:mod:`crm.automaton.jair`), so it has no
+option either, and an option whose goal is to fail only costs the controller exploration.
 
 Both levels act epsilon-greedily. **Known plateau**: the options are *myopic*. Each learns
 the shortest way to its own target from wherever it starts, regardless of what the task
@@ -29,8 +43,8 @@ and 0.88 on CraftWorld, where counterfactual Q-learning reaches 1.
 
 >>> from gridworlds.office import make_office_task
 >>> agent = HRMAgent(make_office_task("Coffee"), seed=0)
->>> [(o.start[0], o.target[0]) for o in agent.options_at(0, ())]   # coffee, or fail
-[(0, 1), (0, -2)]
+>>> [(o.start[0], o.target[0]) for o in agent.options_at(0, ())]   # get coffee
+[(0, 1)]
 >>> history = agent.learn(total_steps=2000, progress_bar=False)
 >>> history.rewards.size, agent.num_timesteps
 (2000, 2000)
@@ -86,11 +100,18 @@ class HRMAgent(QLearningAgent):
         initial_q: initial value of every controller and option entry.
         r_max: added to the option reward when the option reaches its target.
         r_min: added when the configuration changes to something else.
+        failure_options: also make options for edges into a terminal state that pay
+            ``<= 0`` (left out by default).
+        option_learning: ``"all"``: every option (of every configuration of
+            ``counterfactual_configurations``, and of any other one visited) whose start is
+            possible after the previous step learns from each step; ``"current"``: only the
+            options of the current configuration do.
         seed: seed of the agent's Generator (and of the env's first reset).
 
     Raises:
         TypeError: as :class:`~crm.agents.tabular.QLearningAgent`.
-        ValueError: a hyper-parameter is out of range, or ``r_max < r_min``.
+        ValueError: a hyper-parameter is out of range, ``r_max < r_min``, or an unknown
+            ``option_learning``.
 
     Example:
         HRM learns the coffee task quickly, and its greedy policy delivers:
@@ -112,8 +133,15 @@ class HRMAgent(QLearningAgent):
         initial_q: float = 2.0,
         r_max: float = 1.0,
         r_min: float = 0.0,
+        option_learning: str = "all",
+        failure_options: bool = False,
         seed: int | None = None,
     ) -> None:
+        self.failure_options = bool(failure_options)
+        if option_learning not in ("current", "all"):
+            raise ValueError(f"option_learning must be 'current' or 'all', got "
+                             f"{option_learning!r}")
+        self.option_learning = option_learning
         for name, value in (("r_max", r_max), ("r_min", r_min)):
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
                     np.isfinite(value)):
@@ -135,6 +163,12 @@ class HRMAgent(QLearningAgent):
         self._running: dict[str, Any] | None = None
         self._last_next: tuple[int, Configuration] | None = None
         self._config_of: list[Configuration] = []
+        self._all: dict[str, Any] | None = None  # the arrays of option_learning="all"
+        self._possible: np.ndarray | None = None  # which starts are possible after a step
+        self._config_ids_all: dict[Configuration, int] = {}
+        if option_learning == "all":
+            for u, c in self.cp.machine.counterfactual_configurations():
+                self._options_for((int(u), tuple(int(v) for v in c)))
 
     # ------------------------------------------------------------------ options
 
@@ -163,6 +197,9 @@ class HRMAgent(QLearningAgent):
                 target = (machine.states[machine.edge_target[edge]], c2)
                 if target == config or min(c2, default=0) < 0:
                     continue
+                if (not self.failure_options and machine.edge_terminal[edge]
+                        and machine.edge_fn[edge] < 0 and machine.edge_reward[edge] <= 0):
+                    continue  # a failure edge
                 option = Option(config, target)
                 if option not in self._option_id:
                     self._option_id[option] = len(self.options)
@@ -221,8 +258,8 @@ class HRMAgent(QLearningAgent):
         Example:
             >>> from gridworlds.office import make_office_task
             >>> agent = HRMAgent(make_office_task("Coffee"))
-            >>> list(agent.controller_values((2, 1), 1).values())    # office, or fail
-            [2.0, 2.0]
+            >>> list(agent.controller_values((2, 1), 1).values())    # go to the office
+            [2.0]
         """
         options = self.options_at(u, c)
         g = self._ground_index(ground_obs)
@@ -269,18 +306,87 @@ class HRMAgent(QLearningAgent):
 
     # ------------------------------------------------------------------ learning
 
+    def _cid(self, config: Configuration) -> int:
+        """A dense id of a configuration (numbered on first sight)."""
+        ids = self._config_ids_all
+        cid = ids.get(config)
+        if cid is None:
+            cid = ids[config] = len(ids)
+        return cid
+
+    def _all_arrays(self) -> dict[str, Any]:
+        """Start configurations of every option, as arrays (rebuilt when options appear)."""
+        cache = self._all
+        if cache is None or cache["n"] != len(self.options):
+            machine = self.cp.machine
+            starts = list(dict.fromkeys(o.start for o in self.options))
+            where = {cfg: j for j, cfg in enumerate(starts)}
+            start_of = np.array([where[o.start] for o in self.options], dtype=np.int64)
+            cache = self._all = {
+                "n": len(self.options),
+                "u_idx": np.array([machine.index[u] for u, _ in starts], dtype=np.int64),
+                "counters": np.array([c for _, c in starts], dtype=np.int64).reshape(
+                    len(starts), machine.n_counters),
+                "start_cid": np.array([self._cid(cfg) for cfg in starts], dtype=np.int64),
+                "start_of": start_of,
+                "target_cid": np.array([self._cid(o.target) for o in self.options],
+                                       dtype=np.int64),
+                "next": {},  # label -> (next cids, rewards or None when callable, ok)
+            }
+        return cache
+
+    def _learn_all_options(self, s, g, a, s2, g2, terminated, info) -> None:
+        """Every option learns from the step, from its own start configuration."""
+        machine = self.cp.machine
+        arrays = self._all_arrays()
+        label = machine.label_bits(info["events"])
+        step = arrays["next"].get(label)
+        if step is None:  # what each start configuration does on this label, cached
+            next_u, next_c, edges = machine.step_batch(arrays["u_idx"], arrays["counters"],
+                                                       label)
+            ok = edges >= 0
+            states = machine.states
+            next_cid = np.array([self._cid((states[u], tuple(int(v) for v in c))) if good else -1
+                                 for u, c, good in zip(next_u.tolist(), next_c.tolist(),
+                                                       ok.tolist())], dtype=np.int64)
+            step = arrays["next"][label] = (next_cid, edges, ok)
+        next_cid, edges, ok = step
+        rewards = np.zeros(len(edges))
+        if ok.any():
+            rewards[ok] = machine.rewards(edges[ok], s, a + self._action_start, s2)
+        start_of = arrays["start_of"]
+        ground_ended = bool(terminated) and not machine.is_terminal(info["machine_state"])
+        ended = (next_cid != arrays["start_cid"]) | ground_ended
+        reached = next_cid[start_of] == arrays["target_cid"]
+        bonus = np.where(reached, self.r_max, np.where(ended[start_of], self.r_min, 0.0))
+        start_cid = arrays["start_cid"]
+        possible = self._possible
+        starts_ok = ok if possible is None else ok & possible[np.minimum(start_cid,
+                                                                          len(possible) - 1)]
+        real = self._cid((int(info["machine_state"]), tuple(int(v) for v in info["counters"])))
+        possible = np.zeros(len(self._config_ids_all) + 1, dtype=bool)  # the last: unknown
+        possible[next_cid[ok]] = True
+        possible[real] = True
+        self._possible = possible
+        ids = np.flatnonzero(starts_ok[start_of])
+        bootstrap = np.where(ended[start_of[ids]], 0.0, self._policies[ids, g2].max(axis=1))
+        rows = self._policies[ids, g, a]
+        target = rewards[start_of[ids]] + bonus[ids] + self.discount_factor * bootstrap
+        self._policies[ids, g, a] = rows + self.learning_rate * (target - rows)
+
     def _learn_step(self, s, g, k, a, r, s2, g2, k2, terminated, info) -> None:
         gamma, alpha = self.discount_factor, self.learning_rate
         config, next_config = self._configuration(k), self._configuration(k2)
         changed = next_config != config
-        # every option that starts here learns from this step, off-policy
         ids = self._options_for(config)
-        if len(ids):
+        if self.option_learning == "all":
+            self._learn_all_options(s, g, a, s2, g2, terminated, info)
+        elif len(ids):  # every option that starts here learns from this step, off-policy
             r_machine = float(info.get("unshaped_reward", r)) if info else r
             targets = [self.options[i].target for i in ids]
-            bonus = np.array([self.r_max if t == next_config else self.r_min if changed
+            done = changed or terminated  # the machine's or the ground env's termination
+            bonus = np.array([self.r_max if t == next_config else self.r_min if done
                               else 0.0 for t in targets])
-            done = changed or terminated
             bootstrap = 0.0 if done else self._policies[ids, g2].max(axis=1) * gamma
             rows = self._policies[ids, g, a]
             self._policies[ids, g, a] = rows + alpha * (r_machine + bonus + bootstrap - rows)
@@ -309,6 +415,7 @@ class HRMAgent(QLearningAgent):
     def _episode(self, learn: bool, budget: int | None, rewards: list) -> tuple[float, int, bool]:
         self._running = None
         self._last_next = None
+        self._possible = None
         out = super()._episode(learn, budget, rewards)
         if learn and self._running is not None and self._last_next is not None:
             self._close_option(*self._last_next, False)  # cut off by a time limit: bootstrap
