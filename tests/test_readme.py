@@ -30,7 +30,7 @@ def test_shown_error_is_the_real_message():
 
 
 def test_experiments_table_lists_every_crm_run_sub_command():
-    from crm.cli import EXPERIMENTS
+    from crm.experiments.cli import EXPERIMENTS
 
     table = README[README.index("## Experiments"):README.index("## Layout")]
     assert re.findall(r"^\| `crm run ([\w-]+)`", table, re.M) == list(EXPERIMENTS)
