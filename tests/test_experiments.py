@@ -365,6 +365,18 @@ def test_two_processes_share_one_sqlite_study(tmp_path):
     assert record["best"]["overrides"] == tune.best_overrides(again)
 
 
+def test_ray_tune_works_on_the_same_sqlite_study(tmp_path):
+    pytest.importorskip("ray")
+    from crm.experiments import tune
+
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    study = tune.tune("puck-crm", "CounterfactualSAC", trials=2, steps=32, evaluation=TINY,
+                      storage=url, backend="ray", workers=2)
+    finished = [t for t in study.trials if t.state.is_finished()]
+    assert len(finished) == 2 and finished[0].params["batch_size"] == 256  # the defaults first
+    assert (tmp_path / "ray").is_dir()  # Ray Tune's own logs beside the study, not in ~
+
+
 def test_counterfactual_and_standard_agents_share_a_search_space():
     import optuna
 

@@ -278,6 +278,16 @@ def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | No
     return optuna.load_study(study_name=name, storage=_storage(storage))
 
 
+@dataclasses.dataclass(frozen=True)
+class _DefineByRun:
+    """Ray Tune's define-by-run space for ``algo`` (module level: Ray pickles its searcher)."""
+
+    algo: str
+
+    def __call__(self, trial) -> None:
+        suggest(trial, self.algo)
+
+
 def _tune_ray(args: dict[str, Any], workers: int) -> None:
     import optuna
     import ray
@@ -308,17 +318,23 @@ def _tune_ray(args: dict[str, Any], workers: int) -> None:
     study = optuna.load_study(study_name=args["name"], storage=_storage(args["storage"]))
     done = sum(t.state.is_finished() for t in study.trials)
     first = [t.params for t in study.trials if t.state == optuna.trial.TrialState.WAITING]
-    search = OptunaSearch(space=lambda trial: (suggest(trial, algo), None)[1], metric="score",
+    search = OptunaSearch(space=_DefineByRun(algo), metric="score",
                           mode="max", points_to_evaluate=first or None,
                           sampler=optuna.samplers.TPESampler(seed=args["seed"]),
                           study_name=args["name"], storage=_storage(args["storage"]))
     points = max(1, math.ceil(args["steps"] / evaluation.every)) + 1
+    url = args["storage"]
+    logs = (Path(url[len("sqlite:///"):]).parent if url.startswith("sqlite:///")
+            else Path("results") / "tune") / "ray"
     tuner = ray_tune.Tuner(
         ray_tune.with_resources(trainable, {"cpu": 1}),
+        run_config=ray_tune.RunConfig(name=args["name"], storage_path=str(logs.resolve()),
+                                      verbose=0),
         tune_config=ray_tune.TuneConfig(
             search_alg=search, num_samples=max(0, args["trials"] - done),
             scheduler=ASHAScheduler(metric="score", mode="max", max_t=points * len(args["seeds"]),
-                                    grace_period=3), max_concurrent_trials=workers),
+                                    grace_period=min(3, points)),
+            max_concurrent_trials=workers),
     )
     tuner.fit()
 
