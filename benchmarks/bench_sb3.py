@@ -1,5 +1,11 @@
 """Counterfactual SB3 agents: training-time overhead against plain SB3, and vec-env throughput.
 
+Sections 1-3 run at the **case-study settings** (``crm.experiments.agents.HYPERPARAMS``: 4
+training envs in a ``DummyVecEnv`` with ``Monitor`` (and, in case 2, the reward scale), one
+gradient step per round of env steps, the case's batch size and networks) on the
+``published`` PuckWorld variant (the ``-v1`` ids) that the committed results use; only the
+budget is shorter. ``--settings small`` gives the earlier one-env settings.
+
 Run by hand (not a test)::
 
     pip install -e ".[bench]"
@@ -88,8 +94,9 @@ try:
 except ImportError:  # pragma: no cover - depends on the environment
     pub_automaton = None
 
-SEQUENCE_ID = "gridworlds/PuckWorld-Sequence-v0"
-COUNT_ID = "gridworlds/PuckWorldContinuous-Count-v0"
+SEQUENCE_ID = "gridworlds/PuckWorld-Sequence-v1"
+COUNT_ID = "gridworlds/PuckWorldContinuous-Count-v1"
+VARIANT = "published"
 SEQUENCE_MAX_STEPS = 1000  # as registered
 COUNT_MAX_STEPS = 100
 COUNT_N = 10
@@ -236,13 +243,13 @@ def _seed_ground(ground: gym.Env, seed: int | None) -> None:
 
 
 def make_published_sequence(seed: int | None = None):
-    ground = PuckWorld(continuous=False)
+    ground = PuckWorld(continuous=False, variant=VARIANT)
     _seed_ground(ground, seed)
     return PublishedPuckCP(ground, PublishedSequenceRM(), PublishedPuckLF(), SEQUENCE_MAX_STEPS)
 
 
 def make_published_count(seed: int | None = None):
-    ground = PuckWorld(continuous=True)
+    ground = PuckWorld(continuous=True, variant=VARIANT)
     _seed_ground(ground, seed)
     return PublishedPuckCP(ground, PublishedCountCRM(COUNT_N), PublishedPuckLF(), COUNT_MAX_STEPS)
 
@@ -278,10 +285,10 @@ def _toward(obs: np.ndarray, target: int, continuous: bool, rng: np.random.Gener
             return rng.uniform(-1, 1, 2).astype(np.float32)
         return (d / max(np.linalg.norm(d), 1e-9)).astype(np.float32)
     if rng.random() < 0.2:
-        return int(rng.integers(5))
-    if abs(d[0]) > abs(d[1]):
-        return 1 if d[0] > 0 else 2
-    return 3 if d[1] > 0 else 4
+        return int(rng.integers(4))
+    if abs(d[0]) > abs(d[1]):  # the published variant's 4 actions: +x, -x, +y, -y
+        return 0 if d[0] > 0 else 1
+    return 2 if d[1] > 0 else 3
 
 
 def check_equivalent(env_id: str, make_pub, continuous: bool, steps: int, seed: int) -> str:
@@ -411,14 +418,12 @@ class Side:
     library: str  # "crm" or "pyrewardmachines"
     agent: str  # label in the table
     counterfactual: bool
-    agent_cls: type
-    make_env: Callable[[int], object]
+    make_model: Callable[[int], object]  # seed -> an untrained model on its training envs
     runs: list[Run] = field(default_factory=list)
 
 
-def run_learn(side: Side, steps: int, seed: int, hyper: dict, profile: cProfile.Profile | None = None) -> Run:
-    env = side.make_env(seed)
-    model = side.agent_cls("MlpPolicy", env, seed=seed, verbose=0, **hyper)
+def run_learn(side: Side, steps: int, seed: int, profile: cProfile.Profile | None = None) -> Run:
+    model = side.make_model(seed)
     gc.collect()
     gc.disable()  # a collection mid-run lands on one side at random
     try:
@@ -432,7 +437,8 @@ def run_learn(side: Side, steps: int, seed: int, hyper: dict, profile: cProfile.
     finally:
         gc.enable()
     rb = model.replay_buffer
-    stored = rb.buffer_size if rb.full else rb.pos
+    stored = (rb.buffer_size if rb.full else rb.pos) * (1 if getattr(rb, "env_count", None)
+                                                         else rb.n_envs)
     model.env.close()
     del model
     return Run(wall, cpu, stored / steps)
@@ -455,15 +461,14 @@ def _pct(x: float) -> str:
     return f"{100 * x:+.1f}%"
 
 
-def compare(sides: list[Side], steps: int, repeats: int, seed: int, hyper: dict) -> None:
+def compare(sides: list[Side], steps: int, repeats: int, seed: int, warm: int) -> None:
     """Run every side ``repeats`` times, alternating, same seed for every side of a repeat."""
-    warm = min(steps, hyper.get("learning_starts", 100) + 256)
     for side in sides:  # warm-up (imports, torch kernels, allocator): not timed
-        run_learn(side, warm, seed, hyper)
+        run_learn(side, warm, seed)
     for r in range(repeats):
         order = sides if r % 2 == 0 else sides[::-1]
         for side in order:
-            side.runs.append(run_learn(side, steps, seed + r, hyper))
+            side.runs.append(run_learn(side, steps, seed + r))
             print(f"  repeat {r + 1}/{repeats} {side.library:>16} {side.agent:<6} "
                   f"wall {side.runs[-1].wall:6.1f} s  cpu {side.runs[-1].cpu:6.1f} s", file=sys.stderr)
 
@@ -509,78 +514,102 @@ def print_case(title: str, sides: list[Side], steps: int, target: float, paper: 
 
 
 def dqn_hyper(args) -> dict:
-    return dict(
-        learning_rate=1e-4,
-        buffer_size=100_000,
-        learning_starts=args.dqn_learning_starts,
-        batch_size=32,
-        train_freq=4,
-        gradient_steps=1,
-        target_update_interval=1_000,
-        exploration_fraction=0.1,
-        device="cpu",
-    )
+    """The small one-env settings (``--settings small``)."""
+    return dict(learning_rate=1e-4, buffer_size=100_000, learning_starts=args.dqn_learning_starts,
+                batch_size=32, train_freq=4, gradient_steps=1, target_update_interval=1_000,
+                exploration_fraction=0.1, device="cpu")
 
 
 def sac_hyper(args) -> dict:
-    return dict(
-        learning_rate=3e-4,
-        buffer_size=100_000,
-        learning_starts=args.sac_learning_starts,
-        batch_size=256,
-        train_freq=1,
-        gradient_steps=1,
-        device="cpu",
-    )
+    """The small one-env settings (``--settings small``)."""
+    return dict(learning_rate=3e-4, buffer_size=100_000, learning_starts=args.sac_learning_starts,
+                batch_size=256, train_freq=1, gradient_steps=1, device="cpu")
 
 
-def dqn_sides(published: bool) -> list[Side]:
-    ours = functools.partial(make_ours, SEQUENCE_ID)
-    sides = [Side("crm", "DQN", False, DQN, ours), Side("crm", "C-DQN", True, CounterfactualDQN, ours)]
+def _case_config(case: int, algo: str, args):
+    from crm.experiments.agents import agent_config
+
+    starts = args.dqn_learning_starts if case == 1 else args.sac_learning_starts
+    return agent_config(case, algo, {"learning_starts": starts})
+
+
+def _pub_venv(make_pub, n: int, seed: int):
+    from stable_baselines3.common.monitor import Monitor
+
+    venv = DummyVecEnv([lambda k=k: Monitor(make_pub(seed * 1000 + k)) for k in range(n)])
+    return venv
+
+
+def _sides(case: int, args, published: bool) -> list[Side]:
+    """C-X and X at the chosen settings, ours and (optionally) the published library's."""
+    from crm.experiments.agents import build_model
+
+    base = "DQN" if case == 1 else "SAC"
+    plain_cls, cf_cls = (DQN, CounterfactualDQN) if case == 1 else (SAC, CounterfactualSAC)
+    env_id = SEQUENCE_ID if case == 1 else COUNT_ID
+    make_pub = make_published_sequence if case == 1 else make_published_count
+    pub_cf = None if pub_automaton is None else (PubCounterfactualDQN if case == 1
+                                                 else PubCounterfactualSAC)
+    sides = []
+    if args.settings == "case-study":
+        for algo, cf in ((base, False), ("Counterfactual" + base, True)):
+            cfg = _case_config(case, algo, args)
+            sides.append(Side("crm", ("C-" if cf else "") + base, cf,
+                              functools.partial(build_model, case, algo, config=cfg)))
+        if published:
+            cfg = _case_config(case, base, args)
+            kwargs = dict(cfg.sb3)
+            for cls, cf in ((plain_cls, False), (pub_cf, True)):
+                sides.append(Side(
+                    "pyrewardmachines", ("C-" if cf else "") + base, cf,
+                    lambda seed, cls=cls: cls("MlpPolicy", _pub_venv(make_pub, cfg.n_envs, seed),
+                                              seed=seed, device="cpu", verbose=0, **kwargs)))
+        return sides
+    hyper = dqn_hyper(args) if case == 1 else sac_hyper(args)
+    ours = functools.partial(make_ours, env_id)
+    entries = [("crm", ours, plain_cls, False), ("crm", ours, cf_cls, True)]
     if published:
-        sides += [
-            Side("pyrewardmachines", "DQN", False, DQN, make_published_sequence),
-            Side("pyrewardmachines", "C-DQN", True, PubCounterfactualDQN, make_published_sequence),
-        ]
+        entries += [("pyrewardmachines", make_pub, plain_cls, False),
+                    ("pyrewardmachines", make_pub, pub_cf, True)]
+    for lib, make_env, cls, cf in entries:
+        sides.append(Side(lib, ("C-" if cf else "") + base, cf,
+                          lambda seed, cls=cls, make_env=make_env: cls(
+                              "MlpPolicy", make_env(seed), seed=seed, verbose=0, **hyper)))
     return sides
 
 
-def sac_sides(published: bool) -> list[Side]:
-    ours = functools.partial(make_ours, COUNT_ID)
-    sides = [Side("crm", "SAC", False, SAC, ours), Side("crm", "C-SAC", True, CounterfactualSAC, ours)]
-    if published:
-        sides += [
-            Side("pyrewardmachines", "SAC", False, SAC, make_published_count),
-            Side("pyrewardmachines", "C-SAC", True, PubCounterfactualSAC, make_published_count),
-        ]
-    return sides
+def _describe(case: int, args) -> str:
+    steps = args.dqn_steps if case == 1 else args.sac_steps
+    starts = args.dqn_learning_starts if case == 1 else args.sac_learning_starts
+    if args.settings == "case-study":
+        cfg = _case_config(case, "DQN" if case == 1 else "SAC", args)
+        sb3 = cfg.sb3
+        return (f"case-study settings: {cfg.n_envs} envs, train_freq {sb3['train_freq']}, "
+                f"gradient_steps {sb3['gradient_steps']} (~{(steps - starts) // cfg.n_envs} "
+                f"updates of batch {sb3['batch_size']}), net {sb3['policy_kwargs']['net_arch']}, "
+                f"learning_starts {starts}")
+    return f"small settings: 1 env, learning_starts {starts}"
 
 
 def section_dqn(args, published: bool) -> None:
-    sides = dqn_sides(published)
-    hyper = dqn_hyper(args)
+    sides = _sides(1, args, published)
     print(f"[dqn] {args.dqn_steps} steps x {args.repeats} repeats x {len(sides)} sides", file=sys.stderr)
-    compare(sides, args.dqn_steps, args.repeats, args.seed, hyper)
-    updates = (args.dqn_steps - args.dqn_learning_starts) // 4
+    compare(sides, args.dqn_steps, args.repeats, args.seed, args.dqn_learning_starts + 512)
     print_case(
-        f"1. Case study 1, {SEQUENCE_ID}: C-DQN vs DQN, {args.dqn_steps} steps "
-        f"(learning_starts {args.dqn_learning_starts}, train_freq 4, ~{updates} gradient updates "
-        f"of batch 32), {args.repeats} repeats, seeds {args.seed}..{args.seed + args.repeats - 1}",
-        sides, args.dqn_steps, 0.05, 0.147,
+        f"1. Case study 1, {SEQUENCE_ID}: C-DQN vs DQN, {args.dqn_steps} steps, "
+        f"{_describe(1, args)}; {args.repeats} repeats, seeds {args.seed}..{args.seed + args.repeats - 1}",
+        sides, args.dqn_steps, 0.03, 0.147,
     )
 
 
 def section_sac(args, published: bool) -> None:
-    sides = sac_sides(published)
-    hyper = sac_hyper(args)
+    sides = _sides(2, args, published)
     print(f"[sac] {args.sac_steps} steps x {args.repeats} repeats x {len(sides)} sides", file=sys.stderr)
-    compare(sides, args.sac_steps, args.repeats, args.seed, hyper)
+    compare(sides, args.sac_steps, args.repeats, args.seed, args.sac_learning_starts + 512)
     print_case(
-        f"2. Case study 2, {COUNT_ID}: C-SAC vs SAC, {args.sac_steps} steps "
-        f"(learning_starts {args.sac_learning_starts}, train_freq 1, "
-        f"{args.sac_steps - args.sac_learning_starts} gradient updates of batch 256), "
-        f"{args.repeats} repeats, seeds {args.seed}..{args.seed + args.repeats - 1}",
-        sides, args.sac_steps, 0.02, 0.019,
+        f"2. Case study 2, {COUNT_ID}: C-SAC vs SAC, {args.sac_steps} steps, "
+        f"{_describe(2, args)}; {args.repeats} repeats, seeds {args.seed}..{args.seed + args.repeats - 1}",
+        sides, args.sac_steps, 0.03, 0.019,
     )
 
 
@@ -602,7 +631,7 @@ VEC_KINDS = {
 def section_vec(args) -> None:
     counts = args.vec_envs
     modes = [("rollout", args.vec_steps, dict(gradient_steps=0, learning_starts=0)),
-             ("train", args.vec_train_steps, dict(gradient_steps=1, learning_starts=args.sac_learning_starts))]
+             ("train", args.vec_train_steps, dict(gradient_steps=1, learning_starts=100))]
     results: dict[tuple, list[tuple[float, float]]] = {}
     for kind, (cf_vec, plain_vec) in VEC_KINDS.items():
         for n in counts:
@@ -626,7 +655,7 @@ def section_vec(args) -> None:
           f"{args.vec_repeats} repeats; CPU ms per 1000 env steps, all processes\n")
     print(f"rollout: {args.vec_steps} env steps, policy inference + env + buffer writes, no "
           f"gradient updates; train: {args.vec_train_steps} env steps, one SAC update (batch "
-          f"256) per vec step after {args.sac_learning_starts} steps. Counterfactual agent on "
+          "256) per vec step after 100 steps. Counterfactual agent on "
           "DispatchSubprocVecEnv / DummyVecEnv, plain SAC on SubprocVecEnv / DummyVecEnv.\n")
     print("| vec env | n_envs | mode | C-SAC steps/s | SAC steps/s | C-SAC/SAC | C-SAC CPU ms/1k | SAC CPU ms/1k |")
     print("|---|---|---|---|---|---|---|---|")
@@ -669,18 +698,18 @@ def section_profile(args, published: bool) -> None:
     the most (counterfactual minus plain), then the counterfactual run's top functions."""
     case = args.profile
     lib = "pyrewardmachines" if published else "crm"
-    if case == "dqn":
-        sides, hyper, steps = dqn_sides(published), dqn_hyper(args), args.dqn_steps
-    else:
-        sides, hyper, steps = sac_sides(published), sac_hyper(args), args.sac_steps
-    sides = [s for s in sides if s.library == lib]
+    number = 1 if case == "dqn" else 2
+    steps = args.dqn_steps if number == 1 else args.sac_steps
+    starts = args.dqn_learning_starts if number == 1 else args.sac_learning_starts
+    sides = [s for s in _sides(number, args, published) if s.library == lib]
     stats = {}
     for side in sides:
-        run_learn(side, min(steps, hyper["learning_starts"] + 256), args.seed, hyper)
+        run_learn(side, min(steps, starts + 256), args.seed)
         prof = cProfile.Profile(time.process_time)
-        run = run_learn(side, steps, args.seed, hyper, profile=prof)
+        run = run_learn(side, steps, args.seed, profile=prof)
         stats[side.counterfactual] = (pstats.Stats(prof), run)
-    print(f"\n### cProfile ({lib}, {case}, {steps} steps; CPU s under the profiler, which inflates Python-heavy code)\n")
+    print(f"\n### cProfile ({lib}, {case}, {steps} steps, {_describe(number, args)}; CPU s under "
+          "the profiler, which inflates Python-heavy code)\n")
     for cf in (False, True):
         st, run = stats[cf]
         print(f"- {'counterfactual' if cf else 'plain'}: total {st.total_tt:.2f} s profiled, learn {run.cpu:.2f} s CPU")
@@ -730,10 +759,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="run only these sections (repeatable); default: all")
     parser.add_argument("--repeats", type=int, default=5, help="runs per side, sections 1-3 (default 5)")
     parser.add_argument("--seed", type=int, default=0, help="seed of repeat 1 (repeat r: seed + r - 1)")
-    parser.add_argument("--dqn-steps", type=int, default=10_000, help="env steps per DQN run (default 10000)")
-    parser.add_argument("--dqn-learning-starts", type=int, default=1_000)
-    parser.add_argument("--sac-steps", type=int, default=1_000, help="env steps per SAC run (default 1000)")
-    parser.add_argument("--sac-learning-starts", type=int, default=100)
+    parser.add_argument("--settings", choices=("case-study", "small"), default="case-study",
+                        help="the case studies' agent settings (default) or one-env small ones")
+    parser.add_argument("--dqn-steps", type=int, default=20_000, help="env steps per DQN run (default 20000)")
+    parser.add_argument("--dqn-learning-starts", type=int, default=2_000,
+                        help="default 2000, the case study's")
+    parser.add_argument("--sac-steps", type=int, default=15_000, help="env steps per SAC run (default 15000)")
+    parser.add_argument("--sac-learning-starts", type=int, default=5_000,
+                        help="default 5000, the case study's")
     parser.add_argument("--vec-envs", type=int, nargs="+", default=[1, 2, 4])
     parser.add_argument("--vec-steps", type=int, default=4_000, help="env steps per rollout-only run")
     parser.add_argument("--vec-train-steps", type=int, default=600, help="env steps per training run")
