@@ -215,3 +215,26 @@ def test_evaluating_with_the_wrong_number_of_counters_is_a_counter_error():
     assert formula.evaluate({"A"}, (0, 3))
     with pytest.raises(CounterError, match="2 counter conditions, got 1 counter values"):
         formula.evaluate({"A"}, (0,))
+
+
+NESTINGS = {
+    "parentheses": lambda n: "(" * n + "A" + ")" * n,
+    "NOTs": lambda n: "NOT " * n + "A",
+    "NOT (": lambda n: "NOT (" * n + "A" + ")" * n,
+    "unclosed": lambda n: "(" * n + "A",
+    "in a counter formula": lambda n: "(" * n + "A" + ")" * n + " / (NZ)",
+}
+
+
+@pytest.mark.parametrize("depth", [101, 400, 5000])
+@pytest.mark.parametrize("kind", list(NESTINGS))
+def test_deep_nesting_is_a_syntax_error_not_a_recursion_error(kind, depth):
+    with pytest.raises(FormulaSyntaxError, match="nests more than 100 levels"):
+        parse_formula(NESTINGS[kind](depth))
+
+
+@pytest.mark.parametrize("kind", ["parentheses", "NOTs"])
+def test_nesting_up_to_the_limit_parses_and_evaluates(kind):
+    f = parse_formula(NESTINGS[kind](100))
+    assert f.evaluate({"A"}) and not f.evaluate(set())  # an even number of NOTs cancels out
+    assert parse_formula(str(f)) == f

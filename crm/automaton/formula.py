@@ -36,6 +36,9 @@ from crm.errors import CounterError, FormulaSyntaxError, UnknownEventError
 
 KEYWORDS = frozenset({"AND", "OR", "NOT", "TRUE", "FALSE"})
 COUNTER_CONDITIONS = ("Z", "NZ", "-")
+#: deepest nesting of parentheses and ``NOT`` a formula may have (the syntax tree, and
+#: everything that walks it, stays far from Python's recursion limit).
+MAX_NESTING = 100
 
 # ----------------------------------------------------------------------------- syntax tree
 
@@ -339,6 +342,15 @@ class _Parser:
         self.text = text
         self.tokens = tokens
         self.i = 0
+        self.depth = 0  # open parentheses and NOTs around the current token
+
+    def nest(self) -> None:
+        self.depth += 1
+        if self.depth > MAX_NESTING:
+            raise self.error(
+                f"the formula nests more than {MAX_NESTING} levels of parentheses and NOT; "
+                "write it flatter (NOT NOT A is A, ((A)) is A)"
+            )
 
     @property
     def tok(self) -> Token:
@@ -367,8 +379,11 @@ class _Parser:
 
     def parse_not(self) -> Node:
         if self.tok.keyword == "NOT":
+            self.nest()
             self.i += 1
-            return Not(self.parse_not())
+            node = Not(self.parse_not())
+            self.depth -= 1
+            return node
         return self.parse_atom()
 
     def parse_atom(self) -> Node:
@@ -383,6 +398,7 @@ class _Parser:
             self.i += 1
             return Event(tok.text, tok.position)
         if tok.kind == "(":
+            self.nest()
             self.i += 1
             if self.tok.kind == ")":
                 raise self.error("empty parentheses: put a formula between '(' and ')'")
@@ -393,6 +409,7 @@ class _Parser:
                     f"found {self.describe(self.tok)}"
                 )
             self.i += 1
+            self.depth -= 1
             return node
         raise self.error(
             f"expected an event, TRUE, FALSE, NOT or '(' but found {self.describe(tok)}"
@@ -539,7 +556,8 @@ def parse_formula(
 
     Raises:
         FormulaSyntaxError: the text does not follow the grammar (the message has a caret
-            line under the offending position).
+            line under the offending position), or nests deeper than :data:`MAX_NESTING`
+            levels of parentheses and ``NOT``.
         UnknownEventError: an event is not among ``known_events``.
 
     Returns:
