@@ -146,6 +146,32 @@ class MachineDefinitionError(CRMError):
     """
 
 
+class RewardError(MachineDefinitionError):
+    """A reward is not a finite number or a callable ``(s, a, s_prime) -> float``.
+
+    Raised at construction for a reward that is neither, or a callable that cannot be called
+    with three arguments (a class such as ``float`` included), and at run time, naming the
+    state and edge, when a reward callable returns something that is not a finite number.
+
+    Example:
+        A callable that forgot the action argument is refused when the machine is built:
+
+        >>> from crm.automaton import RewardMachine
+        >>> def bonus(s, s_prime):
+        ...     return 1.0
+        >>> try:
+        ...     RewardMachine(
+        ...         state_transitions={0: {"A": -1, "NOT A": 0}},
+        ...         reward_transitions={0: {"A": bonus, "NOT A": 0}},
+        ...     )
+        ... except RewardError as err:
+        ...     print(err)  # doctest: +NORMALIZE_WHITESPACE
+        RewardMachine: state 0, formula 'A': reward callable bonus(s, s_prime) cannot be
+        called as bonus(s, a, s_prime) (too many positional arguments); a reward callable
+        takes the ground transition (s, a, s_prime)
+    """
+
+
 class CounterError(CRMError):
     """Counter arity is wrong, or a counter would become negative.
 

@@ -11,8 +11,10 @@ lookup. Everything that can be wrong with the dictionaries is reported at constr
 from __future__ import annotations
 
 import enum
+import inspect
 import itertools
 import json
+import math
 import numbers
 from collections import deque
 from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
@@ -22,14 +24,67 @@ from typing import Any
 import numpy as np
 
 from crm.automaton.formula import Formula, event_positions, normalise, parse_formula
-from crm.errors import CounterError, MachineDefinitionError, UnknownEventError, closest
+from crm.errors import (
+    CounterError,
+    LabellingError,
+    MachineDefinitionError,
+    RewardError,
+    UnknownEventError,
+    closest,
+)
 
 RewardFn = Callable[[Any, Any, Any], float]
 
 #: most table cells (states × 2**events × 2**counters) a machine may compile to.
 MAX_TABLE_CELLS = 1 << 24
-#: most configurations the default counterfactual search enumerates without a counter bound.
+#: most configurations the default counterfactual search enumerates (with or without a
+#: counter bound); a machine's ``max_configurations`` attribute overrides it.
 MAX_CONFIGURATIONS = 10_000
+#: tables up to this many cells keep a plain-list mirror for fast single steps; larger ones
+#: are indexed as arrays (a list copy of a 2**24-cell table would cost over a gigabyte).
+SMALL_TABLE_CELLS = 1 << 16
+#: labels compiled at once: bounds the temporary arrays of a machine with many events.
+_LABEL_CHUNK = 1 << 16
+
+
+def _is_int(value: Any) -> bool:
+    """An integer that is not a bool (numpy integers included)."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def counter_tuple(values: Any, what: str) -> tuple[int, ...]:
+    """Check counter values (non-negative integers) and return them as a tuple of ``int``.
+
+    Args:
+        values: a sequence of counter values.
+        what: how to name them in the error message (e.g. ``"c_0"``).
+
+    Raises:
+        CounterError: ``values`` is not a sequence, or holds a value that is not a
+            non-negative integer (floats, bools and negative numbers are refused, not
+            converted).
+
+    Example:
+        >>> counter_tuple([2, 0], "c_0")
+        (2, 0)
+        >>> counter_tuple((1.5,), "c_0")  # doctest: +NORMALIZE_WHITESPACE
+        Traceback (most recent call last):
+            ...
+        crm.errors.CounterError: c_0 must be a sequence of non-negative integers (counters
+        are never negative), got (1.5,)
+    """
+    if isinstance(values, (str, bytes, Mapping)) or not isinstance(values, Iterable):
+        raise CounterError(
+            f"{what} must be a sequence of non-negative integers (counters are never "
+            f"negative), got {values!r}"
+        )
+    values = tuple(values)
+    if not all(_is_int(v) and v >= 0 for v in values):
+        raise CounterError(
+            f"{what} must be a sequence of non-negative integers (counters are never "
+            f"negative), got {values!r}"
+        )
+    return tuple(int(v) for v in values)
 
 
 @dataclass(frozen=True)
@@ -95,12 +150,57 @@ class ConstantReward:
         return f"ConstantReward({self.value!r})"
 
 
-def _event_names(events: Any) -> list[str] | None:
+def _vocabulary(events: Any) -> tuple[list[str] | None, type[enum.Enum] | None]:
+    """``(event names, Enum class)`` of an ``events=`` argument (``None`` where not known)."""
     if events is None:
-        return None
+        return None, None
     if isinstance(events, type) and issubclass(events, enum.Enum):
-        return [m.name for m in events]
-    return [e.name if isinstance(e, enum.Enum) else str(e) for e in events]
+        return [m.name for m in events], events
+    if isinstance(events, (str, bytes)) or not isinstance(events, Iterable):
+        raise MachineDefinitionError(
+            f"events must be an Enum class or a collection of event names, got {events!r}"
+            + ("; write [name] for a single event" if isinstance(events, str) else "")
+        )
+    names, enums, all_members = [], set(), True
+    for e in events:
+        if isinstance(e, enum.Enum):
+            names.append(e.name)
+            enums.add(type(e))
+        elif isinstance(e, str):
+            names.append(e)
+            all_members = False
+        else:
+            raise MachineDefinitionError(
+                f"events: {e!r} is neither an event name nor an Enum member"
+            )
+    return names, (enums.pop() if len(enums) == 1 and all_members else None)
+
+
+def _check_signature(fn: Callable, where: str) -> None:
+    """A reward callable must accept ``(s, a, s_prime)``; refuse it at construction if not."""
+    try:
+        signature = inspect.signature(fn)
+    except (TypeError, ValueError):  # a builtin without a signature: checked when it runs
+        return
+    try:
+        signature.bind(None, None, None)
+    except TypeError as err:
+        name = getattr(fn, "__name__", type(fn).__name__)
+        raise RewardError(
+            f"{where}: reward callable {name}{signature} cannot be called as "
+            f"{name}(s, a, s_prime) ({err}); a reward callable takes the ground transition "
+            "(s, a, s_prime)"
+        ) from None
+
+
+def _reward_value(value: Any) -> float | None:
+    """A reward callable's return value as a finite float, or ``None`` if it is not one."""
+    if isinstance(value, np.ndarray) and value.size == 1 and value.dtype.kind in "iuf":
+        value = value.reshape(())[()]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
 
 
 class Machine:
@@ -159,11 +259,13 @@ class Machine:
         counter_bound: int | None = None,
         env_prop_enum: Any = None,
     ) -> None:
-        self._known_events = _event_names(events if events is not None else env_prop_enum)
+        self._known_events, self._known_enum = _vocabulary(
+            events if events is not None else env_prop_enum
+        )
         if u_0 is not None:
             self._set("u_0", u_0, given=True)
         if c_0 is not None:
-            self._set("c_0", tuple(c_0), given=True)
+            self._set("c_0", counter_tuple(c_0, f"{type(self).__name__}: c_0"), given=True)
         if counter_bound is not None:
             self.counter_bound = counter_bound
         delta_u = self._read("state_transitions", state_transitions)
@@ -218,6 +320,20 @@ class Machine:
                 raise MachineDefinitionError(
                     f"{what}[{u}] must be a dict {{formula: value}}, got {type(row).__name__}"
                 )
+            seen: dict[str, str] = {}
+            for text in row:
+                if not isinstance(text, str):
+                    raise MachineDefinitionError(
+                        f"{what}[{u}]: formulas are strings such as 'A AND NOT B', got "
+                        f"{text!r} ({type(text).__name__})"
+                    )
+                key = normalise(text)
+                if key in seen:
+                    raise MachineDefinitionError(
+                        f"{what}[{u}]: {seen[key]!r} and {text!r} are the same formula once "
+                        "whitespace and keyword case are normalised; keep one of them"
+                    )
+                seen[key] = text
             out[int(u)] = dict(row)
         return out
 
@@ -237,17 +353,27 @@ class Machine:
                     + (f"; states {extra} have no state transitions" if extra else "")
                 )
         try:
-            u_0 = int(self.u_0)
-            c_0 = tuple(int(v) for v in self.c_0) if self._counting and self.c_0 is not None else ()
+            u_0, c_0_given = self.u_0, self.c_0 if self._counting else None
         except AttributeError as err:
             raise MachineDefinitionError(
                 f"{name}: u_0/c_0 could not be read during construction ({err}); set the "
                 "attributes they depend on before calling super().__init__()"
             ) from err
+        if not _is_int(u_0):
+            raise MachineDefinitionError(
+                f"{name}: u_0 must be an integer state id, got {u_0!r} ({type(u_0).__name__})"
+            )
+        u_0 = int(u_0)
+        c_0 = () if c_0_given is None else counter_tuple(c_0_given, f"{name}: c_0")
+        bound = getattr(self, "counter_bound", None)
+        if bound is not None and not (_is_int(bound) and bound >= 0):
+            raise CounterError(
+                f"{name}: counter_bound must be a non-negative integer or None, got {bound!r}"
+            )
 
         # parse formulas; infer the counter count of a CRM
         parsed: dict[int, list[Formula]] = {}
-        n_counters = len(c_0) if self._counting and self.c_0 is not None else None
+        n_counters = len(c_0) if c_0_given is not None else None
         for u, row in delta_u.items():
             parsed[u] = []
             for text in row:
@@ -261,7 +387,7 @@ class Machine:
                     n_counters = len(f.counters)
                 parsed[u].append(f)
         n_counters = n_counters or 0
-        if self._counting and self.c_0 is None:
+        if self._counting and c_0_given is None:
             c_0 = (0,) * n_counters
         self._set("c_0", c_0 if self._counting else ())
         self.n_counters = n_counters
@@ -336,15 +462,23 @@ class Machine:
         self._build_tables()
 
     def _check_reward(self, reward: Any, u: int, text: str) -> float | RewardFn:
+        where = f"{type(self).__name__}: state {u}, formula {text!r}"
+        if isinstance(reward, type):
+            raise RewardError(
+                f"{where}: a reward must be a finite number or a callable (s, a, s_prime) -> "
+                f"float, got the class {reward.__name__}; give a number, or a function that "
+                "computes one from the transition"
+            )
         if callable(reward):
+            _check_signature(reward, where)
             return reward
-        if isinstance(reward, numbers.Real) and not isinstance(reward, bool):
+        if isinstance(reward, numbers.Real) and not isinstance(reward, (bool, np.bool_)):
             value = float(reward)
-            if np.isfinite(value):
+            if math.isfinite(value):
                 return value
-        raise MachineDefinitionError(
-            f"{type(self).__name__}: state {u}, formula {text!r}: a reward must be a finite "
-            f"number or a callable (s, a, s_prime) -> float, got {reward!r}"
+        raise RewardError(
+            f"{where}: a reward must be a finite number or a callable (s, a, s_prime) -> "
+            f"float, got {reward!r}"
         )
 
     def _check_update(
@@ -377,6 +511,13 @@ class Machine:
                     f"{i} without requiring it to be non-zero; write NZ at position {i} of its "
                     "counter conditions"
                 )
+            if delta < -1:
+                raise CounterError(
+                    f"{type(self).__name__}: state {u}, formula {f.text!r} decrements counter "
+                    f"{i} by {-delta}, but NZ only guarantees that it is at least 1: a counter "
+                    "goes down by at most 1 per step, so that it is never negative; count in "
+                    f"units of {-delta} instead (increment by 1 where you added {-delta})"
+                )
         return tuple(int(v) for v in values)
 
     def _build_tables(self) -> None:
@@ -389,28 +530,38 @@ class Machine:
                 f"counters: its table of {n_u}x{n_labels}x{n_zero} cells is too large; "
                 "split events into fewer, coarser ones"
             )
-        labels = np.arange(n_labels)
         table = np.full((n_u, n_labels, n_zero), -1, dtype=np.int32)
-        flat: list[Edge] = []
+        flat: list[Edge] = [e for u in self.nonterminal_states for e in self.edges[u]]
+        first = 0  # flat index of the state's first edge
         for ui, u in enumerate(self.nonterminal_states):
-            for e in self.edges[u]:
-                hits = np.outer(
-                    e.formula.condition.evaluate_bits(labels, self.bit_of),
-                    e.formula.zero_mask(self.n_counters),
-                )
-                fresh = hits & (table[ui] < 0)
-                if not fresh.any():
+            state_edges = self.edges[u]
+            masks = [e.formula.zero_mask(self.n_counters) for e in state_edges]
+            fired = [False] * len(state_edges)
+            holds = [False] * len(state_edges)
+            # labels in chunks: the temporaries stay small however many events there are
+            for lo in range(0, n_labels, _LABEL_CHUNK):
+                labels = np.arange(lo, min(lo + _LABEL_CHUNK, n_labels), dtype=np.int64)
+                block = table[ui, lo:lo + len(labels)]  # a view
+                for j, e in enumerate(state_edges):
+                    hits = np.outer(e.formula.condition.evaluate_bits(labels, self.bit_of),
+                                    masks[j])
+                    fresh = hits & (block < 0)
+                    if fresh.any():
+                        block[fresh] = first + j
+                        fired[j] = True
+                    holds[j] = holds[j] or bool(hits.any())
+            for j, e in enumerate(state_edges):
+                if not fired[j]:
                     why = (
                         "is never true"
-                        if not hits.any()
+                        if not holds[j]
                         else "is covered by the formulas before it (the first match wins)"
                     )
                     raise MachineDefinitionError(
                         f"{name}: formula {e.formula.text!r} in state {u} {why}, so it can "
                         "never fire; remove it or reorder the formulas"
                     )
-                table[ui][fresh] = len(flat)
-                flat.append(e)
+            first += len(state_edges)
         self.table = table
         self._flat_edges = flat
         self.edge_target = np.array([self.index[e.target] for e in flat], dtype=np.int64)
@@ -434,8 +585,10 @@ class Machine:
         self.reward_fns = fns
         self.edge_fn = np.array(fn_id, dtype=np.int64)
         self._zero_weights = 1 << np.arange(self.n_counters, dtype=np.int64)
-        # plain-list mirrors: a single step indexes Python lists, much cheaper than numpy scalars
-        self._py_table = table.tolist()
+        self._edges_at: dict[tuple[int, int], np.ndarray] = {}
+        # plain-list mirrors of the per-edge arrays: a single step indexes Python lists, much
+        # cheaper than numpy scalars; the table itself only when it is small
+        self._py_table = table.tolist() if table.size <= SMALL_TABLE_CELLS else None
         self._py_target = self.edge_target.tolist()
         self._py_terminal = self.edge_terminal.tolist()
         self._py_update = [tuple(row) for row in self.edge_update.tolist()]
@@ -448,7 +601,11 @@ class Machine:
         for ui, pattern in self._reachable_patterns():
             missing = np.flatnonzero(self.table[ui, :, pattern] < 0)
             if missing.size:
-                label = min(missing, key=lambda lab: (bin(lab).count("1"), lab))
+                # the example: fewest events first, then the smallest label
+                ones = np.zeros_like(missing)
+                for bit in range(len(self.events)):
+                    ones += (missing >> bit) & 1
+                label = int(missing[np.lexsort((missing, ones))[0]])
                 events = [ev for ev, bit in self.bit_of.items() if label >> bit & 1]
                 state = self.states[ui]
                 mentioned = [ev for ev in self.events
@@ -488,8 +645,8 @@ class Machine:
         n_u = len(self.nonterminal_states)
         while queue:
             ui, pattern = queue.popleft()
-            for edge in np.unique(self.table[ui, :, pattern]):
-                if edge < 0 or self.edge_target[edge] >= n_u:
+            for edge in self._edges_from(ui, pattern):
+                if self.edge_target[edge] >= n_u:
                     continue
                 choices = []
                 for i, delta in enumerate(self.edge_update[edge]):
@@ -510,6 +667,17 @@ class Machine:
     def _pattern(self, counters: Sequence[int]) -> int:
         return sum(1 << i for i, v in enumerate(counters) if v != 0)
 
+    def _edges_from(self, ui: int, pattern: int) -> np.ndarray:
+        """The edges some label takes from state index ``ui`` with a zero-pattern, cached."""
+        found = self._edges_at.get((ui, pattern))
+        if found is None:
+            used = np.zeros(len(self._flat_edges) + 1, dtype=bool)
+            column = self.table[ui, :, pattern]
+            for lo in range(0, len(column), _LABEL_CHUNK):  # small temporaries
+                used[column[lo:lo + _LABEL_CHUNK].astype(np.intp) + 1] = True
+            found = self._edges_at[(ui, pattern)] = np.flatnonzero(used[1:])
+        return found
+
     # ------------------------------------------------------------------ checks against a vocabulary
 
     def check_events(self, known: Collection[str]) -> None:
@@ -522,7 +690,15 @@ class Machine:
     # ------------------------------------------------------------------ stepping
 
     def label_bits(self, events: Iterable[Any]) -> int:
-        """The compiled label of an event set (members or names); unmentioned events are ignored.
+        """The compiled label of an event set (members or names).
+
+        Events the formulas do not mention are ignored, unless the machine was built with a
+        vocabulary (``events=``): then every event must belong to it.
+
+        Raises:
+            LabellingError: ``events`` is a string or not a collection, holds something that
+                is neither an ``Enum`` member nor a name, a member of another enum than the
+                machine's, or a name outside the machine's vocabulary.
 
         Example:
             >>> rm = RewardMachine(
@@ -531,17 +707,52 @@ class Machine:
             ... )
             >>> rm.label_bits({"B"}), rm.label_bits({"A", "B", "C"})   # C is not mentioned
             (2, 3)
+            >>> rm.label_bits("AB")  # doctest: +NORMALIZE_WHITESPACE
+            Traceback (most recent call last):
+                ...
+            crm.errors.LabellingError: a label is a collection of events, got the string 'AB';
+            write {'AB'} for one event
         """
+        if isinstance(events, (str, bytes)) or not isinstance(events, Iterable):
+            hint = f"; write {{{events!r}}} for one event" if isinstance(events, str) else ""
+            raise LabellingError(
+                f"a label is a collection of events, got "
+                f"{'the string ' if isinstance(events, str) else ''}{events!r}{hint}"
+            )
         bits = 0
         for ev in events:
-            bit = self.bit_of.get(ev.name if isinstance(ev, enum.Enum) else ev)
+            if isinstance(ev, enum.Enum):
+                if self._known_enum is not None and type(ev) is not self._known_enum:
+                    raise LabellingError(
+                        f"{ev!r} is a member of {type(ev).__name__}, but the machine's events "
+                        f"are {self._known_enum.__name__}"
+                    )
+                name = ev.name
+            elif isinstance(ev, str):
+                name = ev
+            else:
+                raise LabellingError(
+                    f"the label holds {ev!r} ({type(ev).__name__}); events are Enum members "
+                    "or their names"
+                )
+            bit = self.bit_of.get(name)
             if bit is not None:
                 bits |= 1 << bit
+            elif self._known_events is not None and name not in self._known_events:
+                close = closest(name, self._known_events)
+                raise LabellingError(
+                    f"unknown event {name!r} in the label"
+                    + (f" (did you mean {close!r}?)" if close else "")
+                    + f"; the machine's events are {', '.join(sorted(self._known_events))}"
+                )
         return bits
 
     def edge_index(self, u: int, c: Sequence[int], label: int) -> int:
         """Index of the edge taken from (u, c) on a compiled label."""
-        ui = self.index.get(u)
+        try:
+            ui = self.index.get(u)
+        except TypeError:  # unhashable
+            ui = None
         if ui is None or ui >= len(self.nonterminal_states):
             if u in self.index:
                 raise MachineDefinitionError(
@@ -578,7 +789,10 @@ class Machine:
 
         Raises:
             MachineDefinitionError: ``u`` is terminal or unknown, or no formula matches.
-            CounterError: wrong number of counters, or a counter would become negative.
+            CounterError: wrong number of counters, or counters that are not non-negative
+                integers.
+            LabellingError: ``events`` is not a collection of events (a plain string is
+                refused), or holds an event outside the machine's vocabulary.
 
         Example:
             >>> rm = RewardMachine(
@@ -588,6 +802,7 @@ class Machine:
             >>> rm.transition(0, (), {"A"})
             (-1, (), ConstantReward(1.0))
         """
+        c = counter_tuple(c, "the counters")
         edge = self.edge_index(u, c, self.label_bits(events))
         e = self._flat_edges[edge]
         c_next = tuple(int(v) + int(d) for v, d in zip(c, self.edge_update[edge]))
@@ -602,6 +817,41 @@ class Machine:
     def is_terminal(self, u: int) -> bool:
         """Whether ``u`` is a terminal state."""
         return u in self.index and self.index[u] >= len(self.nonterminal_states)
+
+    def step_index(
+        self, ui: int, c: tuple[int, ...], label: int
+    ) -> tuple[int, int, tuple[int, ...], bool]:
+        """One step by state *index*: ``(edge, next state index, next counters, terminal)``.
+
+        The fast path of :meth:`transition` for a cross-product's step: ``ui`` is a position
+        in :attr:`states` (of a non-terminal state), ``c`` the counters as a tuple of ints and
+        ``label`` a compiled label (:meth:`label_bits`); nothing is re-checked on the way.
+        Get the reward with :meth:`reward`.
+
+        Raises:
+            MachineDefinitionError: no formula matches (a configuration that was not
+                reachable from ``(u_0, c_0)``).
+
+        Example:
+            >>> rm = RewardMachine(
+            ...     state_transitions={0: {"A": -1, "NOT A": 0}},
+            ...     reward_transitions={0: {"A": 1, "NOT A": 0}},
+            ... )
+            >>> edge, next_ui, c, terminal = rm.step_index(0, (), rm.label_bits({"A"}))
+            >>> rm.states[next_ui], terminal, rm.reward(edge, None, None, None)
+            (-1, True, 1.0)
+        """
+        pattern = 0
+        for i, v in enumerate(c):
+            if v:
+                pattern |= 1 << i
+        rows = self._py_table
+        edge = rows[ui][label][pattern] if rows is not None else int(self.table[ui, label, pattern])
+        if edge < 0:
+            self.edge_index(self.states[ui], c, label)  # raises the descriptive error
+        if c:
+            c = tuple(v + d for v, d in zip(c, self._py_update[edge]))
+        return edge, self._py_target[edge], c, self._py_terminal[edge]
 
     def step_batch(
         self, u_idx: np.ndarray, counters: np.ndarray, label: int
@@ -627,18 +877,60 @@ class Machine:
         return next_u, next_c, edges
 
     def rewards(self, edges: np.ndarray, s: Any, a: Any, s_prime: Any) -> np.ndarray:
-        """Rewards of many edges on one ground transition; each callable runs at most once."""
+        """Rewards of many edges on one ground transition; each callable runs at most once.
+
+        Raises:
+            RewardError: a reward callable returned something that is not a finite number.
+        """
         out = self.edge_reward[edges]
         fn_ids = self.edge_fn[edges]
         if (fn_ids >= 0).any():
             for k in np.unique(fn_ids[fn_ids >= 0]):
-                out[fn_ids == k] = float(self.reward_fns[k](s, a, s_prime))
+                where = fn_ids == k
+                out[where] = self.call_reward(int(edges[np.argmax(where)]), s, a, s_prime)
         return out
 
     def reward(self, edge: int, s: Any, a: Any, s_prime: Any) -> float:
-        """Reward of one edge on a ground transition."""
-        k = self.edge_fn[edge]
-        return float(self.edge_reward[edge]) if k < 0 else float(self.reward_fns[k](s, a, s_prime))
+        """Reward of one edge on a ground transition (see :meth:`call_reward`)."""
+        fn = self._py_fn[edge]
+        return self._py_reward[edge] if fn is None else self.call_reward(edge, s, a, s_prime)
+
+    def call_reward(self, edge: int, s: Any, a: Any, s_prime: Any) -> float:
+        """Run edge ``edge``'s reward callable on a ground transition and check its value.
+
+        Returns:
+            the value as a ``float``.
+
+        Raises:
+            RewardError: the value is not a finite number (``None``, a string, a bool, NaN
+                or an infinity); the message names the state and the edge's formula.
+
+        Example:
+            >>> def broken(s, a, s_prime):
+            ...     return None
+            >>> rm = RewardMachine(
+            ...     state_transitions={0: {"A": -1, "NOT A": 0}},
+            ...     reward_transitions={0: {"A": 1, "NOT A": broken}},
+            ... )
+            >>> rm.call_reward(1, 0, 0, 0)  # doctest: +NORMALIZE_WHITESPACE
+            Traceback (most recent call last):
+                ...
+            crm.errors.RewardError: RewardMachine: the reward callable broken of state 0,
+            formula 'NOT A', returned None; a reward callable returns a finite number
+        """
+        e = self._flat_edges[edge]
+        value = e.reward(s, a, s_prime)
+        if type(value) is float and value - value == 0.0:  # the usual case: a finite float
+            return value
+        checked = _reward_value(value)
+        if checked is None:
+            name = getattr(e.reward, "__name__", type(e.reward).__name__)
+            raise RewardError(
+                f"{type(self).__name__}: the reward callable {name} of state {e.source}, "
+                f"formula {e.formula.text!r}, returned {value!r}; a reward callable returns a "
+                "finite number"
+            )
+        return checked
 
     # ------------------------------------------------------------------ configurations
 
@@ -652,25 +944,56 @@ class Machine:
         return [(u, ()) for u in self.nonterminal_states]
 
     def configuration_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`counterfactual_configurations` as (state indices, counters) arrays, cached."""
+        """:meth:`counterfactual_configurations` as (state indices, counters) arrays, cached.
+
+        The configurations are checked here, once: each is a pair ``(non-terminal state,
+        counters)`` with as many non-negative integer counters as the machine has, none is
+        listed twice, and there are at most ``max_configurations`` of them (a generator that
+        never ends is cut off with an error).
+
+        Raises:
+            MachineDefinitionError: a configuration is not such a pair, names a state that is
+                not non-terminal, or is listed twice.
+            CounterError: counters of the wrong arity, negative or not integers; too many
+                configurations.
+        """
         cached = self.__dict__.get("_configuration_arrays")
         if cached is None:
-            configs = list(self.counterfactual_configurations())
+            limit = int(getattr(self, "max_configurations", MAX_CONFIGURATIONS))
             n_u = len(self.nonterminal_states)
-            u_idx, counters = [], []
-            for u, c in configs:
-                if u not in self.index or self.index[u] >= n_u:
-                    raise MachineDefinitionError(
-                        f"counterfactual configuration ({u}, {c}): {u} is not a non-terminal "
-                        f"state; non-terminal states are {self.nonterminal_states}"
-                    )
-                if len(tuple(c)) != self.n_counters:
+            u_idx, counters, seen = [], [], set()
+            for item in self.counterfactual_configurations():
+                if len(seen) >= limit:
                     raise CounterError(
-                        f"counterfactual configuration ({u}, {c}) has {len(tuple(c))} counter "
+                        f"{type(self).__name__}: counterfactual_configurations() gives more "
+                        f"than {limit} configurations; give fewer, or raise max_configurations"
+                    )
+                try:
+                    u, c = item
+                except (TypeError, ValueError):
+                    raise MachineDefinitionError(
+                        f"counterfactual configuration {item!r} is not a pair (state, counters)"
+                    ) from None
+                if not _is_int(u) or u not in self.index or self.index[u] >= n_u:
+                    raise MachineDefinitionError(
+                        f"counterfactual configuration ({u!r}, {c!r}): {u!r} is not a "
+                        f"non-terminal state; non-terminal states are {self.nonterminal_states}"
+                    )
+                c = counter_tuple(c, f"the counters of counterfactual configuration ({u}, {c!r})")
+                if len(c) != self.n_counters:
+                    raise CounterError(
+                        f"counterfactual configuration ({u}, {c}) has {len(c)} counter "
                         f"value(s), the machine has {self.n_counters}"
                     )
+                if (int(u), c) in seen:
+                    raise MachineDefinitionError(
+                        f"counterfactual configuration ({u}, {c}) is listed twice; list each "
+                        "configuration once"
+                    )
+                seen.add((int(u), c))
                 u_idx.append(self.index[u])
-                counters.append(tuple(c))
+                counters.append(c)
+            configs = counters
             cached = (
                 np.array(u_idx, dtype=np.int64),
                 np.array(counters, dtype=np.int64).reshape(len(configs), self.n_counters),
@@ -684,39 +1007,16 @@ class Machine:
         """The machine as plain data (JSON-compatible); see :meth:`from_dict`.
 
         Callable rewards are exported by name as ``{"callable": name}``; give the same
-        callables to :meth:`from_dict` as ``rewards={name: fn}``.
+        callables to :meth:`from_dict` as ``rewards={name: fn}``. The format is described in
+        :mod:`crm.automaton.data`.
+
+        Raises:
+            MachineDefinitionError: a reward callable has no usable name (a ``lambda``), or
+                two different callables share one.
         """
-        states = {}
-        for u in self.nonterminal_states:
-            rows = []
-            for e in self.edges[u]:
-                row: dict[str, Any] = {"formula": e.formula.text, "to": e.target}
-                if callable(e.reward):
-                    fn_name = getattr(e.reward, "__name__", None)
-                    if not fn_name or fn_name == "<lambda>":
-                        raise MachineDefinitionError(
-                            f"state {u}, formula {e.formula.text!r}: reward {e.reward!r} has no "
-                            "usable name; use a named function or method to export it"
-                        )
-                    row["reward"] = {"callable": fn_name}
-                else:
-                    row["reward"] = e.reward
-                if self._counting:
-                    row["update"] = list(e.update)
-                rows.append(row)
-            states[str(u)] = rows
-        data: dict[str, Any] = {
-            "kind": "crm" if self._counting else "rm",
-            "u_0": self.u_0,
-            "transitions": states,
-        }
-        if self.state_names:
-            data["state_names"] = {str(u): name for u, name in self.state_names.items()}
-        if self._counting:
-            data["c_0"] = list(self.c_0)
-            if getattr(self, "counter_bound", None) is not None:
-                data["counter_bound"] = self.counter_bound
-        return data
+        from crm.automaton.data import machine_to_dict
+
+        return machine_to_dict(self)
 
     def to_json(self, **kwargs: Any) -> str:
         """:meth:`to_dict` as a JSON string."""
@@ -738,8 +1038,12 @@ class Machine:
             says (or ``cls`` itself, when called on a subclass).
 
         Raises:
-            MachineDefinitionError: unknown kind, a kind that does not fit ``cls``, or a
-                reward callable missing from ``rewards``.
+            MachineDefinitionError: malformed data (not the format of
+                :mod:`crm.automaton.data`: unknown or missing keys, state ids or targets that
+                are not integers, formulas that are not strings, duplicates), an unknown kind,
+                a kind that does not fit ``cls``, or a reward callable missing from
+                ``rewards``. Bad counters (``c_0``, ``counter_bound``) raise
+                :class:`~crm.errors.CounterError`.
 
         Example:
             A callable reward travels by name:
@@ -757,60 +1061,28 @@ class Machine:
             >>> again.transition(0, (), {"A"})[2](None, 0, 3)
             6.0
         """
-        rewards = dict(rewards or {})
-        kind = data.get("kind")
-        target_cls = {"rm": RewardMachine, "crm": CountingRewardMachine}.get(kind)
-        if target_cls is None:
-            raise MachineDefinitionError(f"machine data has kind {kind!r}; expected 'rm' or 'crm'")
-        if cls is not Machine and not issubclass(cls, target_cls):
-            raise MachineDefinitionError(
-                f"data describes a {target_cls.__name__}, not a {cls.__name__}"
-            )
-        if cls is not Machine:
-            target_cls = cls
-        delta_u: dict = {}
-        delta_r: dict = {}
-        delta_c: dict = {}
-        for u, rows in data["transitions"].items():
-            u = int(u)
-            delta_u[u], delta_r[u], delta_c[u] = {}, {}, {}
-            for row in rows:
-                f = row["formula"]
-                delta_u[u][f] = row["to"]
-                reward = row["reward"]
-                if isinstance(reward, Mapping):
-                    fn_name = reward.get("callable")
-                    if fn_name not in rewards:
-                        hint = closest(str(fn_name), rewards)
-                        raise MachineDefinitionError(
-                            f"state {u}, formula {f!r}: reward callable {fn_name!r} was not "
-                            "given; pass rewards={name: function}"
-                            + (f" (given: {sorted(rewards)}; closest {hint!r})" if hint else "")
-                        )
-                    reward = rewards[fn_name]
-                delta_r[u][f] = reward
-                delta_c[u][f] = tuple(row.get("update", ()))
-        kwargs: dict[str, Any] = {
-            "state_transitions": delta_u,
-            "reward_transitions": delta_r,
-            "u_0": data.get("u_0", 0),
-        }
-        if target_cls is CountingRewardMachine:
-            kwargs.update(
-                counter_updates=delta_c,
-                c_0=data.get("c_0"),
-                counter_bound=data.get("counter_bound"),
-            )
-        machine = target_cls(events, **kwargs)
-        if "state_names" in data:
-            machine.state_names = {int(u): name for u, name in data["state_names"].items()}
-        return machine
+        from crm.automaton.data import machine_from_dict
+
+        return machine_from_dict(data, rewards=rewards, events=events, cls=cls)
 
     @classmethod
     def from_json(cls, text: str, rewards: Mapping[str, RewardFn] | None = None,
                   events: Any = None) -> Machine:
-        """Build a machine from :meth:`to_json` text (arguments as :meth:`from_dict`)."""
-        return cls.from_dict(json.loads(text), rewards=rewards, events=events)
+        """Build a machine from :meth:`to_json` text (arguments as :meth:`from_dict`).
+
+        Raises:
+            MachineDefinitionError: ``text`` is not JSON, or not machine data.
+        """
+        if not isinstance(text, (str, bytes, bytearray)):
+            raise MachineDefinitionError(
+                f"from_json reads a JSON string, got {type(text).__name__}; use from_dict for "
+                "a dict"
+            )
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise MachineDefinitionError(f"machine JSON does not parse: {err}") from None
+        return cls.from_dict(data, rewards=rewards, events=events)
 
     # ------------------------------------------------------------------ drawing
 
@@ -894,39 +1166,86 @@ class CountingRewardMachine(Machine):
     c_0: tuple[int, ...] | None = None
     #: counters above this are not explored by the default configuration search.
     counter_bound: int | None = None
+    #: most configurations the configuration search (or a sampler) may give.
+    max_configurations: int = MAX_CONFIGURATIONS
 
     def counterfactual_configurations(self) -> list[tuple[int, tuple[int, ...]]]:
+        """The reachable configurations (or those of ``sample_counter_configurations``).
+
+        Breadth-first search from ``(u_0, c_0)``: every configuration some label sequence
+        reaches, with counters above :attr:`counter_bound` (when set) left out. Counters are
+        never negative (a decrement is at most 1 and needs ``NZ``), so with a bound the
+        search is finite; without one it may not be, and the search stops once it passes
+        ``max_configurations``, with an error that names the counters that grow.
+
+        Raises:
+            CounterError: more than ``max_configurations`` configurations.
+
+        Example:
+            >>> m = CountingRewardMachine(
+            ...     state_transitions={0: {"A / (-)": 0, "/ (-)": 0}},
+            ...     counter_updates={0: {"A / (-)": (1,), "/ (-)": (0,)}},
+            ...     reward_transitions={0: {"A / (-)": 0, "/ (-)": 0}},
+            ... )
+            >>> m.counterfactual_configurations()  # doctest: +NORMALIZE_WHITESPACE
+            Traceback (most recent call last):
+                ...
+            crm.errors.CounterError: CountingRewardMachine: more than 10000 counter
+            configurations are reachable from (u_0, c_0) = (0, (0,)): counter 0 grows (it
+            reached 9999); set counter_bound=N so that counters above N are not explored, or
+            override counterfactual_configurations()
+        """
+        limit = int(getattr(self, "max_configurations", MAX_CONFIGURATIONS))
         sampler = getattr(self, "sample_counter_configurations", None)
         if sampler is not None:
-            return [(u, tuple(c)) for u in self.nonterminal_states for c in sampler()]
+            samples = list(itertools.islice(iter(sampler()), limit + 1))
+            if len(samples) > limit:
+                raise CounterError(
+                    f"{type(self).__name__}: sample_counter_configurations() gives more than "
+                    f"{limit} counter tuples; give fewer, or raise max_configurations"
+                )
+            samples = [tuple(c) if isinstance(c, (list, tuple, np.ndarray)) else c
+                       for c in samples]
+            return [(u, c) for u in self.nonterminal_states for c in samples]
         bound = self.counter_bound
         n_u = len(self.nonterminal_states)
-        start = (self.u_0, tuple(self.c_0))
+        start = (self.index[self.u_0], tuple(self.c_0))
         seen = {start}
-        order = [start]
         queue = deque([start])
+        targets, updates = self._py_target, self._py_update
         while queue:
-            u, c = queue.popleft()
-            ui = self.index[u]
-            for edge in np.unique(self.table[ui, :, self._pattern(c)]):
-                if edge < 0 or self.edge_target[edge] >= n_u:
+            ui, c = queue.popleft()
+            for edge in self._edges_from(ui, self._pattern(c)).tolist():
+                if targets[edge] >= n_u:
                     continue
-                c_next = tuple(int(v) for v in np.add(c, self.edge_update[edge]))
+                c_next = tuple(v + d for v, d in zip(c, updates[edge]))
                 if bound is not None and max(c_next, default=0) > bound:
                     continue
-                nxt = (self.states[self.edge_target[edge]], c_next)
+                nxt = (targets[edge], c_next)
                 if nxt in seen:
                     continue
-                if bound is None and len(seen) >= MAX_CONFIGURATIONS:
-                    raise CounterError(
-                        f"{type(self).__name__}: more than {MAX_CONFIGURATIONS} counter "
-                        "configurations are reachable (the counters look unbounded); set "
-                        "counter_bound=N, or override counterfactual_configurations()"
-                    )
+                if len(seen) >= limit:
+                    raise self._too_many_configurations(seen, limit)
                 seen.add(nxt)
-                order.append(nxt)
                 queue.append(nxt)
-        return sorted(order, key=lambda uc: (self.index[uc[0]], uc[1]))
+        return [(self.states[ui], c) for ui, c in sorted(seen)]
+
+    def _too_many_configurations(self, seen: set, limit: int) -> CounterError:
+        top = [max(c[i] for _, c in seen) for i in range(self.n_counters)]
+        growing = sorted((i for i in range(self.n_counters) if top[i] > self.c_0[i]),
+                         key=lambda i: -top[i])
+        grows = ", ".join(f"counter {i} grows (it reached {top[i]})" for i in growing)
+        bound = self.counter_bound
+        fix = (
+            "set counter_bound=N so that counters above N are not explored"
+            if bound is None
+            else f"lower counter_bound (now {bound}) or raise max_configurations"
+        )
+        return CounterError(
+            f"{type(self).__name__}: more than {limit} counter configurations are reachable "
+            f"from (u_0, c_0) = ({self.u_0}, {tuple(self.c_0)}): {grows or 'the counters grow'}; "
+            f"{fix}, or override counterfactual_configurations()"
+        )
 
 
 # re-export for ``from crm.automaton.machine import UnknownEventError`` convenience
