@@ -26,16 +26,24 @@
 from __future__ import annotations
 
 import enum
+import numbers
 from collections.abc import Callable, Sequence
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from crm.automaton.machine import Machine
-from crm.errors import LabellingError, ObservationError
-from crm.label import check_vocabulary, vocabulary
+from crm._cache import ByteCache
+from crm.automaton.machine import Machine, counter_tuple
+from crm.errors import (
+    CounterError,
+    CRMError,
+    LabellingError,
+    MachineDefinitionError,
+    ObservationError,
+)
+from crm.label import LabellingFunction, check_vocabulary, vocabulary
 
 
 class CounterfactualInfo(Sequence):
@@ -141,6 +149,22 @@ class CounterfactualRows(NamedTuple):
         return self
 
 
+class _Batch(NamedTuple):
+    """Everything of a counterfactual batch that depends only on the label (and, for the rows
+    of ``info["counterfactual"]``, on the real configuration left out)."""
+
+    u_idx: np.ndarray  # state index of each row's configuration
+    c: np.ndarray  # its counters, (N, n_counters)
+    next_u: np.ndarray  # the state index each row moves to
+    next_c: np.ndarray  # and its counters
+    machine_obs: np.ndarray  # one-hot state and counters of each row, as observed
+    next_machine_obs: np.ndarray
+    rewards: np.ndarray  # constant rewards (0 where a callable pays)
+    fns: list  # (reward callable, its edge, the rows it pays)
+    dones: np.ndarray  # machine termination
+    infos: CounterfactualInfo | None
+
+
 def _same(x: Any, y: Any) -> bool:
     """Whether two observations or actions are equal (cheaply, for small arrays)."""
     if x is y:
@@ -224,15 +248,23 @@ class CrossProduct(gym.Env):
                 f"{type(machine).__name__}" + (" (did you pass the class? call it)"
                                                 if isinstance(machine, type) else "")
             )
-        if not callable(lf):
+        if isinstance(lf, type) or not callable(lf):
             raise TypeError(
                 f"lf must be a LabellingFunction instance or a callable (s, a, s') -> set, "
-                f"got {type(lf).__name__}" + (" (did you pass the class? call it)"
-                                               if isinstance(lf, type) else "")
+                f"got {lf.__name__ if isinstance(lf, type) else type(lf).__name__}"
+                + (" (did you pass the class? call it)" if isinstance(lf, type) else "")
             )
-        if max_steps is not None and (isinstance(max_steps, bool) or int(max_steps) != max_steps
-                                      or max_steps < 1):
-            raise ValueError(f"max_steps must be a positive integer or None, got {max_steps!r}")
+        if (isinstance(lf, LabellingFunction) and not lf.detector_names
+                and type(lf).__call__ is LabellingFunction.__call__):
+            raise LabellingError(
+                f"{type(lf).__name__} has no detectors, so it would never emit an event: "
+                "decorate its detector methods with @event (from crm.label import event)"
+            )
+        if max_steps is not None and not (
+            isinstance(max_steps, numbers.Integral) and not isinstance(max_steps, bool)
+            and max_steps >= 1
+        ):
+            raise CRMError(f"max_steps must be a positive integer or None, got {max_steps!r}")
 
         self.ground_env = ground_env
         self.machine = machine
@@ -286,21 +318,59 @@ class CrossProduct(gym.Env):
         self._last: tuple | None = None
         self.u = machine.u_0
         self.c = tuple(machine.c_0)
+        self._start = (self._ui, self._u, self._c)
+        self._n_live = len(machine.nonterminal_states)
         self.steps = 0
         self.counterfactual_info = False
         self._obs_tails: dict[tuple[int, tuple[int, ...]], np.ndarray] = {}
-        self._cf_by_label: dict[int, tuple] = {}
-        self._cf_other: dict[tuple, tuple] = {}
+        # counterfactual batches by label, and by (label, real state index, counters)
+        self._cf_cache = ByteCache(self.counterfactual_cache_bytes)
+
+    #: bytes of counterfactual batches an env keeps cached (per label and real
+    #: configuration); beyond it the oldest are dropped and recomputed when needed.
+    counterfactual_cache_bytes: ClassVar[int] = 64 * 2**20
 
     @property
     def u(self) -> int:
-        """The current machine state (an id of ``machine.states``)."""
+        """The current machine state (an id of ``machine.states``).
+
+        Setting it to an id the machine does not have raises
+        :class:`~crm.errors.MachineDefinitionError`.
+        """
         return self._u
 
     @u.setter
     def u(self, value: int) -> None:
-        self._ui = self.machine.index[value]
-        self._u = value
+        try:
+            ui = self.machine.index.get(value)
+        except TypeError:  # unhashable
+            ui = None
+        if ui is None or isinstance(value, bool):
+            raise MachineDefinitionError(
+                f"unknown machine state {value!r}; the states of {type(self.machine).__name__} "
+                f"are {self.machine.states}"
+            )
+        self._ui = ui
+        self._u = self.machine.states[ui]
+
+    @property
+    def c(self) -> tuple[int, ...]:
+        """The current counters (``()`` for a reward machine).
+
+        Setting them checks their number and that they are non-negative integers
+        (:class:`~crm.errors.CounterError` otherwise).
+        """
+        return self._c
+
+    @c.setter
+    def c(self, value: Sequence[int]) -> None:
+        c = counter_tuple(value, "the counters")
+        if len(c) != self.machine.n_counters:
+            raise CounterError(
+                f"{len(c)} counter value(s) given, the machine has {self.machine.n_counters} "
+                "counter(s)"
+            )
+        self._c = c
 
     # ------------------------------------------------------------------ vocabulary
 
@@ -308,16 +378,19 @@ class CrossProduct(gym.Env):
         check_vocabulary(enum_cls, type(self.lf).__name__)
         self.machine.check_events([m.name for m in enum_cls])
         self._event_enum = enum_cls
+        # keyed by identity: with an IntEnum, 1, True and members of another IntEnum compare
+        # (and hash) equal to a member, but they are not events
         self._member_bits = {
-            m: 1 << self.machine.bit_of[m.name] if m.name in self.machine.bit_of else 0
+            id(m): 1 << self.machine.bit_of[m.name] if m.name in self.machine.bit_of else 0
             for m in enum_cls
         }
 
     def _label(self, events: Any) -> int:
         bits = 0
+        member_bits = self._member_bits
         try:
             for ev in events:
-                bits |= self._member_bits[ev]
+                bits |= member_bits[id(ev)]
         except KeyError:
             return self._label_slow(events)
         except TypeError as err:
@@ -328,20 +401,31 @@ class CrossProduct(gym.Env):
         return bits
 
     def _label_slow(self, events: Any) -> int:
+        if isinstance(events, (str, bytes)):
+            raise LabellingError(
+                f"the labelling function returned the string {events!r}; it must return a set "
+                "of Enum members"
+            )
+        events = list(events)
         for ev in events:
             if not isinstance(ev, enum.Enum):
+                known = f" of {self._event_enum.__name__}" if self._event_enum else ""
                 raise LabellingError(
-                    f"the labelling function returned {ev!r} among its events; events are "
-                    "Enum members"
+                    f"the labelling function returned {ev!r} ({type(ev).__name__}) among its "
+                    f"events; events are Enum members{known}, not their values"
                 )
             if self._event_enum is None:
                 self._adopt_vocabulary(type(ev))
-            elif ev not in self._member_bits:
+            elif type(ev) is not self._event_enum:
                 raise LabellingError(
                     f"the labelling function returned {ev!r}, a member of "
                     f"{type(ev).__name__}, but its events are {self._event_enum.__name__}"
                 )
-        return self._label(events)
+        member_bits = self._member_bits
+        bits = 0
+        for ev in events:
+            bits |= member_bits[id(ev)]
+        return bits
 
     # ------------------------------------------------------------------ observations
 
@@ -426,7 +510,7 @@ class CrossProduct(gym.Env):
             )
         self._ground_obs = ground_obs
         self._last = None
-        self.u, self.c = self.machine.u_0, tuple(self.machine.c_0)
+        self._ui, self._u, self._c = self._start
         self.steps = 0
         info = dict(info)
         info.update(events=frozenset(), machine_state=self.u, counters=self.c)
@@ -439,55 +523,58 @@ class CrossProduct(gym.Env):
             ``(obs, reward, terminated, truncated, info)``: the machine's reward;
             ``terminated`` when the machine reached a terminal state or the ground env
             terminated; ``truncated`` on ground truncation or ``max_steps``. ``info`` is the
-            ground info plus ``events``, ``machine_state``, ``counters``, ``ground_reward``
-            (and ``counterfactual`` rows when switched on, see :meth:`set_counterfactual_info`).
+            ground info plus ``events``, ``machine_state``, ``counters``, ``ground_reward``,
+            ``ground_terminated`` (whether the *ground env* terminated: a learner that
+            updates other machine configurations must not bootstrap any of them past it) and,
+            when switched on, ``counterfactual`` rows (see :meth:`set_counterfactual_info`).
+
+        Raises:
+            gymnasium.error.ResetNeeded: the episode is over (or never started).
+            MachineDefinitionError: :attr:`u` was set to a terminal state.
+            LabellingError: the labelling function returned something that is not a set of
+                the machine's events.
+            RewardError: a reward callable returned something that is not a finite number.
         """
         if self._ground_obs is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         machine = self.machine
+        ui, c = self._ui, self._c
+        if ui >= self._n_live:
+            raise MachineDefinitionError(
+                f"machine state {self._u} is terminal: the episode is over, reset before stepping"
+            )
         s = self._ground_obs
         s_next, ground_reward, g_terminated, g_truncated, info = self.ground_env.step(action)
         events = self.lf(s, action, s_next)
         label = self._label(events)
-        c = self.c
-        pattern = 0
-        for i, v in enumerate(c):
-            if v:
-                pattern |= 1 << i
-        edge = machine._py_table[self._ui][label][pattern]
-        if edge < 0:
-            machine.edge_index(self.u, c, label)  # raises the descriptive error
-        fn = machine._py_fn[edge]
-        reward = machine._py_reward[edge] if fn is None else float(fn(s, action, s_next))
-        if c:
-            c = tuple(v + d for v, d in zip(c, machine._py_update[edge]))
-            if min(c) < 0:
-                machine.transition(self.u, self.c, events)  # raises the descriptive CounterError
+        edge, next_ui, next_c, machine_done = machine.step_index(ui, c, label)
+        reward = machine.reward(edge, s, action, s_next)
+        g_terminated = bool(g_terminated)
         cf_rows = None
         if self.counterfactual_info:
-            cf_rows = self._counterfactual_rows(s, action, s_next, label, self._ui, self.c,
-                                                g_terminated)
-        self._ui = machine._py_target[edge]
-        self._u = machine.states[self._ui]
-        self.c = c
+            cf_rows = self._counterfactual_rows(s, action, s_next, label, ui, c, g_terminated)
+        self._ui = next_ui
+        self._u = u = machine.states[next_ui]
+        self._c = next_c
         self._last = (s, action, s_next, label)
         self._ground_obs = s_next
         self.steps += 1
-        terminated = machine._py_terminal[edge] or bool(g_terminated)
+        terminated = machine_done or g_terminated
         truncated = bool(g_truncated) or (self.max_steps is not None
                                           and self.steps >= self.max_steps)
         info = dict(info)
         info.update(
             events=frozenset(events),
-            machine_state=self.u,
-            counters=self.c,
+            machine_state=u,
+            counters=next_c,
             ground_reward=ground_reward,
+            ground_terminated=g_terminated,
         )
         if cf_rows is not None:
             info["counterfactual"] = cf_rows
         if terminated or truncated:
             self._ground_obs = None if terminated else s_next
-        return self._get_obs(s_next, self.u, self.c), reward, terminated, truncated, info
+        return self._get_obs(s_next, u, next_c), reward, terminated, truncated, info
 
     def render(self):
         """The ground env's rendering."""
@@ -508,46 +595,81 @@ class CrossProduct(gym.Env):
         The configurations are the machine's
         :meth:`~crm.automaton.Machine.counterfactual_configurations` (every non-terminal state
         for a reward machine). The label of the last real step is reused when the transition
-        is the same one; otherwise the labelling function runs once. Configurations with no
+        is the same one; otherwise the observations and the action are checked against the
+        ground env's spaces and the labelling function runs once. Configurations with no
         edge for this label are left out.
+
+        Args:
+            ground_obs: a *ground* observation (use :meth:`to_ground_obs` on a cross-product
+                observation).
+            action: the action, as the ground env received it.
+            next_ground_obs: the ground observation after the step.
 
         Returns:
             ``(obs, actions, next_obs, rewards, dones, infos)``: arrays with one row per
             configuration; ``dones`` is machine termination only (a time limit is not a
-            terminal); ``infos`` a :class:`CounterfactualInfo`.
+            terminal, and the ground env's termination is not known here: see
+            ``info["ground_terminated"]`` of :meth:`step`); ``infos`` a
+            :class:`CounterfactualInfo`.
+
+        Raises:
+            ObservationError: an observation is outside the ground observation space (a
+                cross-product observation passed by mistake, say), or the action is outside
+                the action space; the message gives the expected space and shape.
         """
         last = self._last
         if (last is not None and _same(ground_obs, last[0]) and _same(next_ground_obs, last[2])
                 and _same(action, last[1])):
             label = last[3]
         else:
+            self._check_transition(ground_obs, action, next_ground_obs)
             label = self._label(self.lf(ground_obs, action, next_ground_obs))
-        batch = self._cf_by_label.get(label) or self._cf_batch(label)
+        batch = self._cf_cache.get(label) or self._cf_batch(label)
         obs, next_obs, rewards = self._rows(batch, ground_obs, action, next_ground_obs)
         actions = np.repeat(np.asarray(action)[None], len(rewards), axis=0)
-        return obs, actions, next_obs, rewards, batch[9].copy(), batch[10]
+        return obs, actions, next_obs, rewards, batch.dones.copy(), batch.infos
 
-    def _rows(self, batch: tuple, s: Any, a: Any, s_next: Any):
+    def _check_transition(self, s: Any, a: Any, s_next: Any) -> None:
+        space = self._ground_space
+        for what, obs in (("ground_obs", s), ("next_ground_obs", s_next)):
+            if not _contains(space, obs):
+                shape = np.shape(obs)
+                hint = ""
+                if shape == self.observation_space.shape and shape != space.shape:
+                    hint = (" (it has the shape of a cross-product observation: pass "
+                            "env.to_ground_obs(obs))")
+                raise ObservationError(
+                    f"{what} {_short(obs)} of shape {shape} is not in the ground observation "
+                    f"space {space} (expected shape {space.shape}){hint}"
+                )
+        if not _contains(self.action_space, a):
+            raise ObservationError(
+                f"action {_short(a)} of shape {np.shape(a)} is not in the action space "
+                f"{self.action_space} (expected shape {self.action_space.shape})"
+            )
+
+    def _rows(self, batch: _Batch, s: Any, a: Any, s_next: Any):
         """Observations, next observations and rewards of a cached batch."""
-        _, u_idx, c, next_u, next_c, machine_obs, next_machine_obs, rewards, fns, _, _ = batch
-        rewards = rewards.copy()
-        for fn, where in fns:  # each reward callable runs once: its value is the same on all rows
-            rewards[where] = float(fn(s, a, s_next))
-        n = len(u_idx)
+        rewards = batch.rewards.copy()
+        machine = self.machine
+        for edge, where in batch.fns:  # each callable runs once: its value is the same on all rows
+            rewards[where] = machine.call_reward(edge, s, a, s_next)
+        n = len(batch.u_idx)
         if self._custom_obs:
-            states = self.machine.states
+            states = machine.states
             obs = np.array([self._get_obs(s, states[i], tuple(ci))
-                            for i, ci in zip(u_idx, c.tolist())], dtype=np.float32)
+                            for i, ci in zip(batch.u_idx, batch.c.tolist())], dtype=np.float32)
             next_obs = np.array([self._get_obs(s_next, states[i], tuple(ci))
-                                 for i, ci in zip(next_u, next_c.tolist())], dtype=np.float32)
+                                 for i, ci in zip(batch.next_u, batch.next_c.tolist())],
+                                dtype=np.float32)
             return obs.reshape(n, -1), next_obs.reshape(n, -1), rewards
         g = self._n_ground
-        obs = np.empty((n, g + machine_obs.shape[1]), dtype=np.float32)
+        obs = np.empty((n, g + batch.machine_obs.shape[1]), dtype=np.float32)
         obs[:, :g] = self._flatten(s)
-        obs[:, g:] = machine_obs
+        obs[:, g:] = batch.machine_obs
         next_obs = np.empty_like(obs)
         next_obs[:, :g] = self._flatten(s_next)
-        next_obs[:, g:] = next_machine_obs
+        next_obs[:, g:] = batch.next_machine_obs
         return obs, next_obs, rewards
 
     def set_counterfactual_info(self, enabled: bool = True) -> None:
@@ -560,28 +682,27 @@ class CrossProduct(gym.Env):
         self.counterfactual_info = bool(enabled)
 
     def _counterfactual_rows(self, s, a, s_next, label, ui, c, ground_terminated):
-        sub = self._cf_other.get((label, ui, c)) or self._cf_other_batch(label, ui, c)
+        sub = self._cf_cache.get((label, ui, c)) or self._cf_other_batch(label, ui, c)
         obs, next_obs, rewards = self._rows(sub, s, a, s_next)
-        dones = np.ones_like(sub[9]) if ground_terminated else sub[9].copy()
+        dones = np.ones_like(sub.dones) if ground_terminated else sub.dones.copy()
         for array in (obs, next_obs, rewards, dones):
             array.flags.writeable = False
         return CounterfactualRows(obs, next_obs, rewards, dones)
 
-    def _cf_other_batch(self, label: int, ui: int, c: tuple) -> tuple:
+    def _cf_other_batch(self, label: int, ui: int, c: tuple) -> _Batch:
         """A label's batch without configuration ``(ui, c)`` (same layout), cached."""
-        batch = self._cf_by_label.get(label) or self._cf_batch(label)
-        other = ~((batch[1] == ui) & (batch[2] == c).all(axis=1))
+        batch = self._cf_cache.get(label) or self._cf_batch(label)
+        other = ~((batch.u_idx == ui) & (batch.c == c).all(axis=1))
         rows = np.flatnonzero(other)
         position = np.full(len(other), -1)
         position[rows] = np.arange(len(rows))
-        fns = [(fn, position[where[other[where]]]) for fn, where in batch[8]]
-        sub = (None, *(array[rows] for array in batch[1:8]), [f for f in fns if len(f[1])],
-               batch[9][rows], None)
-        if len(self._cf_other) < 1 << 14:
-            self._cf_other[(label, ui, c)] = sub
+        fns = [(edge, position[where[other[where]]]) for edge, where in batch.fns]
+        sub = _Batch(*(array[rows] for array in batch[:7]), [f for f in fns if len(f[1])],
+                     batch.dones[rows], None)
+        self._cf_cache.put((label, ui, c), sub)
         return sub
 
-    def _cf_batch(self, label: int) -> tuple:
+    def _cf_batch(self, label: int) -> _Batch:
         """Everything of a counterfactual batch that depends only on the label, cached."""
         machine = self.machine
         if self._cf is None:
@@ -595,18 +716,42 @@ class CrossProduct(gym.Env):
         next_machine_obs = np.concatenate([self._eye[next_u], next_c.astype(np.float32)], 1)
         rewards = machine.edge_reward[edges]
         fn_ids = machine.edge_fn[edges]
-        fns = [(machine.reward_fns[k], np.flatnonzero(fn_ids == k))
-               for k in np.unique(fn_ids[fn_ids >= 0])]
+        fns = []
+        for k in np.unique(fn_ids[fn_ids >= 0]):
+            where = np.flatnonzero(fn_ids == k)
+            fns.append((int(edges[where[0]]), where))
         infos = CounterfactualInfo(machine.states, u_idx, c, next_u, next_c)
-        batch = (keep, u_idx, c, next_u, next_c, machine_obs, next_machine_obs, rewards, fns,
-                 machine.edge_terminal[edges], infos)
+        batch = _Batch(u_idx, c, next_u, next_c, machine_obs, next_machine_obs, rewards, fns,
+                       machine.edge_terminal[edges], infos)
         # shared by every later batch of this label (infos is returned as is): read-only
-        for array in (*batch[:8], batch[9], *vars(infos).values()):
+        for array in (*batch[:7], batch.dones, *vars(infos).values()):
             if isinstance(array, np.ndarray):
                 array.flags.writeable = False
-        if len(self._cf_by_label) < 1 << 12:
-            self._cf_by_label[label] = batch
+        self._cf_cache.put(label, batch)
         return batch
+
+
+def _contains(space: spaces.Space, x: Any) -> bool:
+    """Whether ``x`` is in ``space``, by value for a ``Box`` (a float64 array of a float32 box
+    counts); false, not an exception, for values of the wrong kind."""
+    try:
+        if isinstance(space, spaces.Box):
+            arr = np.asarray(x)
+            if arr.shape != space.shape or arr.dtype.kind not in "biuf":
+                return False
+            if np.issubdtype(space.dtype, np.integer) and arr.dtype.kind == "f" and not (
+                np.all(np.isfinite(arr)) and np.all(arr == np.round(arr))
+            ):
+                return False
+            return bool(np.all(arr >= space.low) and np.all(arr <= space.high))
+        return bool(space.contains(x))
+    except Exception:
+        return False
+
+
+def _short(x: Any) -> str:
+    text = repr(x)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 __all__ = ["CounterfactualInfo", "CounterfactualRows", "CrossProduct"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import copy
 import pickle
-from enum import Enum, auto
+from enum import Enum, IntEnum, auto
 
 import gymnasium as gym
 import numpy as np
@@ -336,3 +336,187 @@ def test_counterfactual_info_rows_use_a_subclass_encoding():
     np.testing.assert_array_equal(rows.obs, batch[0][~real])
     np.testing.assert_array_equal(rows.next_obs, batch[2][~real])
     np.testing.assert_array_equal(rows.rewards, batch[3][~real])
+
+
+# ----------------------------------------------------------------------------- hardening
+
+
+def test_info_says_whether_the_ground_env_terminated():
+    env = CrossProduct(Corridor(slip=0.0, terminal_at=6), LeftThenRight(), CorridorLF())
+    _, info = env.reset(seed=0)
+    assert "ground_terminated" not in info
+    for action in (1, 1):  # 3 -> 5: nothing ends
+        *_, terminated, _, info = env.step(action)
+        assert not terminated and info["ground_terminated"] is False
+    *_, terminated, _, info = env.step(1)  # 6: the ground env ends, the machine does not
+    assert terminated and info["ground_terminated"] is True and info["machine_state"] == 0
+    env.reset(seed=0)
+    env.u = 1  # in state 1 the right end ends both, on the same step
+    for action in (1, 1, 1):
+        *_, terminated, _, info = env.step(action)
+    assert terminated and info["ground_terminated"] is True and info["machine_state"] == -1
+
+
+class Counted(Enum):
+    A = 1
+    B = 2
+
+
+class IntCounted(IntEnum):
+    A = 1
+    B = 2
+
+
+class OtherInt(IntEnum):
+    A = 1
+    B = 2
+
+
+def int_machine():
+    return RewardMachine(state_transitions={0: {"A": -1, "NOT A": 0}},
+                         reward_transitions={0: {"A": 1, "NOT A": 0}})
+
+
+@pytest.mark.parametrize("returned", [{1}, {True}, {OtherInt.A}, {Counted.A}, {1.0}, "A", {"A"}])
+def test_only_members_of_the_vocabulary_are_events(returned):
+    class IntLF(LabellingFunction):
+        event_enum = IntCounted
+
+        @event
+        def always(self, s, a, s_prime):
+            return returned
+
+    env = CrossProduct(Corridor(), int_machine(), IntLF())
+    env.reset(seed=0)
+    with pytest.raises(LabellingError):
+        env.step(0)
+
+
+def test_int_enum_members_are_events():
+    env = CrossProduct(Corridor(), int_machine(), lambda s, a, sp: {IntCounted.A})
+    env.reset(seed=0)
+    assert env.step(0)[2]  # terminated: A happened
+    plain = CrossProduct(Corridor(), int_machine(), lambda s, a, sp: {1})
+    plain.reset(seed=0)
+    with pytest.raises(LabellingError, match="not their values"):
+        plain.step(0)
+
+
+def test_a_labelling_function_class_or_one_without_detectors_is_refused():
+    with pytest.raises(TypeError, match="did you pass the class"):
+        CrossProduct(Corridor(), LeftThenRight(), CorridorLF)
+
+    class Empty(LabellingFunction):
+        event_enum = CorridorEvent
+
+        def left(self, s, a, s_prime):  # forgot @event
+            return CorridorEvent.LEFT_END
+
+    with pytest.raises(LabellingError, match="Empty has no detectors.*@event"):
+        CrossProduct(Corridor(), LeftThenRight(), Empty())
+
+    class Custom(LabellingFunction):  # its own __call__: no detectors needed
+        event_enum = CorridorEvent
+
+        def __call__(self, s, a, s_prime):
+            return {CorridorEvent.LEFT_END} if s_prime[0] == 0 else set()
+
+    CrossProduct(Corridor(), LeftThenRight(), Custom())
+
+
+@pytest.mark.parametrize("max_steps", [0, -3, 2.5, "10", True])
+def test_max_steps_must_be_a_positive_integer(max_steps):
+    from crm.errors import CRMError
+
+    with pytest.raises(CRMError, match="max_steps must be a positive integer"):
+        CrossProduct(Corridor(), LeftThenRight(), CorridorLF(), max_steps=max_steps)
+
+
+def _cf_inputs(env):
+    obs, _ = env.reset(seed=0)
+    nxt, *_ = env.step(1)
+    return obs, nxt
+
+
+BAD_TRANSITIONS = {
+    "cross-product observation": lambda obs, nxt, env: (obs, 1, env.to_ground_obs(nxt)),
+    "next cross-product observation": lambda obs, nxt, env: (env.to_ground_obs(obs), 1, nxt),
+    "off the corridor": lambda obs, nxt, env: (np.array([9]), 1, np.array([3])),
+    "wrong shape": lambda obs, nxt, env: (np.array([[3]]), 1, np.array([4])),
+    "not a number": lambda obs, nxt, env: (np.array(["x"]), 1, np.array([4])),
+    "action out of space": lambda obs, nxt, env: (np.array([3]), 7, np.array([4])),
+    "action of the wrong kind": lambda obs, nxt, env: (np.array([3]), "right", np.array([4])),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_TRANSITIONS))
+def test_counterfactual_experience_checks_its_inputs(case):
+    env = make(slip=0.0)
+    obs, nxt = _cf_inputs(env)
+    s, a, s2 = BAD_TRANSITIONS[case](obs, nxt, env)
+    with pytest.raises(ObservationError, match=r"expected shape \((1,)?\)"):
+        env.generate_counterfactual_experience(s, a, s2)
+
+
+def test_counterfactual_experience_names_a_cross_product_observation():
+    env = make(slip=0.0)
+    obs, nxt = _cf_inputs(env)
+    with pytest.raises(ObservationError, match="shape of a cross-product observation"):
+        env.generate_counterfactual_experience(obs, 1, env.to_ground_obs(nxt))
+    rows = env.generate_counterfactual_experience(np.array([3.0]), 1, np.array([4.0]))
+    assert len(rows[0]) == 2  # a float array of the integer space is fine
+
+
+@pytest.mark.parametrize("state", [7, -5, "0", None, [0], True])
+def test_setting_an_unknown_machine_state_is_an_error(state):
+    from crm.errors import MachineDefinitionError
+
+    env = make()
+    with pytest.raises(MachineDefinitionError, match="unknown machine state"):
+        env.u = state
+
+
+@pytest.mark.parametrize("counters", [(-1,), (0.5,), (1, 1), (), "1", 2])
+def test_setting_bad_counters_is_an_error(counters):
+    from crm.errors import CounterError
+
+    env = make(BounceCount)
+    with pytest.raises(CounterError):
+        env.c = counters
+
+
+def test_stepping_from_a_terminal_state_set_by_hand_is_an_error():
+    from crm.errors import MachineDefinitionError
+
+    env = make()
+    env.reset(seed=0)
+    env.u = -1
+    with pytest.raises(MachineDefinitionError, match="is terminal"):
+        env.step(0)
+
+
+def test_the_counterfactual_cache_is_capped_in_bytes():
+    import tracemalloc
+
+    from gridworlds.letter import LetterCountTask, LetterLF, LetterWorld
+
+    class SmallCache(CrossProduct):
+        counterfactual_cache_bytes = 1 << 20
+
+    machine = LetterCountTask()
+    machine.counter_bound = 400  # 802 configurations: ~45 kB per cached batch
+    env = SmallCache(LetterWorld(), machine, LetterLF())
+    env.set_counterfactual_info()
+    machine.configuration_arrays()
+    env.reset(seed=0)
+    env.step(0)
+    tracemalloc.start()
+    base = tracemalloc.get_traced_memory()[0]
+    for k in range(300):  # 300 real configurations: 300 batches without a cap
+        env.reset(seed=k)
+        env.c = (k,)
+        *_, info = env.step(0)
+        assert len(info["counterfactual"].rewards) == 801
+    held = tracemalloc.get_traced_memory()[0] - base
+    tracemalloc.stop()
+    assert held < 2 << 20, f"{held / 2**20:.1f} MB held by a cache capped at 1 MB"

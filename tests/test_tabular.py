@@ -13,7 +13,7 @@ from helpers import BounceCount, Corridor, CorridorLF, LeftThenRight, make_slide
 from crm.agents.tabular import CounterfactualQLearningAgent, History, QLearningAgent
 from crm.automaton import CountingRewardMachine, RewardMachine
 from crm.crossproduct import CrossProduct
-from crm.errors import ObservationError
+from crm.errors import CRMError, ObservationError
 from crm.solve import solve
 from gridworlds.letter import LetterCountTask, LetterLF, LetterWorld, make_letter_task
 from gridworlds.office import make_office_task
@@ -320,3 +320,68 @@ def test_machine_without_counterfactual_bound_is_reported():
     agent = CounterfactualQLearningAgent(env, seed=0)
     with pytest.raises(ValueError, match="counter_bound"):
         agent.learn(total_steps=10, progress_bar=False)
+
+
+# ----------------------------------------------------------------------------- hardening
+
+
+class Line(gym.Env):
+    """Cells 0..4 (a Discrete observation, so the ground index is the cell); start 2; action
+    1 moves right, 0 left; the episode ends on cell 4."""
+
+    observation_space = spaces.Discrete(5)
+    action_space = spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = 2
+        return self.x, {}
+
+    def step(self, action):
+        self.x = min(4, self.x + 1) if action == 1 else max(0, self.x - 1)
+        return self.x, 0.0, self.x == 4, False, {}
+
+
+class LineEv(Enum):
+    LEFT = auto()
+    RIGHT = auto()
+
+
+def line_lf(s, a, s_prime):
+    return {LineEv.RIGHT} if s_prime == 4 else {LineEv.LEFT} if s_prime == 0 else set()
+
+
+class StartsInOne(RewardMachine):
+    """State 1 (the start) ends on RIGHT; state 0 waits for LEFT."""
+
+    u_0 = 1
+
+    def _get_state_transitions(self):
+        return {0: {"LEFT": 1, "NOT LEFT": 0}, 1: {"RIGHT": -1, "NOT RIGHT": 1}}
+
+    def _get_reward_transitions(self):
+        return {0: {"LEFT": 0, "NOT LEFT": 0}, 1: {"RIGHT": 1, "NOT RIGHT": 0}}
+
+
+def test_no_configuration_bootstraps_past_a_ground_termination_that_ends_the_machine_too():
+    # reaching cell 4 ends the ground episode and, in state 1, the machine: the row of
+    # state 0 (which stays in 0) must not bootstrap either
+    env = CrossProduct(Line(), StartsInOne(), line_lf, max_steps=50)
+    agent = CounterfactualQLearningAgent(env, learning_rate=1.0, initial_q=2.0, seed=0)
+    agent.learn(total_episodes=20, progress_bar=False)
+    state0 = agent.configurations.index((0, ()))
+    state1 = agent.configurations.index((1, ()))
+    assert agent.q[3, state1, 1] == 1.0
+    assert agent.q[3, state0, 1] == 0.0  # not 0 + 0.9 * 2.0 (an untouched initial value)
+
+
+def test_the_counterfactual_learner_needs_the_ground_termination_in_the_info():
+    class Forgetful(CrossProduct):
+        def step(self, action):
+            obs, reward, terminated, truncated, info = super().step(action)
+            del info["ground_terminated"]
+            return obs, reward, terminated, truncated, info
+
+    agent = CounterfactualQLearningAgent(Forgetful(Line(), StartsInOne(), line_lf), seed=0)
+    with pytest.raises(CRMError, match="ground_terminated"):
+        agent.learn(total_steps=5, progress_bar=False)

@@ -30,15 +30,16 @@ from __future__ import annotations
 import numbers
 from collections.abc import Hashable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from tqdm.auto import tqdm
 
+from crm._cache import ByteCache
 from crm.crossproduct import CrossProduct
-from crm.errors import ObservationError
+from crm.errors import CRMError, ObservationError
 
 __all__ = ["CounterfactualQLearningAgent", "History", "QLearningAgent"]
 
@@ -122,6 +123,9 @@ class QLearningAgent:
     (5,)
     """
 
+    #: bytes of per-batch configuration ids a counterfactual agent keeps cached.
+    id_cache_bytes: ClassVar[int] = 16 * 2**20
+
     def __init__(
         self,
         env: gym.Env,
@@ -185,7 +189,7 @@ class QLearningAgent:
             n_ground = int(space.n)
         self._ground_ids: dict[Hashable, int] = {}
         self._config_ids: dict[tuple[int, tuple[int, ...]], int] = {}
-        self._cf_cache: dict[bytes, tuple[np.ndarray, np.ndarray, frozenset]] = {}
+        self._cf_cache = ByteCache(self.id_cache_bytes)
         self.q = np.full((int(n_ground or 16), 4, self.n_actions), self.initial_q)
         self._reset_seed = None if seed is None else int(self.rng.integers(2**31))
 
@@ -362,8 +366,9 @@ class CounterfactualQLearningAgent(QLearningAgent):
     ``env.generate_counterfactual_experience(s, a, s')`` at once; the real configuration is
     added when it is not among the counterfactual ones (e.g. a counter above the machine's
     ``counter_bound``). Rows are terminal where the machine terminates, and all of them when
-    the ground env terminated. Counterfactual rewards are the machine's: a reward-changing
-    wrapper around the cross-product affects the real row only when it is added.
+    the ground env terminated (the step's ``info["ground_terminated"]``). Counterfactual
+    rewards are the machine's: a reward-changing wrapper around the cross-product affects the
+    real row only when it is added.
 
     Same arguments as :class:`QLearningAgent`.
 
@@ -384,7 +389,9 @@ class CounterfactualQLearningAgent(QLearningAgent):
             k, k2 = (np.array([self._config_id(int(u), tuple(int(v) for v in c))
                                for u, c in zip(us, cs)], dtype=np.int64).reshape(len(us))
                      for us, cs in (arrays[:2], arrays[2:]))
-            ids = self._cf_cache[key] = (k, k2, frozenset(k.tolist()))
+            ids = (k, k2, frozenset(k.tolist()))
+            # the key, both id arrays and the set (about 60 bytes a member)
+            self._cf_cache.put(key, ids, size=len(key) + 2 * k.nbytes + 64 * len(k))
         return ids
 
     def _learn_step(self, s, g, k, a, r, s2, g2, k2, terminated, info) -> None:
@@ -392,7 +399,14 @@ class CounterfactualQLearningAgent(QLearningAgent):
         _, _, _, rewards, dones, infos = cp.generate_counterfactual_experience(
             s, a + self._action_start, s2)
         ks, k2s, members = self._cf_ids(infos)
-        if terminated and not cp.machine.is_terminal(info["machine_state"]):
+        ground_terminated = info.get("ground_terminated")
+        if ground_terminated is None:
+            raise CRMError(
+                f"{type(self).__name__}: the step info has no 'ground_terminated' (a wrapper "
+                "dropped the cross-product's info?); it is needed to know whether the ground "
+                "env ended the episode in every machine configuration"
+            )
+        if ground_terminated:
             dones = np.ones_like(dones)  # the ground env ended the episode, in every configuration
         if k not in members:
             ks, k2s = np.append(ks, k), np.append(k2s, k2)
