@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -17,6 +18,7 @@ from crm.agents.sb3 import (
     DispatchSubprocVecEnv,
 )
 from crm.errors import CRMError
+from crm.wrappers import ScaleReward
 
 torch.set_num_threads(1)
 
@@ -202,3 +204,112 @@ def test_buffer_keeps_the_newest_rows_in_order_across_the_wrap(buffer_size):
     np.testing.assert_array_equal(buf.rewards[order, 0], ids * 10)
     np.testing.assert_array_equal(buf.actions[order, 0, 0], [a for _, a in newest])
     assert buf.full == (len(expected) >= buffer_size)
+
+
+# ----------------------------------------------------------------------------- wrappers
+
+
+def _flat_stack(env):
+    return gym.wrappers.FlattenObservation(gym.wrappers.FrameStackObservation(env, 2))
+
+
+class DoublesRewards(gym.Wrapper):  # a hand-written reward wrapper that does not declare itself
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, 2 * reward, terminated, truncated, info
+
+
+CHANGING = {
+    "TransformObservation": lambda env: gym.wrappers.TransformObservation(
+        env, lambda o: 2 * o, env.observation_space),
+    "TransformReward": lambda env: gym.wrappers.TransformReward(env, lambda r: 10 * r),
+    "NormalizeObservation": gym.wrappers.NormalizeObservation,
+    "NormalizeReward": gym.wrappers.NormalizeReward,
+    "FlattenObservation": _flat_stack,  # FrameStackObservation + FlattenObservation
+    "DoublesRewards": DoublesRewards,
+}
+KEEPING = {
+    "TimeLimit": lambda env: gym.wrappers.TimeLimit(env, 10),
+    "RecordEpisodeStatistics": gym.wrappers.RecordEpisodeStatistics,
+    "OrderEnforcing": gym.wrappers.OrderEnforcing,
+    "PassiveEnvChecker": gym.wrappers.PassiveEnvChecker,
+    "Monitor": lambda env: __import__("stable_baselines3").common.monitor.Monitor(env),
+    "ScaleReward": lambda env: ScaleReward(env, 0.5),
+}
+
+
+@pytest.mark.parametrize("kind", ["plain", "dummy", "subproc"])
+@pytest.mark.parametrize("wrapper", list(CHANGING))
+@pytest.mark.parametrize("name", ["dqn", "sac"])
+def test_wrappers_that_change_observations_or_rewards_are_refused_when_the_agent_is_built(
+        name, wrapper, kind):
+    cls, make = AGENTS[name]
+
+    def make_wrapped():
+        return CHANGING[wrapper](make())
+
+    env = {"plain": make_wrapped, "dummy": lambda: DummyVecEnv([make_wrapped] * 2),
+           "subproc": lambda: SubprocVecEnv([make_wrapped] * 2, start_method="fork")}[kind]()
+    shown = wrapper if kind != "subproc" else "a wrapper"
+    with pytest.raises(CRMError, match=f"cannot learn through {shown}") as info:
+        small(cls, env)
+    assert "transforms_counterfactual_rows" in str(info.value)
+    if kind == "subproc":
+        assert wrapper in str(info.value)  # named in the list of the env's wrappers
+        env.close()
+
+
+@pytest.mark.parametrize("wrapper", list(KEEPING))
+def test_wrappers_that_keep_the_rows_consistent_are_accepted(wrapper):
+    env = DummyVecEnv([lambda: KEEPING[wrapper](make_corridor_cp())] * 2)
+    agent = small(CounterfactualDQN, env)
+    agent.learn(total_timesteps=20)
+    assert agent.replay_buffer.counterfactual_rows_added > 0
+
+
+@pytest.mark.parametrize("vec_wrapper", ["VecNormalize", "VecFrameStack", "VecExtractDictObs"])
+def test_vec_env_wrappers_that_change_observations_or_rewards_are_refused(vec_wrapper):
+    from stable_baselines3.common import vec_env
+
+    base = DummyVecEnv([make_corridor_cp])
+    env = {"VecNormalize": lambda: vec_env.VecNormalize(base),
+           "VecFrameStack": lambda: vec_env.VecFrameStack(base, 2),
+           "VecExtractDictObs": lambda: vec_env.VecExtractDictObs(base, "x")}[vec_wrapper]
+    try:
+        wrapped = env()
+    except Exception:  # VecExtractDictObs needs a Dict space: refused by SB3 itself
+        pytest.skip(f"{vec_wrapper} cannot wrap a Box env")
+    with pytest.raises(CRMError, match=f"cannot learn through {vec_wrapper}"):
+        small(CounterfactualDQN, wrapped)
+
+
+def test_scale_reward_scales_the_real_and_the_counterfactual_rows_alike():
+    scale = 0.25
+    env = DummyVecEnv([lambda: ScaleReward(make_slider_cp(), scale)])
+    agent = small(CounterfactualSAC, env)
+    agent.learn(total_timesteps=30)
+    buf, ref = agent.replay_buffer, make_slider_cp()
+    assert buf.counterfactual_rows_added > 0
+    for j in range(buf.pos):
+        sj, uj, cj = ref.decode_obs(buf.observations[j, 0])
+        sj_next, _, _ = ref.decode_obs(buf.next_observations[j, 0])
+        a = env_action(agent, buf.actions[j, 0])
+        _, _, reward_fn = ref.machine.transition(uj, cj, ref.lf(sj, a, sj_next))
+        assert buf.rewards[j, 0] == pytest.approx(scale * reward_fn(sj, a, sj_next), abs=1e-5)
+
+
+def test_learn_with_a_progress_bar():
+    agent = small(CounterfactualDQN, make_corridor_cp(), learning_starts=10)
+    agent.learn(total_timesteps=20, progress_bar=True)  # needs tqdm and rich
+    assert agent.num_timesteps == 20
+
+
+def test_the_packages_a_progress_bar_needs_are_declared():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "pyproject.toml").read_text()
+    block = re.search(r"^dependencies = \[(.*?)^\]", text, re.S | re.M).group(1)
+    declared = {re.match(r"[A-Za-z0-9_.-]+", d).group(0).lower()
+                for d in re.findall(r'"([^"]+)"', block)}
+    assert {"tqdm", "rich"} <= declared

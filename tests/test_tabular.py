@@ -15,6 +15,7 @@ from crm.automaton import CountingRewardMachine, RewardMachine
 from crm.crossproduct import CrossProduct
 from crm.errors import CRMError, ObservationError
 from crm.solve import solve
+from crm.wrappers import ScaleReward
 from gridworlds.letter import LetterCountTask, LetterLF, LetterWorld, make_letter_task
 from gridworlds.office import make_office_task
 
@@ -385,3 +386,32 @@ def test_the_counterfactual_learner_needs_the_ground_termination_in_the_info():
     agent = CounterfactualQLearningAgent(Forgetful(Line(), StartsInOne(), line_lf), seed=0)
     with pytest.raises(CRMError, match="ground_terminated"):
         agent.learn(total_steps=5, progress_bar=False)
+
+
+REFUSED = {
+    "TransformReward": lambda env: gym.wrappers.TransformReward(env, lambda r: 10 * r),
+    "NormalizeReward": lambda env: gym.wrappers.NormalizeReward(env),
+    "ClipReward": lambda env: gym.wrappers.ClipReward(env, 0, 0.5),
+    "TransformObservation": lambda env: gym.wrappers.TransformObservation(
+        env, lambda o: o, env.observation_space),
+    "ScaleReward": lambda env: ScaleReward(env, 10.0),  # rows in info: the tabular learner's are not
+}
+ALLOWED = {
+    "RecordEpisodeStatistics": gym.wrappers.RecordEpisodeStatistics,
+    "TimeLimit": lambda env: gym.wrappers.TimeLimit(env, 30),
+    "OrderEnforcing": gym.wrappers.OrderEnforcing,
+}
+
+
+@pytest.mark.parametrize("name", list(REFUSED))
+def test_the_counterfactual_learner_refuses_wrappers_that_change_rewards_or_observations(name):
+    env = REFUSED[name](make_letter_task("bc"))
+    with pytest.raises(CRMError, match=f"cannot learn through {name}"):
+        CounterfactualQLearningAgent(env, seed=0)
+    QLearningAgent(env, seed=0).learn(total_steps=10, progress_bar=False)  # the plain one can
+
+
+@pytest.mark.parametrize("name", list(ALLOWED))
+def test_the_counterfactual_learner_accepts_wrappers_that_change_neither(name):
+    agent = CounterfactualQLearningAgent(ALLOWED[name](make_letter_task("bc")), seed=0)
+    assert len(agent.learn(total_steps=50, progress_bar=False).rewards) == 50

@@ -40,6 +40,7 @@ from tqdm.auto import tqdm
 from crm._cache import ByteCache
 from crm.crossproduct import CrossProduct
 from crm.errors import CRMError, ObservationError
+from crm.wrappers import counterfactual_wrapper_problem
 
 __all__ = ["CounterfactualQLearningAgent", "History", "QLearningAgent"]
 
@@ -367,10 +368,13 @@ class CounterfactualQLearningAgent(QLearningAgent):
     added when it is not among the counterfactual ones (e.g. a counter above the machine's
     ``counter_bound``). Rows are terminal where the machine terminates, and all of them when
     the ground env terminated (the step's ``info["ground_terminated"]``). Counterfactual
-    rewards are the machine's: a reward-changing wrapper around the cross-product affects the
-    real row only when it is added.
+    rewards are the machine's, so wrappers that change observations or rewards are refused.
 
     Same arguments as :class:`QLearningAgent`.
+
+    Raises:
+        CRMError: a wrapper between ``env`` and the cross-product changes observations or
+            rewards (see :mod:`crm.wrappers`); and whatever :class:`QLearningAgent` raises.
 
     >>> from gridworlds.letter import make_letter_task
     >>> agent = CounterfactualQLearningAgent(make_letter_task("count"), seed=0)
@@ -378,6 +382,18 @@ class CounterfactualQLearningAgent(QLearningAgent):
     >>> len(agent.configurations) >= 22            # 2 states x counters 0..10, and more
     True
     """
+
+    def __init__(self, env: gym.Env, *args: Any, **kwargs: Any) -> None:
+        super().__init__(env, *args, **kwargs)
+        problem = counterfactual_wrapper_problem(env, declared=False)
+        if problem is not None:
+            raise CRMError(
+                f"{type(self).__name__} cannot learn through {problem}: it changes the "
+                "observations or rewards the agent sees, but the counterfactual rows come "
+                "from the CrossProduct inside it, so the agent would mix transformed and "
+                "untransformed rewards. Change the machine's rewards (or the cross-product's "
+                "observation encoding) instead, or use QLearningAgent"
+            )
 
     def _cf_ids(self, infos: Any) -> tuple[np.ndarray, np.ndarray, frozenset]:
         """Configuration ids of a batch's rows and next rows, cached by the batch's content."""

@@ -10,6 +10,7 @@ all counterfactual rows of a step as one block; the rows take the step's *buffer
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numpy as np
@@ -18,6 +19,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from crm.errors import CRMError
+from crm.wrappers import counterfactual_wrapper_problem
 
 
 class CounterfactualReplayBuffer(ReplayBuffer):
@@ -192,8 +194,80 @@ class CounterfactualReplayBuffer(ReplayBuffer):
         self.pos = end % self.buffer_size
 
 
+# SB3 vec-env wrappers that change neither observations nor rewards
+_PASSIVE_VEC = frozenset({
+    "stable_baselines3.common.vec_env.vec_monitor.VecMonitor",
+    "stable_baselines3.common.vec_env.vec_check_nan.VecCheckNan",
+    "stable_baselines3.common.vec_env.vec_video_recorder.VecVideoRecorder",
+})
+
+
+def _refuse(owner: str, wrapper: str, where: str) -> CRMError:
+    return CRMError(
+        f"{owner} cannot learn through {wrapper}{where}: it changes the observations or rewards "
+        "the agent sees, but the counterfactual rows are computed inside the CrossProduct, "
+        "before it, so the replay buffer would mix transformed and untransformed rows. Apply "
+        "the transformation inside the cross-product (override CrossProduct._get_obs for "
+        "observations, change the machine's rewards), use a wrapper that also transforms "
+        "info['counterfactual'] and declares transforms_counterfactual_rows = True (such as "
+        "crm.wrappers.ScaleReward), or train a plain SB3 agent instead"
+    )
+
+
+class _RowsChangingWrapper:
+    """``isinstance(env, _RowsChangingWrapper())`` asks, in the env's own process (SB3's
+    ``env_is_wrapped`` runs in a ``SubprocVecEnv`` worker), whether a wrapper of ``env``
+    would corrupt counterfactual rows; an instance pickles by reference to this class."""
+
+    def __instancecheck__(self, env: Any) -> bool:
+        return counterfactual_wrapper_problem(env) is not None
+
+
+def _chain_names(text: str) -> list[str]:
+    """Wrapper class names at the front of ``str(wrapped env)``: ``<A<B<CrossProduct(...)>>``."""
+    names = []
+    while True:
+        match = re.match(r"<(\w+)", text)
+        if match is None:
+            return names
+        names.append(match.group(1))
+        text = text[match.end():]
+
+
+def check_vec_wrappers(env: VecEnv, owner: str) -> None:
+    """Refuse vec-env wrappers, and wrappers of each env, that would corrupt counterfactual rows.
+
+    Raises:
+        CRMError: naming the first such wrapper and what to do instead.
+    """
+    inner = env
+    while isinstance(inner, VecEnvWrapper):
+        cls = type(inner)
+        if not getattr(cls, "transforms_counterfactual_rows", False) and (
+            f"{cls.__module__}.{cls.__qualname__}" not in _PASSIVE_VEC
+        ):
+            raise _refuse(owner, cls.__name__, " (a vec-env wrapper)")
+        inner = inner.venv
+    local = getattr(inner, "envs", None)  # DummyVecEnv: the envs live in this process
+    if local is not None:
+        for i, e in enumerate(local):
+            problem = counterfactual_wrapper_problem(e)
+            if problem is not None:
+                raise _refuse(owner, problem, f" (around env {i})")
+        return
+    flagged = env.env_is_wrapped(_RowsChangingWrapper())  # type: ignore[arg-type]
+    for i, bad in enumerate(flagged):
+        if bad:
+            chain = " -> ".join(_chain_names(env.env_method("__str__", indices=[i])[0]))
+            raise _refuse(owner, "a wrapper", f" around env {i} (its wrappers: {chain})")
+
+
 def enable_counterfactuals(env: VecEnv, owner: str) -> None:
-    """Switch every env of ``env`` to put its counterfactual rows in the step info."""
+    """Switch every env of ``env`` to put its counterfactual rows in the step info.
+
+    First checks that the envs are cross-products and that no wrapper between the agent and
+    them changes observations or rewards (see :mod:`crm.wrappers`).
+    """
     # asked first, so that a worker process never dies on a missing attribute
     if not all(env.env_method("has_wrapper_attr", "set_counterfactual_info")):
         raise TypeError(
@@ -201,15 +275,8 @@ def enable_counterfactuals(env: VecEnv, owner: str) -> None:
             "wrapped) that compute counterfactual experience; this env has no "
             "set_counterfactual_info"
         )
+    check_vec_wrappers(env, owner)
     env.env_method("set_counterfactual_info", True)
-    inner = env
-    while isinstance(inner, VecEnvWrapper):
-        if type(inner).__name__ in ("VecFrameStack", "VecTransposeImage"):
-            raise CRMError(
-                f"{owner} cannot use {type(inner).__name__}: it changes observations after the "
-                "env computed its counterfactual rows; stack or transpose inside the env"
-            )
-        inner = inner.venv
 
 
 class CounterfactualMixin:
