@@ -3,6 +3,11 @@
 A ground env with a *tabular model* exposes ``obs_to_index(obs)``, ``index_to_obs(i)``,
 ``transition_probabilities(i, a) -> [(p, j)]`` and ``initial_state_distribution() ->
 [(p, i)]`` (``gridworlds.office.OfficeWorld`` and ``gridworlds.letter.LetterWorld`` do).
+Gymnasium's toy-text worlds (FrozenLake, CliffWalking, Taxi) are read as they are, from
+their ``P[s][a] = [(p, s', r, terminated)]`` table and ``initial_state_distrib``; their
+terminations are part of the model. The model is looked for through the ground env's
+wrappers (a wrapper may provide it), and ``TimeLimit`` wrappers, around the ground env or the
+cross-product, set the time limit of :meth:`Solution.statistics`.
 :func:`solve` builds the product of that model with the cross-product's machine -- the
 product states ``(ground index, u, c)`` reachable from the initial distribution, labelled with
 the cross-product's labelling function -- and solves it by value iteration.
@@ -21,6 +26,7 @@ from __future__ import annotations
 
 import functools
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,10 +36,11 @@ from gymnasium import spaces
 
 from crm.crossproduct import CrossProduct
 from crm.errors import CRMError, ObservationError
+from crm.wrappers import is_passive
 
 __all__ = ["PolicyStatistics", "Solution", "solve"]
 
-_TERMINAL, _CUT = -1, -2  # successor codes of the product's rows
+_TERMINAL, _CUT, _GROUND_END = -1, -2, -3  # successor codes of the product's rows
 _MODEL = ("obs_to_index", "index_to_obs", "transition_probabilities", "initial_state_distribution")
 
 
@@ -44,8 +51,8 @@ class PolicyStatistics:
     Attributes:
         episode_return: expected undiscounted return of an episode.
         episode_length: expected number of steps of an episode (``inf`` if it may never end).
-        success_probability: probability that an episode ends in a terminal state (rather
-            than by the time limit).
+        success_probability: probability that an episode ends in a terminal machine state
+            (rather than by the time limit, or by the ground env's own termination).
         reward_per_step: ``episode_return / episode_length``, the long-run average reward per
             step of the renewal process (0 when episodes never end).
 
@@ -83,6 +90,8 @@ class Solution:
             cross-product's time limit (``inf`` when it may never end and there is none).
         cut: product states left out because a counter passed ``counter_bound`` (their value is
             taken as 0).
+        max_steps: the episode time limit: the smallest of the cross-product's ``max_steps``
+            and the ``TimeLimit`` wrappers around it or its ground env (``None``: none).
 
     Example:
         Made by :func:`solve`; :meth:`predict` acts like an agent's ``predict``:
@@ -110,7 +119,9 @@ class Solution:
     start_value: float
     expected_steps: float
     cut: int
+    max_steps: int | None = None
     _model: tuple = field(repr=False, default=())
+    _ground: Any = field(repr=False, default=None)
 
     def __len__(self) -> int:
         return len(self.states)
@@ -139,7 +150,7 @@ class Solution:
             ground, u, c = cp.to_ground_obs(obs), info["machine_state"], info["counters"]
         else:
             ground, u, c = cp.decode_obs(obs)
-        key = (int(cp.ground_env.unwrapped.obs_to_index(ground)), int(u), tuple(int(v) for v in c))
+        key = (int(self._ground.obs_to_index(ground)), int(u), tuple(int(v) for v in c))
         row = self.index.get(key)
         if row is None:
             raise ObservationError(
@@ -161,16 +172,16 @@ class Solution:
 
         Args:
             epsilon: exploration rate; ties between optimal actions are split evenly.
-            max_steps: episode time limit; ``"env"`` uses the cross-product's ``max_steps``,
-                ``None`` means no limit: propagation stops once the surviving mass is below
-                ``tol``; if episodes may never end, the length is ``inf`` and the return and
-                reward per step ``nan``.
+            max_steps: episode time limit; ``"env"`` uses :attr:`max_steps` (the
+                cross-product's and its ``TimeLimit`` wrappers'), ``None`` means no limit:
+                propagation stops once the surviving mass is below ``tol``; if episodes may
+                never end, the length is ``inf`` and the return and reward per step ``nan``.
             tol: surviving probability mass below which propagation stops.
 
         Returns:
             the :class:`PolicyStatistics`.
         """
-        horizon = self.env.max_steps if max_steps == "env" else max_steps
+        horizon = self.max_steps if max_steps == "env" else max_steps
         src, action, prob, reward, dst, start = self._model
         n = len(self.states)
         weight = self.action_probabilities(epsilon)[src, action] * prob
@@ -203,21 +214,83 @@ class Solution:
         return self.statistics(epsilon, max_steps).reward_per_step
 
 
-def _check_model(env: gym.Env) -> tuple[CrossProduct, Any]:
-    cp = getattr(env, "unwrapped", None)
+@dataclass(frozen=True)
+class _GroundModel:
+    """The ground env's tabular model, as :func:`solve` reads it."""
+
+    obs_to_index: Callable[[Any], int]
+    index_to_obs: Callable[[int], Any]
+    moves: Callable[[int, int], list[tuple[float, int, bool]]]  # (p, next index, terminated)
+    initial: Callable[[], list[tuple[float, int]]]
+
+
+def _time_limit(wrapper: gym.Wrapper) -> int | None:
+    # Gymnasium's TimeLimit keeps its limit in _max_episode_steps (it has no public accessor)
+    if isinstance(wrapper, gym.wrappers.TimeLimit):
+        return int(wrapper._max_episode_steps)
+    return None
+
+
+def _toy_text_model(env: gym.Env) -> _GroundModel | None:
+    """FrozenLake, CliffWalking, Taxi: ``P[s][a] = [(p, s', r, terminated)]``."""
+    table = getattr(env, "P", None)
+    start = getattr(env, "initial_state_distrib", None)
+    if not (isinstance(table, dict) and start is not None
+            and isinstance(env.observation_space, spaces.Discrete)):
+        return None
+    start = np.asarray(start, dtype=np.float64)
+
+    def moves(i: int, a: int) -> list[tuple[float, int, bool]]:
+        return [(float(p), int(j), bool(done)) for p, j, _, done in table[i][a]]
+
+    return _GroundModel(lambda obs: int(obs), lambda i: i, moves,
+                        lambda: [(float(p), i) for i, p in enumerate(start) if p > 0])
+
+
+def _check_model(env: gym.Env) -> tuple[CrossProduct, _GroundModel, int | None]:
+    """The cross-product, its ground model and the time limit of everything around them."""
+    limits = []
+    outer = env
+    while isinstance(outer, gym.Wrapper):
+        limits.append(_time_limit(outer))
+        outer = outer.env
+    cp = outer
     if not isinstance(cp, CrossProduct):
         raise TypeError(f"solve() needs a crm CrossProduct (possibly wrapped), got "
                         f"{type(env).__name__}")
     if not isinstance(cp.action_space, spaces.Discrete):
         raise TypeError(f"solve() needs a Discrete action space, got {cp.action_space}")
-    ground = cp.ground_env.unwrapped
-    missing = [name for name in _MODEL if not callable(getattr(ground, name, None))]
-    if missing:
-        raise TypeError(
-            f"the ground env {type(ground).__name__} has no tabular model: it lacks "
-            f"{', '.join(missing)} (see crm.solve for the interface)"
-        )
-    return cp, ground
+    limits.append(cp.max_steps)
+    ground = cp.ground_env
+    while True:
+        methods = [getattr(ground, name, None) for name in _MODEL]
+        if all(callable(m) for m in methods):
+            obs_to_index, index_to_obs, probabilities, initial = methods
+            model = _GroundModel(
+                obs_to_index, index_to_obs,
+                lambda i, a, f=probabilities: [(p, j, False) for p, j in f(i, a)], initial)
+            break
+        model = _toy_text_model(ground)
+        if model is not None:
+            break
+        if not isinstance(ground, gym.Wrapper):
+            bare = cp.ground_env.unwrapped
+            missing = [name for name in _MODEL if not callable(getattr(bare, name, None))]
+            raise TypeError(
+                f"the ground env {type(bare).__name__} has no tabular model: it lacks "
+                f"{', '.join(missing)}, and has no toy-text P table (see crm.solve for the "
+                "interface)"
+            )
+        if not is_passive(ground):
+            raise TypeError(
+                f"solve() reads the tabular model below the ground env's wrapper "
+                f"{type(ground).__name__}, which may change observations, actions or "
+                "dynamics; give that wrapper the model methods, or solve without it"
+            )
+        limits.append(_time_limit(ground))
+        ground = ground.env
+    known = [limit for limit in limits if limit is not None]
+    return cp, model, (min(known) if known else None)
 
 
 def solve(
@@ -241,12 +314,14 @@ def solve(
         max_states: the product fails to build beyond this many states (unbounded counters).
 
     Returns:
-        a :class:`Solution`. The ground env's own termination is not modelled (tabular worlds
-        here never terminate; the machine ends episodes). The time limit does not change the
-        optimal values (as for a learner that bootstraps on truncation).
+        a :class:`Solution`. The ground env's own termination is modelled where the model
+        gives it (toy-text ``P`` tables; the worlds of :mod:`gridworlds` never terminate).
+        The time limit does not change the optimal values (as for a learner that
+        bootstraps on truncation), only :meth:`Solution.statistics`.
 
     Raises:
-        TypeError: the env is not a cross-product over a tabular world with discrete actions.
+        TypeError: the env is not a cross-product over a tabular world with discrete actions
+            (or a wrapper that may change the ground observations hides the model).
         ValueError: ``discount_factor`` is outside ``(0, 1]``.
         CRMError: the product is too large, or value iteration did not converge.
 
@@ -256,8 +331,24 @@ def solve(
         >>> from gridworlds.office import make_office_task
         >>> solve(make_office_task("Coffee"), discount_factor=0.99)
         Solution(201 product states, discount 0.99, start value 0.868746, expected steps 15)
+
+        Gymnasium's toy-text worlds need no adapter; here the goal of the 4x4 FrozenLake,
+        with its holes (ground terminations) and its slippery ice:
+
+        >>> import gymnasium as gym
+        >>> from enum import Enum
+        >>> from crm.automaton import RewardMachine
+        >>> class Lake(Enum):
+        ...     GOAL = 1
+        >>> goal = RewardMachine(state_transitions={0: {"GOAL": -1, "NOT GOAL": 0}},
+        ...                      reward_transitions={0: {"GOAL": 1, "NOT GOAL": 0}})
+        >>> lake = CrossProduct(gym.make("FrozenLake-v1"), goal,
+        ...                     lambda s, a, s_prime: {Lake.GOAL} if s_prime == 15 else set())
+        >>> solution = solve(lake, discount_factor=0.99)
+        >>> solution.max_steps, round(solution.statistics().success_probability, 3)
+        (100, 0.74)
     """
-    cp, ground = _check_model(env)
+    cp, ground, horizon = _check_model(env)
     if not 0.0 < discount_factor <= 1.0:
         raise ValueError(f"discount_factor must lie in (0, 1], got {discount_factor!r}")
     machine, lf = cp.machine, cp.lf
@@ -270,9 +361,8 @@ def solve(
         return ground.index_to_obs(i)
 
     @functools.cache
-    def moves(i: int, a: int) -> list[tuple[float, int]]:
-        return [(float(p), int(j)) for p, j in ground.transition_probabilities(i, a + a0)
-                if p > 0.0]
+    def moves(i: int, a: int) -> list[tuple[float, int, bool]]:
+        return [(float(p), int(j), done) for p, j, done in ground.moves(i, a + a0) if p > 0.0]
 
     @functools.cache
     def label(i: int, a: int, j: int) -> int:  # the labelling function runs once per transition
@@ -300,7 +390,7 @@ def solve(
 
     queue: deque = deque()
     start_rows = [(p, visit((int(i), machine.u_0, tuple(machine.c_0))))
-                  for p, i in ground.initial_state_distribution()]  # a cut start is left out
+                  for p, i in ground.initial()]  # a cut start is left out
     if not states:
         raise CRMError("every initial state is cut by counter_bound; raise the bound")
     rows: list[tuple[int, int, float, float, int]] = []  # (src, action, p, reward, dst)
@@ -308,12 +398,17 @@ def solve(
         g, u, c = key = queue.popleft()
         src = index[key]
         for a in range(n_actions):
-            for p, j in moves(g, a):
+            for p, j, ground_done in moves(g, a):
                 edge = machine.edge_index(u, c, label(g, a, j))
                 r = machine.reward(edge, obs_of(g), a + a0, obs_of(j))
                 target = machine.edge_target[edge]
                 c2 = tuple(int(v) + int(d) for v, d in zip(c, machine.edge_update[edge]))
-                dst = _TERMINAL if target >= n_u else visit((j, machine.states[target], c2))
+                if target >= n_u:
+                    dst = _TERMINAL
+                elif ground_done:  # the ground env ended the episode; the machine did not
+                    dst = _GROUND_END
+                else:
+                    dst = visit((j, machine.states[target], c2))
                 rows.append((src, a, p, r, dst))
 
     src, action, prob, reward, dst = (np.array(col) for col in zip(*rows))
@@ -339,7 +434,8 @@ def solve(
     solution = Solution(
         env=cp, discount_factor=float(discount_factor), states=states, index=index, q=q,
         values=values[:n].copy(), policy=q.argmax(axis=1), start_value=float(start @ values[:n]),
-        expected_steps=np.nan, cut=len(cut), _model=(src, action, prob, reward, dst, start),
+        expected_steps=np.nan, cut=len(cut), max_steps=horizon,
+        _model=(src, action, prob, reward, dst, start), _ground=ground,
     )
     solution.expected_steps = solution.statistics(0.0).episode_length
     return solution

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from collections import deque
+from enum import Enum, auto
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from helpers import Corridor, CorridorLF, LeftThenRight
 
-from crm.automaton import CountingRewardMachine
+from crm.automaton import CountingRewardMachine, RewardMachine
 from crm.crossproduct import CrossProduct
 from crm.errors import CRMError, ObservationError
 from crm.solve import solve
@@ -155,3 +156,75 @@ def test_errors():
 def test_discount_one_on_a_task_that_surely_ends():
     solution = solve(make_office_task("Coffee"), discount_factor=1.0)
     assert solution.start_value == pytest.approx(1.0)  # every policy that delivers is optimal
+
+
+# ----------------------------------------------------------------------------- toy text, wrappers
+
+
+class Toy(Enum):
+    GOAL = auto()
+
+
+def reach(cell):
+    return lambda s, a, s_prime: {Toy.GOAL} if int(s_prime) == cell else set()
+
+
+GOAL_RM = RewardMachine(state_transitions={0: {"GOAL": -1, "NOT GOAL": 0}},
+                        reward_transitions={0: {"GOAL": 1, "NOT GOAL": 0}})
+TOY_TEXT = {"FrozenLake-v1": 15, "CliffWalking-v1": 47, "Taxi-v4": 0}
+
+
+def value_iteration_on_p(P, goal, gamma, sweeps=2000):
+    """V*(s) of "reach ``goal``" straight from a toy-text table, independently of crm.solve:
+    reward 1 on entering the goal, 0 after any termination."""
+    n = len(P)
+    v = np.zeros(n)
+    for _ in range(sweeps):
+        v = np.array([max(sum(p * ((1.0 if j == goal else 0.0)
+                                   + (0.0 if (done or j == goal) else gamma * v[j]))
+                              for p, j, _, done in P[s][a]) for a in P[s]) for s in range(n)])
+    return v
+
+
+@pytest.mark.parametrize("env_id", list(TOY_TEXT))
+def test_toy_text_worlds_are_solved_from_their_p_table(env_id):
+    ground = gym.make(env_id)
+    env = CrossProduct(ground, GOAL_RM, reach(TOY_TEXT[env_id]))
+    solution = solve(env, discount_factor=0.9)
+    if env_id != "Taxi-v4":  # 500 states: the reference loop would be slow
+        reference = value_iteration_on_p(ground.unwrapped.P, TOY_TEXT[env_id], 0.9)
+        start = ground.unwrapped.initial_state_distrib
+        assert solution.start_value == pytest.approx(float(start @ reference), abs=1e-6)
+    assert solution.max_steps == ground.spec.max_episode_steps
+
+
+def test_ground_terminations_end_episodes_but_do_not_count_as_success():
+    # the 4x4 FrozenLake: the holes end the episode (ground termination), the goal succeeds
+    env = CrossProduct(gym.make("FrozenLake-v1"), GOAL_RM, reach(15))
+    stats = solve(env, discount_factor=0.99).statistics()
+    wins, episodes = 0, 2000
+    solution = solve(env, discount_factor=0.99)
+    env.reset(seed=0)
+    for _ in range(episodes):
+        obs, info = env.reset()
+        done = False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(solution.predict(obs, info))
+            done = terminated or truncated
+        wins += reward
+    assert 0.5 < stats.success_probability < 0.95
+    assert abs(wins / episodes - stats.success_probability) < 0.04  # about 4 standard errors
+
+
+def test_solve_looks_through_wrappers_and_takes_their_time_limit():
+    env = make_office_task("Coffee")  # max_steps 1000
+    assert solve(gym.wrappers.RecordEpisodeStatistics(env)).max_steps == 1000
+    assert solve(gym.wrappers.TimeLimit(env, 40)).max_steps == 40
+    wrapped_ground = CrossProduct(gym.wrappers.TimeLimit(OfficeWorld(), 25), TASKS["Coffee"](),
+                                  env.lf)
+    solution = solve(wrapped_ground)
+    assert solution.max_steps == 25 and solution.expected_steps == 15
+    hidden = CrossProduct(gym.wrappers.TransformObservation(
+        OfficeWorld(), lambda o: o, OfficeWorld().observation_space), TASKS["Coffee"](), env.lf)
+    with pytest.raises(TypeError, match="TransformObservation"):
+        solve(hidden)
