@@ -90,11 +90,34 @@ def _grouped(machine: Machine) -> dict[tuple[int, int], list[Edge]]:
     return groups
 
 
+_DOT_KEYWORDS = frozenset({"graph", "digraph", "node", "edge", "strict", "subgraph"})
+
+
+def dot_quote(text: str) -> str:
+    r"""``text`` as a quoted DOT string: backslashes, quotes and newlines escaped.
+
+    A state or machine name can therefore never end the string early and inject DOT.
+
+    Example:
+        >>> print(dot_quote('say "hi" \\'))
+        "say \"hi\" \\"
+    """
+    escaped = (str(text).replace("\\", "\\\\").replace('"', '\\"')
+               .replace("\n", "\\n").replace("\r", ""))
+    return f'"{escaped}"'
+
+
+def _dot_id(text: str) -> str:
+    """A DOT identifier: as is when it is a plain name, quoted otherwise."""
+    plain = text.isascii() and text.replace("_", "a").isalnum() and not text[:1].isdigit()
+    return text if plain and text.lower() not in _DOT_KEYWORDS else dot_quote(text)
+
+
 def to_dot(machine: Machine) -> str:
     """Graphviz DOT source: terminal states are double circles, ``u_0`` has an entry arrow.
 
     Render it with Graphviz (``dot -Tpng``) or any DOT viewer; :func:`draw` needs no system
-    package.
+    package. State names, edge labels and the machine's name are escaped (:func:`dot_quote`).
 
     Example:
         >>> from crm.automaton import RewardMachine
@@ -116,26 +139,32 @@ def to_dot(machine: Machine) -> str:
           "1" -> "-1" [label="B | r = 1"];
           "1" -> "1" [label="NOT B | r = 0"];
         }
+        >>> rm.state_names = {-1: 'done"]; evil [label="x'}
+        >>> print([line for line in to_dot(rm).splitlines() if line.startswith('  "-1" [')][0])
+          "-1" [label="done\\"]; evil [label=\\"x", shape=doublecircle];
     """
     lines = [
-        f"digraph {type(machine).__name__} {{",
+        f"digraph {_dot_id(type(machine).__name__)} {{",
         "  rankdir=LR;",
         "  node [shape=circle];",
         '  __start [shape=point, label=""];',
     ]
     for u in machine.states:
         shape = "doublecircle" if machine.is_terminal(u) else "circle"
-        lines.append(f'  "{u}" [label="{state_label(machine, u)}", shape={shape}];')
+        lines.append(f'  "{u}" [label={dot_quote(state_label(machine, u))}, shape={shape}];')
     lines.append(f'  __start -> "{machine.u_0}";')
     for (u, v), edges in _grouped(machine).items():
-        label = "\\n".join(edge_label(e).replace('"', '\\"') for e in edges)
-        lines.append(f'  "{u}" -> "{v}" [label="{label}"];')
+        label = dot_quote("\n".join(edge_label(e) for e in edges))
+        lines.append(f'  "{u}" -> "{v}" [label={label}];')
     lines.append("}")
     return "\n".join(lines)
 
 
-R = 0.28  # state radius, inches
+R = 0.28  # smallest state radius, inches
 PAD = 0.12  # space around label boxes, inches
+#: widest a drawing made without an ``ax`` grows before long machines wrap into bands.
+MAX_WIDTH = 16.0
+_NAME_WIDTH = 0.9  # state names wider than this (inches) are broken over several lines
 
 
 def _measure(texts, fontsize):
@@ -163,21 +192,25 @@ def _depths(machine):
         for u in machine.nonterminal_states
     }
     order, state, back = [], {}, set()
-
-    def visit(u):  # depth-first search: finds back edges, gives a topological order
-        state[u] = "open"
-        for v in succ[u]:
-            if state.get(v) == "open":
-                back.add((u, v))
-            elif v not in state:
-                visit(v)
-        state[u] = "done"
-        order.append(u)
-
-    visit(machine.u_0)
-    for u in machine.nonterminal_states:
-        if u not in state:
-            visit(u)
+    # depth-first search (iterative: machines may be long): back edges, a topological order
+    for root in [machine.u_0] + machine.nonterminal_states:
+        if root in state:
+            continue
+        state[root] = "open"
+        stack = [(root, iter(succ[root]))]
+        while stack:
+            u, children = stack[-1]
+            for v in children:
+                if state.get(v) == "open":
+                    back.add((u, v))
+                elif v not in state:
+                    state[v] = "open"
+                    stack.append((v, iter(succ[v])))
+                    break
+            else:
+                state[u] = "done"
+                order.append(u)
+                stack.pop()
     depth = {u: 0 for u in machine.nonterminal_states}
     for u in reversed(order):
         for v in succ[u]:
@@ -196,11 +229,11 @@ def _control(p0, p2, rad):
     return (p0 + p2) / 2 + rad * np.array([d[1], -d[0]])
 
 
-def _clear(p0, c, p2, others, margin, boxes=()):
+def _clear(p0, c, p2, others, margin, radius, boxes=()):
     for t in np.linspace(0.05, 0.95, 40):
         q = _bezier(p0, c, p2, t)
         for o in others:
-            if np.hypot(*(q - o)) < R + margin:
+            if np.hypot(*(q - o)) < radius + margin:
                 return False
         for b in boxes:
             if b[0] < q[0] < b[2] and b[1] < q[1] < b[3]:
@@ -208,52 +241,27 @@ def _clear(p0, c, p2, others, margin, boxes=()):
     return True
 
 
-def draw(
-    machine: Machine,
-    ax: Any = None,
-    fontsize: float = 8.0,
-    title: str | None = None,
-    highlight: int | None = None,
-) -> Any:
-    """Draw the machine with matplotlib and return the ``Axes``.
+def _wrap_name(name: str, width: float, measure) -> str:
+    """Break a long state name at spaces (or underscores) so that it fits a circle."""
+    if "$" in name or measure(name)[0] <= width:
+        return name
+    sep = " " if " " in name else "_"
+    lines, line = [], ""
+    for word in name.split(sep):
+        candidate = f"{line}{sep}{word}" if line else word
+        if line and measure(candidate)[0] > width:
+            lines.append(line if sep == " " else line + sep)
+            line = word
+        else:
+            line = candidate
+    lines.append(line)
+    return "\n".join(lines)
 
-    Every edge is labelled ``formula | counter update | reward``; parallel edges share one
-    arrow with one line per formula. Columns follow the longest path from ``u_0``; a
-    terminal reached from several states (a failure sink) sits below, with its shared label
-    written once. ``highlight`` outlines one state (e.g. the current one).
 
-    Args:
-        machine: the machine to draw.
-        ax: the ``Axes`` to draw in; by default a new figure sized to the machine.
-        fontsize: size of the edge labels (state names are 2 points larger).
-        title: the title; by default the machine's class name.
-        highlight: a state id to outline in blue.
-
-    Returns:
-        the matplotlib ``Axes``.
-
-    Example:
-        >>> from crm.automaton import RewardMachine
-        >>> rm = RewardMachine(
-        ...     state_transitions={0: {"A": 1, "NOT A": 0}, 1: {"B": -1, "NOT B": 1}},
-        ...     reward_transitions={0: {"A": 0, "NOT A": 0}, 1: {"B": 1, "NOT B": 0}},
-        ... )
-        >>> ax = draw(rm, title="A, then B", highlight=1)
-        >>> texts = [text.get_text() for text in ax.texts]
-        >>> texts[0], texts[1:5]                     # the title, then one label per edge
-        ('A, then B', ['A | r = 0', 'NOT A | r = 0', 'B | r = 1', 'NOT B | r = 0'])
-        >>> texts[5:]                                # the state names, as mathtext
-        ['$u_{0}$', '$u_{1}$', '$u_F$']
-        >>> import matplotlib.pyplot as plt
-        >>> plt.close(ax.figure)
-    """
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle, FancyArrowPatch
-
-    groups = _grouped(machine)
-    texts = {k: "\n".join(edge_label(e) for e in es) for k, es in groups.items()}
-    size = _measure(set(texts.values()), fontsize)
-
+def _layout(machine, groups, texts, size, names, name_size, bands):
+    """Positions of states and labels (in inches, at scale 1) for a given number of bands."""
+    # the names fit inside the inner ring of a terminal state (at 0.85 of the radius)
+    radius = max([R] + [(np.hypot(w, h) / 2 + 0.03) / 0.85 for w, h in name_size.values()])
     depth = _depths(machine)
     n_cols = max(depth.values()) + 1
     sources = defaultdict(set)
@@ -274,24 +282,38 @@ def draw(
     loop = {u: size[texts[(u, u)]] if (u, u) in texts else (0.0, 0.0) for u in machine.states}
     # row height: the tallest loop label of the column above a state, plus the state
     edge_h = max([size[t][1] for (u, v), t in texts.items() if u != v] + [0.0])
-    row_h = max([2 * R + 0.35 + h for (w, h) in loop.values()] + [1.2]) + edge_h + 0.3
+    row_h = (max([2 * radius + 0.35 + h for (w, h) in loop.values()] + [1.2]) + edge_h + 0.3)
 
     # column gaps from the labels that must fit in them
     gaps = []
     for k in range(n_cols - 1):
-        need = 1.0
+        need = max(1.0, 2 * radius + 0.45)
         for a in columns[k]:
             for b in columns[k + 1]:
                 need = max(need, (loop[a][0] + loop[b][0]) / 2 + PAD)
         for (u, v), s in texts.items():
             if u != v and depth.get(u) == k and depth.get(v) == k + 1:
-                need = max(need, size[s][0] + 2 * R + 0.6)
+                need = max(need, size[s][0] + 2 * radius + 0.6)
         gaps.append(need)
-    xs = np.concatenate([[0.0], np.cumsum(gaps)])
     pos = {}
-    for k, members in columns.items():
-        for i, u in enumerate(members):
-            pos[u] = np.array([xs[k], -row_h * (i - (len(members) - 1) / 2)])
+    side = dict.fromkeys(machine.states, 1)  # self-loops above (1) or below (-1) their state
+    if bands == 1:
+        xs = np.concatenate([[0.0], np.cumsum(gaps)])
+        for k, members in columns.items():
+            for i, u in enumerate(members):
+                pos[u] = np.array([xs[k], -row_h * (i - (len(members) - 1) / 2)])
+    else:  # a snake: band b runs left to right when b is even, right to left when odd
+        per_band = -(-n_cols // bands)
+        gap = max(gaps)
+        tallest = max(len(m) for m in columns.values())
+        band_h = row_h * tallest + max(h for _, h in loop.values()) + edge_h + 0.4
+        for k, members in columns.items():
+            band, j = divmod(k, per_band)
+            x = (j if band % 2 == 0 else per_band - 1 - j) * gap
+            for i, u in enumerate(members):
+                pos[u] = np.array([x, -band * band_h - row_h * (i - (len(members) - 1) / 2)])
+                if band > 0 and j == 0:  # the turn from the band above arrives on top
+                    side[u] = -1
     bottom = min(p[1] for p in pos.values())
     for j, t in enumerate(sinks):
         x = np.mean([pos[s][0] for s in sources[t]])
@@ -311,7 +333,7 @@ def draw(
     for (u, v), s in texts.items():
         w, h = size[s]
         if u == v:
-            anchor = pos[u] + np.array([0, R + 0.32 + h / 2])
+            anchor = pos[u] + np.array([0, side[u] * (radius + 0.32 + h / 2)])
             drawn.append(("loop", u, v, None, anchor, s))
             placed.append(
                 (anchor[0] - w / 2, anchor[1] - h / 2, anchor[0] + w / 2, anchor[1] + h / 2)
@@ -325,27 +347,19 @@ def draw(
             r * sgn for r in (0.15, 0.25, 0.35, 0.5) for sgn in (1, -1)
         ]
         loops = [b for x, b in loop_boxes.items() if x not in (u, v)]
-        rad = next(
-            (
-                r
-                for r in choices
-                if (not back or r > 0) and _clear(p0, _control(p0, p2, r), p2, others, 0.15, loops)
-            ),
-            next(
-                (
-                    r
-                    for r in choices
-                    if (not back or r > 0) and _clear(p0, _control(p0, p2, r), p2, others, 0.15)
-                ),
-                choices[-1],
-            ),
-        )
+
+        def clear(r, boxes, p0=p0, p2=p2, others=others, back=back):
+            return (not back or r > 0) and _clear(p0, _control(p0, p2, r), p2, others, 0.15,
+                                                  radius, boxes)
+
+        rad = next((r for r in choices if clear(r, loops)),
+                   next((r for r in choices if clear(r, ())), choices[-1]))
         drawn.append(("edge", u, v, rad, None, None if v in shared else s))
     # place labels of edges, nudging along the curve to avoid overlaps
     final = []
     for t, s in shared.items():
         w, h = size[s]
-        anchor = pos[t] + np.array([R + 0.15 + w / 2, 0.0])
+        anchor = pos[t] + np.array([radius + 0.15 + w / 2, 0.0])
         final.append(
             (
                 "note",
@@ -359,6 +373,7 @@ def draw(
             )
         )
         placed.append((anchor[0] - w / 2, anchor[1] - h / 2, anchor[0] + w / 2, anchor[1] + h / 2))
+    circles = list(pos.values())
     for kind, u, v, rad, anchor, s in drawn:
         if s is None:
             final.append((kind, u, v, rad, None, None))
@@ -368,14 +383,15 @@ def draw(
             p0, p2 = pos[u], pos[v]
             c = _control(p0, p2, rad)
             best = None
-            for t in (0.5, 0.4, 0.6, 0.3, 0.7, 0.25, 0.75):
+            for t in (0.5, 0.4, 0.6, 0.3, 0.7, 0.25, 0.75, 0.2, 0.8):
                 q = _bezier(p0, c, p2, t)
                 box = (q[0] - w / 2, q[1] - h / 2, q[0] + w / 2, q[1] + h / 2)
                 hits = sum(
                     not (box[2] < b[0] or b[2] < box[0] or box[3] < b[1] or b[3] < box[1])
                     for b in placed
                 )
-                hits += sum(np.hypot(*(np.clip(p, box[:2], box[2:]) - p)) < R for p in pos.values())
+                hits += sum(np.hypot(*(np.clip(p, box[:2], box[2:]) - p)) < radius
+                            for p in circles)
                 if best is None or hits < best[0]:
                     best = (hits, q, box)
                 if hits == 0:
@@ -384,15 +400,121 @@ def draw(
             placed.append(best[2])
         final.append((kind, u, v, rad, anchor, s))
 
-    # figure: 1 data unit = 1 inch
-    boxes = placed + [(p[0] - R, p[1] - R, p[0] + R, p[1] + R) for p in pos.values()]
-    x0 = min(b[0] for b in boxes) - 0.9
-    x1 = max(b[2] for b in boxes) + 0.3
-    y0 = min(b[1] for b in boxes) - 0.3
-    y1 = max(b[3] for b in boxes) + 0.45
-    if ax is None:
+    boxes = placed + [(p[0] - radius, p[1] - radius, p[0] + radius, p[1] + radius)
+                      for p in pos.values()]
+    bounds = (
+        min(b[0] for b in boxes) - 0.9,
+        max(b[2] for b in boxes) + 0.3,
+        min(b[1] for b in boxes) - 0.3,
+        max(b[3] for b in boxes) + 0.45,
+    )
+    return {"pos": pos, "final": final, "shared": shared, "bounds": bounds, "radius": radius,
+            "side": side}
+
+
+def _axes_inches(ax) -> tuple[float, float]:
+    box = ax.get_position()
+    width, height = ax.figure.get_size_inches()
+    return box.width * width, box.height * height
+
+
+def draw(
+    machine: Machine,
+    ax: Any = None,
+    fontsize: float = 8.0,
+    title: str | None = None,
+    highlight: int | None = None,
+) -> Any:
+    """Draw the machine with matplotlib and return the ``Axes``.
+
+    Every edge is labelled ``formula | counter update | reward``; parallel edges share one
+    arrow with one line per formula. Columns follow the longest path from ``u_0``; a
+    terminal reached from several states (a failure sink) sits below, with its shared label
+    written once. ``highlight`` outlines one state (e.g. the current one).
+
+    The layout is computed in inches from the measured labels, so labels do not overlap and
+    state names stay inside their circles (long names are broken over lines and the circles
+    grow to fit them). Drawn into a given ``ax`` that is smaller than the layout, the whole
+    picture -- fonts and lines included -- is scaled down to fit, so it stays free of
+    overlaps; a long machine is then wrapped into bands (a snake) when that fits the
+    ``ax`` better. Without an ``ax``, machines wider than :data:`MAX_WIDTH` inches wrap.
+
+    Args:
+        machine: the machine to draw.
+        ax: the ``Axes`` to draw in; by default a new figure sized to the machine.
+        fontsize: size of the edge labels (state names are 2 points larger), before any
+            scaling to fit ``ax``.
+        title: the title; by default the machine's class name.
+        highlight: a state id to outline in blue.
+
+    Returns:
+        the matplotlib ``Axes``.
+
+    Example:
+        >>> from crm.automaton import RewardMachine
+        >>> rm = RewardMachine(
+        ...     state_transitions={0: {"A": 1, "NOT A": 0}, 1: {"B": -1, "NOT B": 1}},
+        ...     reward_transitions={0: {"A": 0, "NOT A": 0}, 1: {"B": 1, "NOT B": 0}},
+        ... )
+        >>> ax = draw(rm, title="A, then B", highlight=1)
+        >>> texts = [text.get_text() for text in ax.texts]
+        >>> texts[0], texts[1:5]                     # the title, then one label per edge
+        ('A, then B', ['A | r = 0', 'NOT A | r = 0', 'B | r = 1', 'NOT B | r = 0'])
+        >>> texts[5:]                                # the state names, as mathtext
+        ['$u_{0}$', '$u_{1}$', '$u_F$']
+        >>> import matplotlib.pyplot as plt
+        >>> fig, small = plt.subplots(figsize=(2, 1.5))   # a small axes: everything shrinks
+        >>> draw(rm, ax=small).texts[1].get_fontsize() < 8
+        True
+        >>> plt.close("all")
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, FancyArrowPatch
+
+    groups = _grouped(machine)
+    texts = {k: "\n".join(edge_label(e) for e in es) for k, es in groups.items()}
+    size = _measure(set(texts.values()), fontsize)
+    raw = {}
+    for u in machine.states:
+        name = state_label(machine, u, tex=True)
+        raw[u] = "$u_F$" if u == -1 and name == "u_F" else name
+    name_size = _measure(set(raw.values()), fontsize + 2)
+    names = {}
+    for u, name in raw.items():
+        names[u] = _wrap_name(name, _NAME_WIDTH,
+                              lambda t: name_size.get(t) or _measure([t], fontsize + 2)[t])
+    name_size = _measure(set(names.values()), fontsize + 2)
+    n_cols = max(_depths(machine).values()) + 1 + bool(machine.terminal_states)
+
+    def fit(layout, target):
+        x0, x1, y0, y1 = layout["bounds"]
+        return min(target[0] / (x1 - x0), target[1] / (y1 - y0))
+
+    layouts = {}
+    best = None
+    target = None if ax is None else _axes_inches(ax)
+    most = max(1, n_cols // 2) if n_cols >= 6 else 1  # only long machines wrap
+    for bands in range(1, most + 1):
+        layout = layouts[bands] = _layout(machine, groups, texts, size, names, name_size, bands)
+        x0, x1, y0, y1 = layout["bounds"]
+        if target is None:
+            if x1 - x0 <= MAX_WIDTH or bands == most:
+                best = layout
+                break
+            continue
+        if best is None or fit(layout, target) > fit(best, target) * 1.25:
+            best = layout
+    if best is None:
+        best = layouts[1]
+    pos, final, shared = best["pos"], best["final"], best["shared"]
+    radius = best["radius"]
+    x0, x1, y0, y1 = best["bounds"]
+    if ax is None:  # 1 data unit = 1 inch
         fig = plt.figure(figsize=(x1 - x0, y1 - y0))
         ax = fig.add_axes([0, 0, 1, 1])
+        k = 1.0
+    else:
+        k = min(1.0, fit(best, target))  # everything measured in points shrinks with the axes
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
@@ -403,13 +525,13 @@ def draw(
         title or type(machine).__name__,
         ha="center",
         va="top",
-        fontsize=fontsize + 2,
+        fontsize=(fontsize + 2) * k,
     )
 
     label_box = dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.9)
 
     def edge_text(anchor, s, color):
-        ax.text(*anchor, s, ha="center", va="center", fontsize=fontsize, color=color,
+        ax.text(*anchor, s, ha="center", va="center", fontsize=fontsize * k, color=color,
                 bbox=label_box, zorder=7)
 
     for kind, u, v, rad, anchor, s in final:
@@ -418,14 +540,15 @@ def draw(
             continue
         if kind == "loop":
             x, y = pos[u]
+            up = best["side"][u]
             ax.add_patch(
                 FancyArrowPatch(
-                    (x - 0.12, y + R * 0.95),
-                    (x + 0.12, y + R * 0.95),
+                    (x - 0.12 * up, y + up * radius * 0.95),
+                    (x + 0.12 * up, y + up * radius * 0.95),
                     connectionstyle="arc3,rad=-2.2",
                     arrowstyle="-|>",
-                    mutation_scale=9,
-                    lw=1.0,
+                    mutation_scale=9 * k,
+                    lw=1.0 * k,
                     color="#b45f06",
                 )
             )
@@ -438,11 +561,11 @@ def draw(
                 tuple(pos[v]),
                 connectionstyle=f"arc3,rad={rad}",
                 arrowstyle="-|>",
-                mutation_scale=11,
-                lw=1.1,
+                mutation_scale=11 * k,
+                lw=1.1 * k,
                 color=colour,
-                shrinkA=R * 72,
-                shrinkB=R * 72,
+                shrinkA=radius * 72 * k,
+                shrinkB=radius * 72 * k,
             )
         )
         if s is not None:
@@ -454,24 +577,24 @@ def draw(
         ax.add_patch(
             Circle(
                 (x, y),
-                R,
+                radius,
                 facecolor=colour,
                 edgecolor=ring,
-                lw=3.0 if u == highlight else 1.2,
+                lw=(3.0 if u == highlight else 1.2) * k,
                 zorder=8,
             )
         )
         if terminal:
-            ax.add_patch(Circle((x, y), R * 0.8, fill=False, edgecolor="black", lw=1.0, zorder=9))
-        name = state_label(machine, u, tex=True)
-        if u == -1 and name == "u_F":
-            name = "$u_F$"
-        ax.text(x, y, name, ha="center", va="center", fontsize=fontsize + 2, zorder=10)
+            ax.add_patch(Circle((x, y), radius * 0.85, fill=False, edgecolor="black",
+                                lw=1.0 * k, zorder=9))
+        ax.text(x, y, names[u], ha="center", va="center", fontsize=(fontsize + 2) * k,
+                zorder=10, multialignment="center")
     x, y = pos[machine.u_0]
     ax.add_patch(
-        FancyArrowPatch((x - R - 0.55, y), (x - R, y), arrowstyle="-|>", mutation_scale=11, lw=1.2)
+        FancyArrowPatch((x - radius - 0.55, y), (x - radius, y), arrowstyle="-|>",
+                        mutation_scale=11 * k, lw=1.2 * k)
     )
     return ax
 
 
-__all__ = ["draw", "edge_label", "state_label", "to_dot"]
+__all__ = ["dot_quote", "draw", "edge_label", "state_label", "to_dot"]

@@ -1,0 +1,141 @@
+"""crm.viz: DOT text that cannot be injected, and drawings that stay legible in small axes."""
+
+from __future__ import annotations
+
+import re
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from helpers import BounceCount, LeftThenRight  # noqa: E402
+
+from crm.automaton import RewardMachine  # noqa: E402
+from crm.viz import dot_quote, draw, to_dot  # noqa: E402
+from gridworlds.letter import LetterCountTask  # noqa: E402
+from gridworlds.office import TASKS  # noqa: E402
+
+NASTY = ['done"]; evil [label="x', "back\\slash\\", "two words", "line\nbreak", "{braces}",
+         '"', "\\", "ends with \\"]
+
+
+def _strings_are_closed(dot: str) -> bool:
+    """Every line has its quoted strings closed: no quote left unmatched once escapes go."""
+    for line in dot.splitlines():
+        unescaped = re.sub(r"\\.", "", line)
+        if unescaped.count('"') % 2:
+            return False
+    return True
+
+
+def _statements(dot: str) -> list[str]:
+    """The statements of the DOT text, with the quoted strings blanked out."""
+    body = re.sub(r'"(?:[^"\\]|\\.)*"', '""', dot)
+    return [s.strip() for s in body.splitlines() if s.strip()]
+
+
+@pytest.mark.parametrize("name", NASTY)
+def test_state_names_are_escaped_in_dot(name):
+    machine = LeftThenRight()
+    machine.state_names = {0: name, -1: name}
+    dot = to_dot(machine)
+    assert _strings_are_closed(dot)
+    # the same statements as with plain names: nothing was injected
+    plain = LeftThenRight()
+    plain.state_names = {0: "a", -1: "b"}
+    assert _statements(dot) == _statements(to_dot(plain))
+    assert dot_quote(name) in dot
+
+
+@pytest.mark.parametrize("name", ["My Machine", "digraph", "2fast", 'a"b'])
+def test_machine_names_are_escaped_in_dot(name):
+    cls = type(name, (RewardMachine,), {})
+    machine = cls(state_transitions={0: {"A": -1, "NOT A": 0}},
+                  reward_transitions={0: {"A": 1, "NOT A": 0}})
+    first = to_dot(machine).splitlines()[0]
+    assert first == f"digraph {dot_quote(name)} {{"
+
+
+def test_callable_reward_names_are_escaped_in_dot():
+    def bonus(s, a, s_prime):
+        return 1.0
+
+    bonus.__name__ = 'x"]; y [z="'
+    machine = RewardMachine(state_transitions={0: {"A": -1, "NOT A": 0}},
+                            reward_transitions={0: {"A": bonus, "NOT A": 0}})
+    assert _strings_are_closed(to_dot(machine))
+
+
+def chain(n):
+    st = {u: {f"E{u}": u + 1 if u + 1 < n else -1, f"NOT E{u}": u} for u in range(n)}
+    return RewardMachine(state_transitions=st,
+                         reward_transitions={u: {f: 0 for f in row} for u, row in st.items()})
+
+
+class LongNames(RewardMachine):
+    state_names = {0: "waiting_for_the_coffee_machine", 1: "carrying hot coffee", -1: "done"}
+
+    def _get_state_transitions(self):
+        return {0: {"COFFEE": 1, "NOT COFFEE": 0}, 1: {"OFFICE": -1, "NOT OFFICE": 1}}
+
+    def _get_reward_transitions(self):
+        return {0: {"COFFEE": 0, "NOT COFFEE": 0}, 1: {"OFFICE": 1, "NOT OFFICE": 0}}
+
+
+MACHINES = {**{name: cls for name, cls in TASKS.items()}, "LetterCount": LetterCountTask,
+            "BounceCount": BounceCount, "chain12": lambda: chain(12), "LongNames": LongNames}
+
+
+def _check_legible(ax):
+    """Edge labels do not overlap each other, and state names stay inside their circles."""
+    fig = ax.figure
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    circles = [p for p in ax.patches if type(p).__name__ == "Circle" and p.get_zorder() == 8]
+    names = [t for t in ax.texts if t.get_zorder() == 10]
+    labels = [t for t in ax.texts if t.get_zorder() == 7]
+    assert len(names) == len(circles) > 0 and labels
+    boxes = [t.get_window_extent(renderer) for t in labels]
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1:]:
+            overlap_w = min(a.x1, b.x1) - max(a.x0, b.x0)
+            overlap_h = min(a.y1, b.y1) - max(a.y0, b.y0)
+            assert overlap_w <= 0.5 or overlap_h <= 0.5, "two edge labels overlap"
+    for text in names:
+        box = text.get_window_extent(renderer)
+        centre = ax.transData.transform(text.get_position())
+        circle = min(circles, key=lambda c: np.hypot(*(np.array(c.center) - text.get_position())))
+        radius = ax.transData.transform((circle.center[0] + circle.radius, circle.center[1]))[0] - (
+            ax.transData.transform(circle.center)[0])
+        corners = [(box.x0, box.y0), (box.x0, box.y1), (box.x1, box.y0), (box.x1, box.y1)]
+        assert all(np.hypot(x - centre[0], y - centre[1]) <= radius + 0.5 for x, y in corners), (
+            f"state name {text.get_text()!r} spills out of its circle")
+
+
+@pytest.mark.parametrize("figsize", [(3, 2), (4, 3), (6, 1.5)])
+@pytest.mark.parametrize("name", list(MACHINES))
+def test_drawings_in_a_small_axes_keep_labels_apart_and_names_inside_circles(name, figsize):
+    fig, ax = plt.subplots(figsize=figsize)
+    draw(MACHINES[name](), ax=ax)
+    _check_legible(ax)
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("name", list(MACHINES))
+def test_drawings_on_their_own_figure_are_legible(name):
+    ax = draw(MACHINES[name]())
+    _check_legible(ax)
+    assert all(t.get_fontsize() >= 8 for t in ax.texts)  # nothing shrinks on its own figure
+    plt.close(ax.figure)
+
+
+def test_long_machines_wrap_into_rows():
+    ax = draw(chain(12))
+    width, height = ax.figure.get_size_inches()
+    assert width <= 16.5 and width / height < 6
+    ys = {round(p.center[1], 3) for p in ax.patches if type(p).__name__ == "Circle"}
+    assert len(ys) >= 2  # states on more than one row
+    plt.close(ax.figure)
