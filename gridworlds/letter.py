@@ -83,6 +83,7 @@ from gymnasium import spaces
 from crm.automaton import CountingRewardMachine, RewardMachine
 from crm.crossproduct import CrossProduct
 from crm.label import LabellingFunction, event
+from gridworlds.core import check_render_mode, glyph, warn_no_render_mode
 
 __all__ = [
     "ENV_IDS",
@@ -97,16 +98,8 @@ __all__ = [
     "register",
 ]
 
-# 5 x 7 bitmaps of the letters drawn by ``render_mode="rgb_array"``.
-_GLYPHS: dict[str, tuple[str, ...]] = {
-    "A": (".###.", "#...#", "#...#", "#####", "#...#", "#...#", "#...#"),
-    "B": ("####.", "#...#", "#...#", "####.", "#...#", "#...#", "####."),
-    "C": (".###.", "#...#", "#....", "#....", "#....", "#...#", ".###."),
-}
-GLYPHS: dict[str, np.ndarray] = {
-    k: np.array([[ch == "#" for ch in row] for row in rows], dtype=bool)
-    for k, rows in _GLYPHS.items()
-}
+#: 5 x 7 bitmaps of the letters drawn by ``render_mode="rgb_array"`` (the shared font).
+GLYPHS: dict[str, np.ndarray] = {k: glyph(k) for k in "ABC"}
 
 
 class LetterWorld(gym.Env):
@@ -136,13 +129,8 @@ class LetterWorld(gym.Env):
         p = float(flip_probability)
         if not 0.0 <= p <= 1.0:
             raise ValueError(f"flip_probability must lie in [0, 1], got {flip_probability!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, "
-                f"got {render_mode!r}"
-            )
         self.flip_probability = p
-        self.render_mode = render_mode
+        self.render_mode = check_render_mode(render_mode, self.metadata, "LetterWorld")
         self.action_space = spaces.Discrete(4)
         self.observation_space = spaces.Box(
             low=np.zeros(3, dtype=np.int64),
@@ -199,10 +187,7 @@ class LetterWorld(gym.Env):
 
     def render(self) -> str | np.ndarray | None:
         if self.render_mode is None:
-            gym.logger.warn(
-                "LetterWorld.render() called without a render_mode; pass "
-                "render_mode='ansi' or 'rgb_array' when creating the environment."
-            )
+            warn_no_render_mode("LetterWorld", self.metadata)
             return None
         if self._state is None:
             raise gym.error.ResetNeeded("call reset() before render()")

@@ -12,7 +12,10 @@ made of twelve 3 x 3 rooms in four columns (x 0-2, 3-5, 6-8, 9-11) and three row
 * between the bottom and middle room rows (y 2|3) only at x = 1 and x = 10.
 
 The agent starts at (2, 1). ``OfficeWorld().render()`` with ``render_mode="ansi"`` draws the
-map below (``@`` is the agent, ``|`` and ``-`` are walls, a blank between cells an opening)::
+map below (``@`` is the agent, ``|`` and ``-`` are walls, a blank between cells an opening),
+then the agent's cell and a legend from the letters to the event names that formulas use
+(``a=A ... f=COFFEE g=OFFICE n=DECORATION``); ``render_mode="rgb_array"`` draws the same map
+with a coloured tile per object and the same legend under it::
 
     +-+-+-+-+-+-+-+-+-+-+-+-+   y=8
     |. . .|. . .|. . .|. . .|
@@ -113,6 +116,7 @@ from gymnasium import spaces
 from crm.automaton import RewardMachine
 from crm.crossproduct import CrossProduct
 from crm.label import LabellingFunction, event
+from gridworlds.core import check_render_mode, draw_text, text_width, warn_no_render_mode
 
 __all__ = [
     "ENV_IDS",
@@ -311,6 +315,40 @@ _FONT = {
 _GLYPH_SCALE = 3
 
 
+def _stamp_glyph(img: np.ndarray, top: int, left: int, tile: int, obj: OfficeEvent) -> None:
+    """An object's tile: its colour and its letter, in a ``tile`` x ``tile`` square."""
+    img[top : top + tile, left : left + tile] = COLOURS[obj]
+    off = (tile - 5 * _GLYPH_SCALE) // 2
+    for r, bits in enumerate(_FONT[obj.value]):
+        for c, bit in enumerate(bits):
+            if bit == "#":
+                r0 = top + off + r * _GLYPH_SCALE
+                c0 = left + off + c * _GLYPH_SCALE
+                img[r0 : r0 + _GLYPH_SCALE, c0 : c0 + _GLYPH_SCALE] = _GLYPH_INK
+
+
+#: the legend under the map: each object's tile next to the event name formulas use.
+LEGEND: tuple[tuple[OfficeEvent, ...], ...] = tuple(
+    tuple(list(OfficeEvent)[i : i + 2]) for i in range(0, len(OfficeEvent), 2)
+)
+_LEGEND_ROW = 24  # pixels per legend row
+_LEGEND_TILE = 18
+
+
+def _draw_legend(width: int) -> np.ndarray:
+    img = np.empty((len(LEGEND) * _LEGEND_ROW + 8, width, 3), dtype=np.uint8)
+    img[:] = _FLOOR
+    column = width // 2
+    for r, row in enumerate(LEGEND):
+        for c, obj in enumerate(row):
+            top, left = 6 + r * _LEGEND_ROW, 10 + c * column
+            _stamp_glyph(img, top, left, _LEGEND_TILE, obj)
+            text_left = left + _LEGEND_TILE + 8
+            assert text_left + text_width(obj.name, 2) <= (c + 1) * column
+            draw_text(img, obj.name, top + (_LEGEND_TILE - 14) // 2, text_left, _GLYPH_INK, 2)
+    return img
+
+
 def _draw_background() -> np.ndarray:
     cs, hw = CELL_PIXELS, _WALL_HALF
     img = np.empty((HEIGHT * cs, WIDTH * cs, 3), dtype=np.uint8)
@@ -322,16 +360,7 @@ def _draw_background() -> np.ndarray:
             top, left = (HEIGHT - 1 - y) * cs, x * cs
             obj = OBJECTS.get((x, y))
             if obj is not None:
-                img[top + 3 : top + cs - 3, left + 3 : left + cs - 3] = COLOURS[obj]
-                bitmap = _FONT[obj.value]
-                size = 5 * _GLYPH_SCALE
-                off = (cs - size) // 2
-                for r, bits in enumerate(bitmap):
-                    for c, bit in enumerate(bits):
-                        if bit == "#":
-                            r0 = top + off + r * _GLYPH_SCALE
-                            c0 = left + off + c * _GLYPH_SCALE
-                            img[r0 : r0 + _GLYPH_SCALE, c0 : c0 + _GLYPH_SCALE] = _GLYPH_INK
+                _stamp_glyph(img, top + 3, left + 3, cs - 6, obj)
     h, w = img.shape[:2]
     for y in range(HEIGHT):
         for x in range(WIDTH):
@@ -348,6 +377,7 @@ def _draw_background() -> np.ndarray:
                 img[max(top - hw, 0) : top + cs + hw, left + cs - hw : min(left + cs + hw, w)] = (
                     _WALL
                 )
+    img = np.concatenate([img, _draw_legend(img.shape[1])])
     img.setflags(write=False)
     return img
 
@@ -387,12 +417,7 @@ class OfficeWorld(gymnasium.Env):
     n_actions = 4
 
     def __init__(self, render_mode: str | None = None) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"unsupported render_mode {render_mode!r}; choose one of "
-                f"{self.metadata['render_modes']} or None"
-            )
-        self.render_mode = render_mode
+        self.render_mode = check_render_mode(render_mode, self.metadata, "OfficeWorld")
         self.action_space = spaces.Discrete(4)
         self.observation_space = spaces.Box(
             low=np.array([0, 0], dtype=np.int64),
@@ -434,10 +459,7 @@ class OfficeWorld(gymnasium.Env):
 
     def render(self) -> str | np.ndarray | None:
         if self.render_mode is None:
-            gymnasium.logger.warn(
-                "OfficeWorld.render() called without a render_mode; create the env with "
-                "render_mode='ansi' or 'rgb_array'."
-            )
+            warn_no_render_mode("OfficeWorld", self.metadata)
             return None
         if self._pos is None:
             raise RuntimeError("OfficeWorld.render() called before reset()")
@@ -445,7 +467,8 @@ class OfficeWorld(gymnasium.Env):
             x, y = self._pos
             obj = OBJECTS.get(self._pos)
             where = f"agent at ({x}, {y})" + ("" if obj is None else f" on {obj.name}")
-            return ascii_map(self._pos) + "\n" + where + "\n"
+            legend = " ".join(f"{e.value}={e.name}" for e in OfficeEvent)
+            return ascii_map(self._pos) + "\n" + where + "\n" + legend + "\n"
         return self._rgb()
 
     # -- helpers ---------------------------------------------------------------------------

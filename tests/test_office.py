@@ -472,14 +472,17 @@ def test_ansi_render():
     lines = text.splitlines()
     assert "\n".join(lines[:19]) == office.ascii_map(agent=(8, 2))
     assert lines[19] == "agent at (8, 2) on COFFEE"
+    assert lines[20] == "a=A b=B c=C d=D e=MAIL f=COFFEE g=OFFICE n=DECORATION"
     assert lines[2 * (8 - 2) + 1][2 * 8 + 1] == "@"
 
 
 def test_rgb_render():
     env = env_at((2, 1), render_mode="rgb_array")
-    img = env.render()
+    picture = env.render()
     cs = office.CELL_PIXELS
-    assert img.shape == (9 * cs, 12 * cs, 3) and img.dtype == np.uint8
+    assert picture.shape[1:] == (12 * cs, 3) and picture.dtype == np.uint8
+    assert picture.shape[0] > 9 * cs  # the map, then the legend
+    img = picture[: 9 * cs]
 
     def tile_of(picture, x, y):
         return picture[(8 - y) * cs : (9 - y) * cs, x * cs : (x + 1) * cs]
@@ -493,15 +496,37 @@ def test_rgb_render():
     assert img[(8 - 2) * cs + cs // 2, 3 * cs].tolist() == wall
     assert img[(8 - 1) * cs + cs // 2, 3 * cs].tolist() != wall
     # the agent is drawn, and moves with the agent
-    elsewhere = env_at((5, 5), render_mode="rgb_array").render()
+    elsewhere = env_at((5, 5), render_mode="rgb_array").render()[: 9 * cs]
 
     assert not np.array_equal(tile_of(img, 2, 1), tile_of(elsewhere, 2, 1))
     env.step(RIGHT)
-    img2 = env.render()
+    img2 = env.render()[: 9 * cs]
     assert np.array_equal(tile_of(img2, 2, 1), tile_of(elsewhere, 2, 1))
     assert not np.array_equal(tile_of(img2, 3, 1), tile_of(elsewhere, 3, 1))
     changed = np.any(img2 != elsewhere, axis=2)
     assert changed.sum() == np.any(img != elsewhere, axis=2).sum()
+
+
+def test_rgb_legend_names_every_event_as_formulas_write_it():
+    from gridworlds.core import glyph
+
+    legend = env_at((2, 1), render_mode="rgb_array").render()[9 * office.CELL_PIXELS:]
+    ink = np.all(legend == office._GLYPH_INK, axis=2)
+    shown = set()
+    for obj in OfficeEvent:
+        colour = np.all(legend == office.COLOURS[obj], axis=2)
+        rows, cols = np.nonzero(colour)
+        assert rows.size, f"no {obj.name} tile in the legend"
+        top, right = rows.min(), cols.max()
+        # the name, in capitals, right of the tile: compare with the font's own bitmaps
+        area = ink[top - 2 : top + 20, right + 1 : right + 8 + 12 * len(obj.name) + 4]
+        r, c = np.nonzero(area)
+        text = area[r.min() : r.max() + 1, c.min() : c.max() + 1]
+        expected = np.hstack([np.hstack([np.kron(glyph(ch), np.ones((2, 2), bool)),
+                                         np.zeros((14, 2), bool)]) for ch in obj.name])[:, :-2]
+        assert text.shape == expected.shape and (text == expected).all(), obj.name
+        shown.add(obj.name)
+    assert shown == {e.name for e in OfficeEvent}
 
 
 def test_render_without_mode_warns_and_returns_none():
