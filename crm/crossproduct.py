@@ -318,7 +318,6 @@ class CrossProduct(gym.Env):
         self._last: tuple | None = None
         self.u = machine.u_0
         self.c = tuple(machine.c_0)
-        self._start = (self._ui, self._u, self._c)
         self._n_live = len(machine.nonterminal_states)
         self.steps = 0
         self.counterfactual_info = False
@@ -510,7 +509,9 @@ class CrossProduct(gym.Env):
             )
         self._ground_obs = ground_obs
         self._last = None
-        self._ui, self._u, self._c = self._start
+        machine = self.machine  # u_0 and c_0 are read at every reset (they may be properties)
+        self._u, self._c = machine.u_0, tuple(machine.c_0)
+        self._ui = machine.index[self._u]
         self.steps = 0
         info = dict(info)
         info.update(events=frozenset(), machine_state=self.u, counters=self.c)
