@@ -35,7 +35,8 @@ import numpy as np
 from gymnasium import spaces
 
 from crm._cache import ByteCache
-from crm.automaton.machine import Machine, counter_tuple
+from crm.automaton.checks import counter_tuple
+from crm.automaton.machine import Machine
 from crm.errors import (
     CounterError,
     CRMError,

@@ -11,7 +11,6 @@ lookup. Everything that can be wrong with the dictionaries is reported at constr
 from __future__ import annotations
 
 import enum
-import inspect
 import itertools
 import json
 import math
@@ -23,6 +22,13 @@ from typing import Any
 
 import numpy as np
 
+from crm.automaton.checks import (
+    check_reward_signature,
+    counter_tuple,
+    is_int,
+    reward_value,
+    vocabulary_of,
+)
 from crm.automaton.formula import Formula, event_positions, normalise, parse_formula
 from crm.errors import (
     CounterError,
@@ -45,46 +51,6 @@ MAX_CONFIGURATIONS = 10_000
 SMALL_TABLE_CELLS = 1 << 16
 #: labels compiled at once: bounds the temporary arrays of a machine with many events.
 _LABEL_CHUNK = 1 << 16
-
-
-def _is_int(value: Any) -> bool:
-    """An integer that is not a bool (numpy integers included)."""
-    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
-
-
-def counter_tuple(values: Any, what: str) -> tuple[int, ...]:
-    """Check counter values (non-negative integers) and return them as a tuple of ``int``.
-
-    Args:
-        values: a sequence of counter values.
-        what: how to name them in the error message (e.g. ``"c_0"``).
-
-    Raises:
-        CounterError: ``values`` is not a sequence, or holds a value that is not a
-            non-negative integer (floats, bools and negative numbers are refused, not
-            converted).
-
-    Example:
-        >>> counter_tuple([2, 0], "c_0")
-        (2, 0)
-        >>> counter_tuple((1.5,), "c_0")  # doctest: +NORMALIZE_WHITESPACE
-        Traceback (most recent call last):
-            ...
-        crm.errors.CounterError: c_0 must be a sequence of non-negative integers (counters
-        are never negative), got (1.5,)
-    """
-    if isinstance(values, (str, bytes, Mapping)) or not isinstance(values, Iterable):
-        raise CounterError(
-            f"{what} must be a sequence of non-negative integers (counters are never "
-            f"negative), got {values!r}"
-        )
-    values = tuple(values)
-    if not all(_is_int(v) and v >= 0 for v in values):
-        raise CounterError(
-            f"{what} must be a sequence of non-negative integers (counters are never "
-            f"negative), got {values!r}"
-        )
-    return tuple(int(v) for v in values)
 
 
 @dataclass(frozen=True)
@@ -150,59 +116,6 @@ class ConstantReward:
         return f"ConstantReward({self.value!r})"
 
 
-def _vocabulary(events: Any) -> tuple[list[str] | None, type[enum.Enum] | None]:
-    """``(event names, Enum class)`` of an ``events=`` argument (``None`` where not known)."""
-    if events is None:
-        return None, None
-    if isinstance(events, type) and issubclass(events, enum.Enum):
-        return [m.name for m in events], events
-    if isinstance(events, (str, bytes)) or not isinstance(events, Iterable):
-        raise MachineDefinitionError(
-            f"events must be an Enum class or a collection of event names, got {events!r}"
-            + ("; write [name] for a single event" if isinstance(events, str) else "")
-        )
-    names, enums, all_members = [], set(), True
-    for e in events:
-        if isinstance(e, enum.Enum):
-            names.append(e.name)
-            enums.add(type(e))
-        elif isinstance(e, str):
-            names.append(e)
-            all_members = False
-        else:
-            raise MachineDefinitionError(
-                f"events: {e!r} is neither an event name nor an Enum member"
-            )
-    return names, (enums.pop() if len(enums) == 1 and all_members else None)
-
-
-def _check_signature(fn: Callable, where: str) -> None:
-    """A reward callable must accept ``(s, a, s_prime)``; refuse it at construction if not."""
-    try:
-        signature = inspect.signature(fn)
-    except (TypeError, ValueError):  # a builtin without a signature: checked when it runs
-        return
-    try:
-        signature.bind(None, None, None)
-    except TypeError as err:
-        name = getattr(fn, "__name__", type(fn).__name__)
-        raise RewardError(
-            f"{where}: reward callable {name}{signature} cannot be called as "
-            f"{name}(s, a, s_prime) ({err}); a reward callable takes the ground transition "
-            "(s, a, s_prime)"
-        ) from None
-
-
-def _reward_value(value: Any) -> float | None:
-    """A reward callable's return value as a finite float, or ``None`` if it is not one."""
-    if isinstance(value, np.ndarray) and value.size == 1 and value.dtype.kind in "iuf":
-        value = value.reshape(())[()]
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        return None
-    value = float(value)
-    return value if math.isfinite(value) else None
-
-
 class Machine:
     """Shared machinery of :class:`RewardMachine` and :class:`CountingRewardMachine`.
 
@@ -259,7 +172,7 @@ class Machine:
         counter_bound: int | None = None,
         env_prop_enum: Any = None,
     ) -> None:
-        self._known_events, self._known_enum = _vocabulary(
+        self._known_events, self._known_enum = vocabulary_of(
             events if events is not None else env_prop_enum
         )
         if u_0 is not None:
@@ -324,14 +237,15 @@ class Machine:
             for text in row:
                 if not isinstance(text, str):
                     raise MachineDefinitionError(
-                        f"{what}[{u}]: formulas are strings such as 'A AND NOT B', got "
-                        f"{text!r} ({type(text).__name__})"
+                        f"{type(self).__name__}: {what}[{u}]: formulas are strings such as "
+                        f"'A AND NOT B', got {text!r} ({type(text).__name__})"
                     )
                 key = normalise(text)
                 if key in seen:
                     raise MachineDefinitionError(
-                        f"{what}[{u}]: {seen[key]!r} and {text!r} are the same formula once "
-                        "whitespace and keyword case are normalised; keep one of them"
+                        f"{type(self).__name__}: {what}[{u}]: {seen[key]!r} and {text!r} are "
+                        "the same formula once whitespace and keyword case are normalised; "
+                        "keep one of them"
                     )
                 seen[key] = text
             out[int(u)] = dict(row)
@@ -359,14 +273,14 @@ class Machine:
                 f"{name}: u_0/c_0 could not be read during construction ({err}); set the "
                 "attributes they depend on before calling super().__init__()"
             ) from err
-        if not _is_int(u_0):
+        if not is_int(u_0):
             raise MachineDefinitionError(
                 f"{name}: u_0 must be an integer state id, got {u_0!r} ({type(u_0).__name__})"
             )
         u_0 = int(u_0)
         c_0 = () if c_0_given is None else counter_tuple(c_0_given, f"{name}: c_0")
         bound = getattr(self, "counter_bound", None)
-        if bound is not None and not (_is_int(bound) and bound >= 0):
+        if bound is not None and not (is_int(bound) and bound >= 0):
             raise CounterError(
                 f"{name}: counter_bound must be a non-negative integer or None, got {bound!r}"
             )
@@ -470,7 +384,7 @@ class Machine:
                 "computes one from the transition"
             )
         if callable(reward):
-            _check_signature(reward, where)
+            check_reward_signature(reward, where)
             return reward
         if isinstance(reward, numbers.Real) and not isinstance(reward, (bool, np.bool_)):
             value = float(reward)
@@ -922,7 +836,7 @@ class Machine:
         value = e.reward(s, a, s_prime)
         if type(value) is float and value - value == 0.0:  # the usual case: a finite float
             return value
-        checked = _reward_value(value)
+        checked = reward_value(value)
         if checked is None:
             name = getattr(e.reward, "__name__", type(e.reward).__name__)
             raise RewardError(
@@ -974,7 +888,7 @@ class Machine:
                     raise MachineDefinitionError(
                         f"counterfactual configuration {item!r} is not a pair (state, counters)"
                     ) from None
-                if not _is_int(u) or u not in self.index or self.index[u] >= n_u:
+                if not is_int(u) or u not in self.index or self.index[u] >= n_u:
                     raise MachineDefinitionError(
                         f"counterfactual configuration ({u!r}, {c!r}): {u!r} is not a "
                         f"non-terminal state; non-terminal states are {self.nonterminal_states}"
