@@ -10,6 +10,22 @@ class CounterfactualDDPG(CounterfactualMixin, DDPG):
 
     Same constructor, ``learn``, ``save``/``load``, callbacks and ``progress_bar``; each
     step also stores the transition as seen from every other machine configuration.
+    Wrappers between the agent and the cross-product that change observations or rewards
+    are refused when the agent is built (see :mod:`crm.wrappers`); scale rewards with
+    :class:`crm.wrappers.ScaleReward`.
+
+    Starter hyper-parameters: SB3's defaults are tuned for long runs. The settings of the
+    PuckWorld counting case study (``crm run puck-crm``, 50 000 steps, 4 envs in a
+    ``DummyVecEnv``) are a tested start on a small task with sparse machine rewards::
+
+        env = DummyVecEnv([lambda: Monitor(ScaleReward(make_env(), 0.1))] * 4)
+        CounterfactualDDPG("MlpPolicy", env, learning_rate=1e-3, learning_starts=5_000,
+            batch_size=256, train_freq=1, gradient_steps=1, gamma=0.99,
+            action_noise=NormalActionNoise(np.zeros(2), 0.3 * np.ones(2)),
+            policy_kwargs=dict(net_arch=[256, 256]))
+
+    With them C-DDPG ended at 0.96 ± 0.05 greedy success over 5 seeds, DDPG at 0.00
+    (``notebooks/results/README.md``).
 
     >>> import gymnasium as gym, gridworlds
     >>> env = gym.make("gridworlds/PuckWorldContinuous-Count-v0")
