@@ -116,8 +116,7 @@ def is_passive(wrapper: gym.Wrapper) -> bool:
     Example:
         >>> import gymnasium as gym
         >>> env = gym.make("FrozenLake-v1")           # TimeLimit, OrderEnforcing, ...
-        >>> is_passive(env), is_passive(gym.wrappers.RescaleAction(
-        ...     gym.make("MountainCarContinuous-v0"), -0.5, 0.5))
+        >>> is_passive(env), is_passive(gym.wrappers.ClipAction(gym.make("Pendulum-v1")))
         (True, False)
     """
     cls = type(wrapper)

@@ -34,3 +34,18 @@ def test_experiments_table_lists_every_crm_run_sub_command():
 
     table = README[README.index("## Experiments"):README.index("## Layout")]
     assert re.findall(r"^\| `crm run ([\w-]+)`", table, re.M) == list(EXPERIMENTS)
+
+
+def test_your_own_environment_runs(capsys):
+    code = re.search(r"## Your own environment\n.*?```python\n(.*?)```", README, re.S).group(1)
+    assert "from crm.label import LabellingFunction, event" in code
+    exec(compile(code, "README.md", "exec"), {"__name__": "readme"})
+    assert capsys.readouterr().out.split() == [".........x", "1.0", "True", "-1"]
+
+
+def test_the_checks_section_lists_the_new_refusals():
+    checks = README[README.index("## What is checked"):README.index("## Experiments")]
+    for phrase in ("max_configurations", "counter_bound", "nesting", "ground_terminated",
+                   "transforms_counterfactual_rows", "ScaleReward", "to_dict", "from_json"):
+        assert phrase in README, phrase
+    assert checks.count("|") > 20

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 from helpers import Corridor, make_corridor_cp, make_slider_cp
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnvWrapper, VecMonitor
 
 from crm.agents.sb3 import (
     CounterfactualDDPG,
@@ -267,18 +267,23 @@ def test_wrappers_that_keep_the_rows_consistent_are_accepted(wrapper):
     assert agent.replay_buffer.counterfactual_rows_added > 0
 
 
-@pytest.mark.parametrize("vec_wrapper", ["VecNormalize", "VecFrameStack", "VecExtractDictObs"])
+class VecDoublesRewards(VecEnvWrapper):  # a vec-env wrapper of one's own, undeclared
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        return obs, 2 * rewards, dones, infos
+
+
+@pytest.mark.parametrize("vec_wrapper", ["VecNormalize", "VecFrameStack", "VecDoublesRewards"])
 def test_vec_env_wrappers_that_change_observations_or_rewards_are_refused(vec_wrapper):
     from stable_baselines3.common import vec_env
 
     base = DummyVecEnv([make_corridor_cp])
-    env = {"VecNormalize": lambda: vec_env.VecNormalize(base),
-           "VecFrameStack": lambda: vec_env.VecFrameStack(base, 2),
-           "VecExtractDictObs": lambda: vec_env.VecExtractDictObs(base, "x")}[vec_wrapper]
-    try:
-        wrapped = env()
-    except Exception:  # VecExtractDictObs needs a Dict space: refused by SB3 itself
-        pytest.skip(f"{vec_wrapper} cannot wrap a Box env")
+    wrapped = {"VecNormalize": lambda: vec_env.VecNormalize(base),
+               "VecFrameStack": lambda: vec_env.VecFrameStack(base, 2),
+               "VecDoublesRewards": lambda: VecDoublesRewards(base)}[vec_wrapper]()
     with pytest.raises(CRMError, match=f"cannot learn through {vec_wrapper}"):
         small(CounterfactualDQN, wrapped)
 
