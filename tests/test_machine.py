@@ -734,7 +734,20 @@ def test_random_machines_build_and_finish_their_configuration_search_or_raise_a_
     bound = getattr(m, "counter_bound", None)
     if bound is not None:
         assert counters.max(initial=0) <= max(bound, *m.c_0, 0)
-    # every reachable configuration has an edge for every label, and counters stay >= 0
+    # every reachable configuration has an edge for every label, and counters stay >= 0 (a
+    # reward machine's configurations are all its non-terminal states, reachable or not: an
+    # unreachable state may lack edges, and its rows are then left out)
+    reachable = np.ones(len(u_idx), dtype=bool)
+    if not m.n_counters:
+        seen, todo = {m.u_0}, [m.u_0]
+        while todo:
+            u = todo.pop()
+            for label in range(1 << len(m.events)):
+                v = m.states[m.step_index(m.index[u], (), label)[1]]
+                if not m.is_terminal(v) and v not in seen:
+                    seen.add(v)
+                    todo.append(v)
+        reachable = np.array([m.states[i] in seen for i in u_idx])
     for label in range(1 << len(m.events)):
         next_u, next_c, edges = m.step_batch(u_idx, counters, label)
-        assert (edges >= 0).all() and (next_c >= 0).all()
+        assert (edges[reachable] >= 0).all() and (next_c >= 0).all()
