@@ -218,6 +218,7 @@ except (ImportError, AttributeError):  # older pymunk: fall back to property rea
 from crm.automaton import CountingRewardMachine, RewardMachine
 from crm.crossproduct import CrossProduct
 from crm.label import LabellingFunction, event
+from gridworlds.core import check_render_mode, warn_no_render_mode
 
 __all__ = [
     "ENV_IDS",
@@ -499,11 +500,7 @@ class PuckWorld(gym.Env):
     ) -> None:
         if not isinstance(continuous, bool):
             raise TypeError(f"continuous must be a bool, got {type(continuous).__name__}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be None or one of {self.metadata['render_modes']}, "
-                f"got {render_mode!r}"
-            )
+        render_mode = check_render_mode(render_mode, self.metadata, "PuckWorld")
         #: the variant this world started from (``"custom"`` for an explicit ``config``)
         self.variant = variant if config is None else "custom"
         if config is None:
@@ -873,9 +870,7 @@ class PuckWorld(gym.Env):
 
     def render(self):
         if self.render_mode is None:
-            gym.logger.warn(
-                "PuckWorld.render() called with render_mode=None; pass render_mode='rgb_array'"
-            )
+            warn_no_render_mode("PuckWorld", self.metadata)
             return None
         if self._last_obs is None:
             raise RuntimeError("PuckWorld.render() called before reset()")
