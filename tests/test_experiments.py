@@ -363,6 +363,13 @@ def test_two_processes_share_one_sqlite_study(tmp_path):
     assert optuna.load_study(study_name=again.study_name, storage=url).user_attrs["steps"] == 32
     record = tune.describe(again)
     assert record["best"]["overrides"] == tune.best_overrides(again)
+    # resuming after a kill: the killed trial is failed, a finished study runs nothing more
+    before = len(again.trials)
+    stale = again.ask()
+    resumed = tune.tune("puck-crm", "CounterfactualTD3", trials=5, steps=32, evaluation=TINY,
+                        storage=url, workers=2)
+    assert len(resumed.trials) == before + 1
+    assert resumed.trials[stale.number].state == optuna.trial.TrialState.FAIL
 
 
 def test_ray_tune_works_on_the_same_sqlite_study(tmp_path):

@@ -191,7 +191,9 @@ def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | No
     Args:
         case: a :class:`CaseStudy`, its number or its name.
         algo: a tunable algorithm (see :data:`SEARCH_SPACES`).
-        trials: finished trials the study should hold (trials of earlier calls count).
+        trials: finished trials the study should hold (trials of earlier calls count: a
+            study that holds them runs nothing more; trials an interrupted call left running
+            are marked failed, so never run two calls on one study at once).
         steps: environment steps per trial (default: the case's budget).
         seeds: the seeds each trial runs on (its value is the mean over them).
         evaluation: default: the case's evaluation.
@@ -247,6 +249,16 @@ def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | No
         study.set_user_attr("evaluation", dataclasses.asdict(evaluation))
         study.set_user_attr("algo", algo)
         study.set_user_attr("variant", variant)
+    # a study resumed after an interruption: trials left RUNNING by a killed process never
+    # finish (they would count as work in flight forever), and a finished study must not get
+    # extra trials (every algorithm gets the same tuning budget)
+    for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        study._storage.set_trial_state_values(t._trial_id, optuna.trial.TrialState.FAIL)
+    finished = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,
+                                                             optuna.trial.TrialState.PRUNED)))
+    if finished >= trials:
+        return study
+    workers = max(1, min(workers, trials - finished))
     args = dict(case=c.name, algo=algo, steps=steps, seeds=list(seeds), trials=trials,
                 evaluation=dataclasses.asdict(evaluation), metric=metric, variant=variant,
                 storage=storage, name=name, seed=seed)
