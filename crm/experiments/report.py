@@ -31,6 +31,15 @@ def load_curves(out: str | os.PathLike) -> dict[str, Curves]:
     Raises:
         FileNotFoundError: the folder holds no runs.
         ValueError: runs of one algorithm with different settings.
+
+    Example:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     try:
+        ...         load_curves(tmp)
+        ...     except FileNotFoundError as e:
+        ...         print(str(e).startswith("no finished runs under"))
+        True
     """
     runs = RunStore(out).results()
     if not runs:

@@ -71,6 +71,20 @@ def stack_runs(results: Iterable[RunResult]) -> dict[str, Curves]:
     Raises:
         ValueError: two runs of one algorithm differ in a setting other than the seed, or
             in their evaluation steps (the message names the runs and the differences).
+
+    Example:
+        >>> from crm.experiments.runs import RunSpec
+        >>> def run(seed, steps):
+        ...     spec = RunSpec.make(2, "SAC", seed=seed, steps=steps)
+        ...     x = np.array([0, steps])
+        ...     return RunResult(spec, x, {m: np.zeros(2) for m in METRICS}, np.zeros(2), 1.0)
+        >>> sorted(stack_runs([run(0, 100), run(1, 100)]))
+        ['SAC']
+        >>> try:  # a 200-step run cannot be averaged with 100-step ones
+        ...     stack_runs([run(0, 100), run(1, 200)])
+        ... except ValueError as e:
+        ...     print("refused:", "steps" in str(e))
+        refused: True
     """
     by_algo: dict[str, list[RunResult]] = {}
     for r in results:
@@ -154,6 +168,17 @@ def read_csv(path: str | os.PathLike) -> dict[str, dict[int, dict[str, np.ndarra
 
     Raises:
         ValueError: the header is not :data:`CSV_COLUMNS`.
+
+    Example:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     path = Path(tmp) / "other.csv"
+        ...     _ = path.write_text("algo,seed,reward" + chr(10))
+        ...     try:
+        ...         read_csv(path)
+        ...     except ValueError as e:
+        ...         print(str(e).split(": ", 1)[1][:44])
+        columns ['algo', 'seed', 'reward'], expected
     """
     with Path(path).open(newline="", encoding="utf-8") as f:
         reader = csv.DictReader(f)

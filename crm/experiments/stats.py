@@ -201,6 +201,15 @@ def curve_iqm(curves: Curves, metric: str, reps: int = CURVE_REPS,
 
     Returns:
         ``(3, T)``: IQM, CI low, CI high.
+
+    Example:
+        >>> from crm.experiments.results import Curves
+        >>> from crm.experiments.runs import RunSpec
+        >>> ones = {m: np.ones((4, 3)) for m in ("success_rate",)}
+        >>> c = Curves("SAC", RunSpec.make(2, "SAC", 0, 100), (0, 1, 2, 3), np.array([0, 50, 100]),
+        ...            ones, np.zeros((4, 3)), np.zeros(4))
+        >>> curve_iqm(c, "success_rate", reps=200).shape
+        (3, 3)
     """
     return np.vstack(bootstrap_ci([curves[metric]], iqm, reps, seed))
 

@@ -39,7 +39,15 @@ BACKENDS: tuple[str, ...] = ("local", "ray")
 
 
 class SweepError(ValueError):
-    """A sweep that cannot run as asked (settings that clash with finished runs, bad input)."""
+    """A sweep that cannot run as asked (settings that clash with finished runs, bad input).
+
+    Example:
+        >>> try:
+        ...     Sweep.make("puck-rm", seeds=[3, 3])
+        ... except SweepError as e:
+        ...     print(e)
+        seeds must be distinct non-negative ints, got (3, 3)
+    """
 
 
 @dataclass(frozen=True)

@@ -262,7 +262,12 @@ def _steps(value: float, budget: int) -> str:
 
 
 def positive_int(text: str) -> int:
-    """``argparse`` type: a positive integer."""
+    """``argparse`` type: a positive integer.
+
+    Example:
+        >>> positive_int("3")
+        3
+    """
     value = int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
