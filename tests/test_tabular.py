@@ -306,6 +306,31 @@ def test_history_is_a_plain_record():
     assert len(h) == 0 and h.curve(every=3)[1].tolist() == [0.0]
 
 
+@pytest.mark.parametrize("cls", [QLearningAgent, CounterfactualQLearningAgent])
+def test_history_keeps_the_task_rewards_under_shaping(cls):
+    from crm.agents.hrm import HRMAgent
+    from crm.shaping import shape
+
+    plain = cls(make_office_task("Coffee"), seed=0).learn(total_steps=3000, progress_bar=False)
+    assert plain.task_rewards is plain.rewards and plain.task_returns is plain.returns
+    for agent_cls in (cls, HRMAgent):
+        env = make_office_task("Coffee")
+        shaping = shape(env)
+        h = agent_cls(env, seed=0).learn(total_steps=3000, progress_bar=False)
+        assert h.task_rewards.shape == h.rewards.shape == (3000,)
+        assert set(np.unique(h.task_rewards).tolist()) <= {0.0, 1.0}  # the task's own rewards
+        assert not np.array_equal(h.rewards, h.task_rewards)
+        ends = np.concatenate([[0], h.steps])
+        np.testing.assert_allclose(h.task_returns, [h.task_rewards[a:b].sum()
+                                                    for a, b in zip(ends[:-1], ends[1:])])
+        # an episode's shaped return telescopes: the discount makes it differ from the task's
+        assert len(h.task_returns) == len(h.returns)
+        np.testing.assert_array_equal(h.curve(every=1000, task=True)[1],
+                                      History(h.returns, h.lengths, h.steps,
+                                              h.task_rewards).curve(every=1000)[1])
+        assert shaping.potential(0) != 0.0
+
+
 def test_machine_without_counterfactual_bound_is_reported():
     class Unbounded(CountingRewardMachine):
         def _get_state_transitions(self):

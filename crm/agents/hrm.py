@@ -412,11 +412,12 @@ class HRMAgent(QLearningAgent):
         g, o = running["g"], running["option"]
         self._controller[g, o] += self.learning_rate * (target - self._controller[g, o])
 
-    def _episode(self, learn: bool, budget: int | None, rewards: list) -> tuple[float, int, bool]:
+    def _episode(self, learn: bool, budget: int | None, rewards: list,
+                 task_rewards: list) -> tuple[float, int, bool]:
         self._running = None
         self._last_next = None
         self._possible = None
-        out = super()._episode(learn, budget, rewards)
+        out = super()._episode(learn, budget, rewards, task_rewards)
         if learn and self._running is not None and self._last_next is not None:
             self._close_option(*self._last_next, False)  # cut off by a time limit: bootstrap
         self._running = None

@@ -57,32 +57,68 @@ class History:
         steps: steps taken in this call when each episode finished (cumulative lengths).
         rewards: the reward of every step of this call, in order (an episode cut off by
             ``total_steps`` contributes steps here but no entry to the per-episode arrays).
+            These are the rewards the agent learnt from: shaped ones when a reward shaping
+            is installed on the cross-product (:mod:`crm.shaping`).
+        task_returns: each finished episode's return in the task's own rewards (unshaped,
+            ``info["unshaped_reward"]``); the same as ``returns`` without shaping.
+        task_rewards: every step's reward in the task's own rewards; the same as
+            ``rewards`` without shaping.
 
     >>> h = History(np.array([1.0, 0.0]), np.array([2, 3]), np.array([2, 5]),
     ...             np.array([0.0, 1.0, 0.0, 0.0, 0.0]))
     >>> h.curve(every=2)
     (array([2, 4]), array([0.5, 0. ]))
+    >>> h.task_rewards is h.rewards                  # not given: no shaping
+    True
     """
 
     returns: np.ndarray
     lengths: np.ndarray
     steps: np.ndarray
     rewards: np.ndarray
+    task_returns: np.ndarray | None = None
+    task_rewards: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.task_returns is None:
+            object.__setattr__(self, "task_returns", self.returns)
+        if self.task_rewards is None:
+            object.__setattr__(self, "task_rewards", self.rewards)
 
     def __len__(self) -> int:
         return len(self.returns)
 
-    def curve(self, every: int = 1000,
-              window: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def curve(self, every: int = 1000, window: int | None = None, *,
+              task: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Reward per step over the last ``window`` steps (default ``every``), each ``every`` steps.
+
+        Args:
+            every: the spacing of the points, in steps.
+            window: the number of steps each point averages over (default ``every``).
+            task: average the task's own rewards (:attr:`task_rewards`) instead of the
+                rewards the agent learnt from (they differ under reward shaping).
 
         Returns:
             ``(steps, reward per step)`` arrays, one point per multiple of ``every``.
+
+        Example:
+            A shaped learner's curve, in the task's rewards:
+
+            >>> from crm.shaping import shape
+            >>> from gridworlds.office import make_office_task
+            >>> env = make_office_task("Coffee")
+            >>> _ = shape(env)
+            >>> h = QLearningAgent(env, seed=0).learn(total_steps=2000, progress_bar=False)
+            >>> bool(h.curve(every=1000)[1].min() > 0.05)     # shaped: always positive here
+            True
+            >>> h.curve(every=1000, task=True)[1].tolist()    # not delivered yet
+            [0.0, 0.0]
         """
         window = every if window is None else window
         if every < 1 or window < 1:
             raise ValueError(f"every and window must be positive, got {every} and {window}")
-        total = np.concatenate([[0.0], np.cumsum(self.rewards)])
+        rewards = self.task_rewards if task else self.rewards
+        total = np.concatenate([[0.0], np.cumsum(rewards)])
         at = np.arange(every, len(self.rewards) + 1, every)
         start = np.maximum(at - window, 0)
         return at, (total[at] - total[start]) / (at - start)
@@ -281,8 +317,12 @@ class QLearningAgent:
     def _learn_step(self, s, g, k, a, r, s2, g2, k2, terminated, info) -> None:
         self._update(g, k, a, r, g2, k2, terminated)
 
-    def _episode(self, learn: bool, budget: int | None, rewards: list) -> tuple[float, int, bool]:
-        """Run one episode (at most ``budget`` steps); ``(return, length, finished)``."""
+    def _episode(self, learn: bool, budget: int | None, rewards: list,
+                 task_rewards: list) -> tuple[float, int, bool]:
+        """Run one episode (at most ``budget`` steps); ``(return, length, finished)``.
+
+        Appends each step's reward to ``rewards`` and its unshaped reward to ``task_rewards``.
+        """
         obs, info = self.env.reset(seed=self._reset_seed)
         self._reset_seed = None
         s, g, k = self._indices(obs, info)
@@ -296,6 +336,7 @@ class QLearningAgent:
             if learn:
                 self._learn_step(s, g, k, a, r, s2, g2, k2, bool(terminated), info)
             rewards.append(r)
+            task_rewards.append(float(info.get("unshaped_reward", r)))
             ret += r
             n += 1
             if terminated or truncated:
@@ -310,24 +351,28 @@ class QLearningAgent:
                 raise ValueError(f"{name} must be a positive integer or None, got {value!r}")
         if episodes is None and steps is None:
             raise ValueError("give total_episodes, total_steps or both")
-        returns, lengths, rewards = [], [], []
+        returns, lengths, rewards, task_rewards, task_returns = [], [], [], [], []
         t = 0
         with tqdm(total=steps if steps is not None else episodes, disable=not bar,
                   unit="step" if steps is not None else "episode", leave=False,
                   desc=type(self).__name__) as progress:
             while (episodes is None or len(returns) < episodes) and (steps is None or t < steps):
                 ret, n, finished = self._episode(learn, None if steps is None else steps - t,
-                                                 rewards)
+                                                 rewards, task_rewards)
                 t += n
                 if finished:
                     returns.append(ret)
                     lengths.append(n)
+                    task_returns.append(sum(task_rewards[len(task_rewards) - n:]))
                 progress.update(n if steps is not None else 1)
         if learn:
             self.num_timesteps += t
         lengths = np.array(lengths, dtype=np.int64)
+        shaped = self.cp.reward_shaping is not None
         return History(np.array(returns, dtype=np.float64), lengths, np.cumsum(lengths),
-                       np.array(rewards, dtype=np.float64))
+                       np.array(rewards, dtype=np.float64),
+                       np.array(task_returns, dtype=np.float64) if shaped else None,
+                       np.array(task_rewards, dtype=np.float64) if shaped else None)
 
     def learn(
         self,
