@@ -16,7 +16,7 @@ Steps:
 4. check the result: every page of the table of contents was written, and no page loads
    anything from the internet (scripts, style sheets, fonts, images).
 
-Chapters missing from the expected 01..08, and notebooks without committed outputs, are
+Chapters missing from the expected 01..10, and notebooks without committed outputs, are
 reported; the latter is an error (the book shows committed outputs), unless
 ``--allow-unexecuted``. A manifest of the built pages is written to
 ``<stage>/_build/crm-book.json`` for ``scripts/check_book.py``.
@@ -43,8 +43,8 @@ ROOT = Path(__file__).resolve().parents[1]
 BOOK = ROOT / "book"
 NOTEBOOKS = ROOT / "notebooks"
 PACKAGES = ("crm", "gridworlds")
-#: the chapters the book is planned to have: notebooks/01_*.ipynb .. notebooks/08_*.ipynb
-EXPECTED_CHAPTERS = range(1, 9)
+#: the chapters the book is planned to have: notebooks/01_*.ipynb .. notebooks/10_*.ipynb
+EXPECTED_CHAPTERS = range(1, 11)
 #: hand-written sources copied from book/ when staging elsewhere
 SOURCES = ("_config.yml", "intro.md", "migration.md", "_ext", "_static")
 #: generated inside the stage (ignored by git when the stage is book/)

@@ -19,7 +19,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 BUILD = ROOT / "scripts" / "build_book.py"
 CHECK = ROOT / "scripts" / "check_book.py"
-PLANNED_CHAPTERS = range(1, 9)
+PLANNED_CHAPTERS = range(1, 11)
 
 
 def _run(args: list[str], timeout: int) -> subprocess.CompletedProcess:
