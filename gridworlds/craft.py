@@ -587,6 +587,8 @@ def register() -> None:
         env_id = f"gridworlds/Craft-{name}-v0"
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=f"{__name__}:make_craft_task",
-                         kwargs={"task": name})
+                         kwargs={"task": name},
+                         vector_entry_point="gridworlds.batched:make_craft_vector")
     if MULTITASK_ID not in gym.registry:
-        gym.register(id=MULTITASK_ID, entry_point=f"{__name__}:make_craft_multitask")
+        gym.register(id=MULTITASK_ID, entry_point=f"{__name__}:make_craft_multitask",
+                     vector_entry_point="gridworlds.batched:make_craft_multitask_vector")

@@ -525,4 +525,5 @@ def register() -> None:
                 id=env_id,
                 entry_point="gridworlds.letter:make_letter_task",
                 kwargs={"task": task, "max_steps": 100},
+                vector_entry_point="gridworlds.batched:make_letter_vector",
             )

@@ -710,5 +710,6 @@ def register() -> None:
         env_id = f"gridworlds/Office-{name}-v0"
         if env_id not in gymnasium.registry:
             gymnasium.register(
-                id=env_id, entry_point=f"{__name__}:make_office_task", kwargs={"task": name}
+                id=env_id, entry_point=f"{__name__}:make_office_task", kwargs={"task": name},
+                vector_entry_point="gridworlds.batched:make_office_vector",
             )

@@ -1,0 +1,924 @@
+"""The cross-product of a batched world and a machine, as a Gymnasium vector env.
+
+:class:`VectorCrossProduct` is :class:`~crm.crossproduct.CrossProduct` for ``N`` copies at
+once: one :class:`~crm.vector.BatchedWorld` holds the ground states of every copy, a
+:class:`~crm.vector.BatchedLabellingFunction` labels all transitions of a step in one call,
+and the machine steps every copy by one lookup in its compiled table (state x label x counter
+zero-pattern -> edge). Counters are an ``(N, n_counters)`` integer array. It is a
+``gymnasium.vector.VectorEnv`` of the Gymnasium 1.x API, with its three autoreset modes and
+per-copy seeding (``reset(seed=s)`` seeds copy ``i`` with ``s + i``), so that copy ``i``
+behaves exactly as ``CrossProduct(world_i, machine, lf)`` inside a ``SyncVectorEnv``.
+
+Learners that want every detail of a step call :meth:`VectorCrossProduct.advance`, which
+returns a :class:`VectorTransition` record and resets the copies that finished (the
+"same-step" autoreset); :meth:`VectorCrossProduct.counterfactual_experience` gives the
+counterfactual rows of the whole batch in one call. :class:`VectorMultiTaskCrossProduct`
+is the batched :class:`~crm.multitask.MultiTaskCrossProduct` (each copy runs its own
+round-robin of tasks), and :class:`SingleCopy` shows one copy as a plain ``gymnasium.Env``.
+
+>>> import numpy as np
+>>> from gridworlds.batched import BatchedOfficeWorld, office_labelling
+>>> from gridworlds.office import CoffeeTask
+>>> env = VectorCrossProduct(BatchedOfficeWorld(4), CoffeeTask(), office_labelling(),
+...                          max_steps=1000)
+>>> obs, info = env.reset(seed=0)
+>>> obs.shape, info["machine_state"].tolist()      # (x, y) + one-hot of 4 machine states
+((4, 6), [0, 0, 0, 0])
+>>> obs, rewards, terminated, truncated, info = env.step(np.array([0, 1, 2, 3]))
+>>> env.world.observe(env.world.states).tolist()
+[[2, 2], [3, 1], [2, 0], [1, 1]]
+>>> [sorted(e.name for e in env.lf.events_of(m)) for m in info["events"]]
+[[], [], [], ['A']]
+"""
+
+from __future__ import annotations
+
+import enum
+import numbers
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from crm.automaton.machine import Machine
+from crm.errors import CounterError, LabellingError, MachineDefinitionError
+from crm.label import LabellingFunction, check_vocabulary
+from crm.vector.configurations import ConfigurationSpace
+from crm.vector.world import check_world
+
+__all__ = [
+    "SingleCopy",
+    "VectorCounterfactuals",
+    "VectorCrossProduct",
+    "VectorMultiTaskCrossProduct",
+    "VectorTransition",
+    "batched_reward",
+]
+
+#: label tables are dense over masks of at most this many events of the labelling function.
+_DENSE_EVENTS = 16
+
+
+def batched_reward(fn: Any) -> Any:
+    """Mark a callable reward ``(s, a, s_prime)`` as taking whole batches.
+
+    Without the mark, a callable reward of a machine runs once per copy that takes its edge
+    (a Python call each); with it, once per step, on the arrays of those copies' ground
+    observations, actions and next observations, returning one reward per copy.
+
+    Example:
+        >>> @batched_reward
+        ... def progress(s, a, s_prime):
+        ...     return (s_prime[:, 0] - s[:, 0]).astype(float)
+        >>> progress.crm_batched, progress(np.array([[1], [2]]), None, np.array([[2], [2]]))
+        (True, array([1., 0.]))
+    """
+    fn.crm_batched = True
+    return fn
+
+
+class VectorTransition(NamedTuple):
+    """One step of every copy, as :meth:`VectorCrossProduct.advance` returns it.
+
+    Machine states are *indices* into ``machine.states`` (``machine.states[i]`` is the id).
+
+    Attributes:
+        states: the world states before the step.
+        actions: the actions.
+        next_states: the world states after the step (before any reset).
+        events: the labelling function's event masks.
+        labels: the machine's compiled labels (its event bits).
+        u: the machine state indices before the step.
+        counters: the counters before, ``(N, n_counters)``.
+        next_u: the machine state indices after.
+        next_counters: the counters after.
+        edges: the machine edge each copy took.
+        rewards: the env's rewards (shaped when a shaping is installed).
+        unshaped_rewards: the machine's rewards.
+        terminated: machine terminal state reached, or ground termination.
+        truncated: ground truncation or the time limit.
+        ground_terminated: the ground world terminated.
+        ground_rewards: the ground world's rewards.
+        tasks: each copy's task index (multi-task), else ``None``.
+        active: the copies that stepped (``None``: all).
+
+    Example:
+        >>> from gridworlds.batched import make_office_vector
+        >>> env = make_office_vector(2, "Coffee")
+        >>> _ = env.reset(seed=0)
+        >>> t = env.advance(np.array([3, 1]))           # left onto A, right
+        >>> t.next_states.tolist(), t.u.tolist(), t.rewards.tolist(), t.terminated.tolist()
+        ([13, 15], [0, 0], [0.0, 0.0], [False, False])
+    """
+
+    states: np.ndarray
+    actions: np.ndarray
+    next_states: np.ndarray
+    events: np.ndarray
+    labels: np.ndarray
+    u: np.ndarray
+    counters: np.ndarray
+    next_u: np.ndarray
+    next_counters: np.ndarray
+    edges: np.ndarray
+    rewards: np.ndarray
+    unshaped_rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    ground_terminated: np.ndarray
+    ground_rewards: np.ndarray
+    tasks: np.ndarray | None
+    active: np.ndarray | None
+
+
+class VectorCounterfactuals(NamedTuple):
+    """The counterfactual rows of a batch: each copy's transition seen from every
+    counterfactual configuration (``M`` of them).
+
+    Attributes:
+        machine_state: the state ids of the configurations, ``(M,)``.
+        counters: their counters, ``(M, n_counters)``.
+        next_machine_state: the state id each row moves to, ``(N, M)``.
+        next_counters: the counters each row moves to, ``(N, M, n_counters)``.
+        rewards: the machine's rewards (shaped when a shaping is installed), ``(N, M)``.
+        dones: machine termination, or every row of a copy whose ground world terminated.
+        valid: whether the row's configuration has an edge for the copy's label.
+        obs: the observations, ``(N, M, obs_dim)``.
+        next_obs: the next observations.
+
+    Example:
+        >>> from gridworlds.batched import make_office_vector
+        >>> env = make_office_vector(2, "Coffee")
+        >>> _ = env.reset(seed=0)
+        >>> cf = env.counterfactual_experience(env.advance(np.array([0, 0])))
+        >>> cf.machine_state.tolist(), cf.next_machine_state.tolist(), cf.obs.shape
+        ([0, 1], [[0, 1], [0, 1]], (2, 2, 6))
+    """
+
+    machine_state: np.ndarray
+    counters: np.ndarray
+    next_machine_state: np.ndarray
+    next_counters: np.ndarray
+    rewards: np.ndarray
+    dones: np.ndarray
+    valid: np.ndarray
+    obs: np.ndarray
+    next_obs: np.ndarray
+
+
+def _seeds(seed: Any, n: int) -> list[int | None]:
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, numbers.Integral) and not isinstance(seed, bool):
+        return [int(seed) + i for i in range(n)]
+    seeds = list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"give one seed per copy: {len(seeds)} seeds for {n} copies")
+    return [None if s is None else int(s) for s in seeds]
+
+
+class VectorCrossProduct(VectorEnv):
+    """``N`` copies of (batched world x machine) as a Gymnasium vector env.
+
+    Copy ``i`` behaves as ``CrossProduct(world_i, machine, lf, max_steps)`` would inside a
+    ``gymnasium.vector.SyncVectorEnv``: the same observations (flattened ground observation
+    ⊕ one-hot machine state ⊕ counters, float32), rewards, ``terminated`` / ``truncated``
+    and autoreset behaviour. ``info`` holds arrays: ``events`` (event masks of the
+    labelling function, see :meth:`~crm.vector.BatchedLabellingFunction.events_of`),
+    ``machine_state`` (state ids), ``counters``, ``ground_reward`` and, with a shaping,
+    ``unshaped_reward``, each with Gymnasium's ``_key`` mask of the copies it is for.
+
+    Args:
+        world: a :class:`~crm.vector.BatchedWorld` with ``num_envs`` copies.
+        machine: a :class:`~crm.automaton.RewardMachine` or
+            :class:`~crm.automaton.CountingRewardMachine`.
+        lf: a :class:`~crm.vector.BatchedLabellingFunction` for the world.
+        max_steps: truncate episodes after this many steps (``None``: never).
+        autoreset_mode: a ``gymnasium.vector.AutoresetMode`` (or its value):
+            ``NEXT_STEP`` (the default, as ``SyncVectorEnv``), ``SAME_STEP`` (the final
+            observation and info go to ``info["final_obs"]`` / ``info["final_info"]``) or
+            ``DISABLED`` (reset copies with ``reset(options={"reset_mask": mask})``).
+
+    Raises:
+        TypeError: an argument of the wrong kind.
+        UnknownEventError: a formula names an event the labelling function cannot emit.
+        ValueError: a bad ``max_steps`` or ``autoreset_mode``.
+
+    Example:
+        Built by ``gymnasium.make_vec`` for the registered tasks of the example worlds:
+
+        >>> import gymnasium
+        >>> import gridworlds
+        >>> envs = gymnasium.make_vec("gridworlds/Office-Coffee-v0", num_envs=64,
+        ...                           vectorization_mode="vector_entry_point")
+        >>> type(envs).__name__, envs.num_envs, envs.single_observation_space.shape
+        ('VectorCrossProduct', 64, (6,))
+        >>> obs, info = envs.reset(seed=0)
+        >>> _ = envs.action_space.seed(0)
+        >>> obs, rewards, terminated, truncated, info = envs.step(envs.action_space.sample())
+        >>> rewards.shape, terminated.dtype
+        ((64,), dtype('bool'))
+    """
+
+    def __init__(self, world: Any, machine: Machine, lf: Any, max_steps: int | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP) -> None:
+        check_world(world)
+        if not isinstance(machine, Machine):
+            raise TypeError(
+                "machine must be a RewardMachine or CountingRewardMachine instance, got "
+                f"{type(machine).__name__}" + (" (did you pass the class? call it)"
+                                                if isinstance(machine, type) else ""))
+        if isinstance(lf, LabellingFunction):
+            raise TypeError(
+                f"{type(lf).__name__} labels one transition at a time; VectorCrossProduct needs "
+                "a batched labelling function (crm.vector.BatchedLabellingFunction); "
+                "crm.vector.tabular_labelling(world, lf) tabulates one for a tabular world")
+        enum_cls = getattr(lf, "event_enum", None)
+        if not (callable(lf) and isinstance(enum_cls, type) and issubclass(enum_cls, enum.Enum)):
+            raise TypeError(
+                f"lf must be a batched labelling function (crm.vector.BatchedLabellingFunction:"
+                f" an event_enum and __call__(states, actions, next_states) -> masks), got "
+                f"{type(lf).__name__}")
+        if max_steps is not None and (isinstance(max_steps, bool) or int(max_steps) != max_steps
+                                      or max_steps < 1):
+            raise ValueError(f"max_steps must be a positive integer or None, got {max_steps!r}")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"autoreset_mode must be one of "
+                             f"{[m.value for m in AutoresetMode]}, got {autoreset_mode!r}") \
+                from None
+        check_vocabulary(enum_cls, type(lf).__name__)
+        machine.check_events([m.name for m in enum_cls])
+        if not isinstance(world.single_action_space, spaces.Discrete):
+            raise TypeError(f"VectorCrossProduct needs a Discrete action space, got "
+                            f"{world.single_action_space}")
+
+        self.world, self.machine, self.lf = world, machine, lf
+        self.max_steps = None if max_steps is None else int(max_steps)
+        self.num_envs = n = int(world.num_envs)
+        self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
+        self.render_mode = None
+
+        # labels: event mask of the labelling function -> the machine's label bits
+        members = list(enum_cls)
+        self._bits = np.array([1 << machine.bit_of[m.name] if m.name in machine.bit_of else 0
+                               for m in members], dtype=np.int64)
+        if len(members) <= _DENSE_EVENTS:
+            masks = np.arange(1 << len(members), dtype=np.int64)
+            self._label_of: np.ndarray | None = (
+                ((masks[:, None] >> np.arange(len(members))) & 1) @ self._bits
+                if len(members) else np.zeros(1, dtype=np.int64))
+        else:
+            self._label_of = None
+
+        # the machine as flat arrays
+        self._n_u = len(machine.nonterminal_states)
+        self._nc = machine.n_counters
+        self._table = machine.table if self._nc else np.ascontiguousarray(machine.table[:, :, 0])
+        self._zero_weights = 1 << np.arange(self._nc, dtype=np.int64)
+        self._has_callables = bool(len(machine.reward_fns))
+        self._state_ids = np.asarray(machine.states, dtype=np.int64)
+
+        # spaces: as CrossProduct's
+        ground_space = world.single_observation_space
+        self._ground_space = ground_space
+        flat = spaces.flatten_space(ground_space)
+        self._n_ground = int(np.prod(flat.shape))
+        n_states = len(machine.states)
+        low = np.concatenate([flat.low.astype(np.float32), np.zeros(n_states + self._nc)])
+        high = np.concatenate([flat.high.astype(np.float32), np.ones(n_states),
+                               np.full(self._nc, np.finfo(np.float32).max)])
+        self.single_observation_space = spaces.Box(low.astype(np.float32),
+                                                   high.astype(np.float32), dtype=np.float32)
+        self.single_action_space = world.single_action_space
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+        self._eye = np.eye(n_states, dtype=np.float32)
+        self._n_actions = int(self.single_action_space.n)
+        self._action_start = int(self.single_action_space.start)
+
+        self._u = np.full(n, machine.index[machine.u_0], dtype=np.int64)
+        self._c = np.tile(np.asarray(machine.c_0, dtype=np.int64), (n, 1)).reshape(n, self._nc)
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._pending = np.zeros(n, dtype=bool)  # NEXT_STEP: reset on the next step
+        self._finished = np.zeros(n, dtype=bool)  # DISABLED: stepped past the end
+        self._started = False
+        #: the installed potential-based shaping (see :meth:`set_reward_shaping`), or None.
+        self.reward_shaping: Any = None
+        self._phi: np.ndarray | None = None
+        self._phi_space: ConfigurationSpace | None = None
+        self._cf_cache: tuple | None = None
+
+    # ------------------------------------------------------------------ configuration
+
+    @property
+    def machine_state(self) -> np.ndarray:
+        """Each copy's machine state id."""
+        return self._state_ids[self._u]
+
+    @property
+    def machine_index(self) -> np.ndarray:
+        """Each copy's machine state index (a copy)."""
+        return self._u.copy()
+
+    @property
+    def counters(self) -> np.ndarray:
+        """Each copy's counters, ``(N, n_counters)`` (a copy)."""
+        return self._c.copy()
+
+    @property
+    def episode_steps(self) -> np.ndarray:
+        """The steps each copy has taken in its episode (a copy)."""
+        return self._steps.copy()
+
+    def _initial(self, mask: np.ndarray, seeded: np.ndarray,
+                 options: dict | None) -> tuple[np.ndarray, np.ndarray, dict | None]:
+        """Initial machine state indices and counters of the copies in ``mask``; returns the
+        options left for the world. Multi-task envs override it."""
+        k = int(mask.sum())
+        u0 = np.full(k, self.machine.index[self.machine.u_0], dtype=np.int64)
+        c0 = np.tile(np.asarray(self.machine.c_0, dtype=np.int64), (k, 1)).reshape(k, self._nc)
+        return u0, c0, options
+
+    def _start(self, mask: np.ndarray, seeds: list[int | None], options: dict | None) -> None:
+        seeded = np.array([s is not None for s in seeds], dtype=bool)[mask]
+        u0, c0, world_options = self._initial(mask, seeded, options)
+        self.world.reset(mask, seeds, world_options)
+        self._u[mask] = u0
+        self._c[mask] = c0
+        self._steps[mask] = 0
+        self._pending[mask] = False
+        self._finished[mask] = False
+
+    # ------------------------------------------------------------------ Gymnasium API
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict | None = None) -> tuple[np.ndarray, dict]:
+        """Reset every copy (or those of ``options["reset_mask"]``).
+
+        Args:
+            seed: ``None`` (each copy's stream continues), an int (copy ``i`` gets
+                ``seed + i``) or one seed per copy.
+            options: the world's reset options, plus ``"reset_mask"`` (a boolean array:
+                reset only those copies).
+
+        Returns:
+            ``(obs, info)``; ``info`` holds ``events`` (0), ``machine_state`` and
+            ``counters`` of the reset copies (masks ``_events``... say which).
+        """
+        super().reset(seed=None if seed is None or not isinstance(seed, numbers.Integral)
+                      else int(seed))
+        n = self.num_envs
+        seeds = _seeds(seed, n)
+        mask = np.ones(n, dtype=bool)
+        if options is not None and "reset_mask" in options:
+            options = dict(options)
+            mask = options.pop("reset_mask")
+            if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (n,):
+                raise ValueError(f"options['reset_mask'] must be a boolean numpy array of "
+                                 f"shape ({n},), got {mask!r}")
+            options = options or None
+        self._start(mask, seeds, options)
+        self._started = True
+        info = self._reset_info(mask)
+        return self._get_obs(self.world.observe(self.world.states), self._u, self._c), info
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Step every copy; see the class docstring for the autoreset modes.
+
+        Returns:
+            ``(obs, rewards, terminated, truncated, info)`` as arrays over the copies.
+
+        Raises:
+            gymnasium.error.ResetNeeded: before :meth:`reset`, or (``DISABLED`` mode) when a
+                finished copy is stepped without being reset.
+        """
+        if not self._started:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        mode = self.autoreset_mode
+        active = None
+        if mode is AutoresetMode.NEXT_STEP and self._pending.any():
+            pending = self._pending.copy()
+            self._start(pending, [None] * self.num_envs, None)
+            active = ~pending
+        elif mode is AutoresetMode.DISABLED and self._finished.any():
+            raise gym.error.ResetNeeded(
+                f"copies {np.flatnonzero(self._finished).tolist()} finished their episode: "
+                "reset them with reset(options={'reset_mask': mask}) before stepping "
+                "(autoreset_mode is DISABLED)")
+        t = self._transition(actions, active)
+        done = t.terminated | t.truncated
+        info = self._step_info(t)
+        rewards, terminated, truncated = t.rewards, t.terminated, t.truncated
+        if active is not None:
+            rewards = np.where(active, rewards, 0.0)
+            info = self._merge_reset_info(info, ~active)
+        if mode is AutoresetMode.NEXT_STEP:
+            self._pending = done.copy()
+        elif mode is AutoresetMode.DISABLED:
+            self._finished = done.copy()
+        elif done.any():  # SAME_STEP
+            final_obs = self._get_obs(self.world.observe(t.next_states), t.next_u,
+                                      t.next_counters)
+            final_info = {key: value for key, value in info.items() if not key.startswith("_")}
+            final_info.update({f"_{key}": done.copy() for key in list(final_info)})
+            self._start(done, [None] * self.num_envs, None)
+            info = self._merge_reset_info(info, done)
+            info["final_obs"] = np.array([final_obs[i] if d else None
+                                          for i, d in enumerate(done.tolist())], dtype=object)
+            info["_final_obs"] = done.copy()
+            info["final_info"] = final_info
+            info["_final_info"] = done.copy()
+        obs = self._get_obs(self.world.observe(self.world.states), self._u, self._c)
+        return obs, rewards, terminated, truncated, info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Close the world."""
+        self.world.close()
+
+    def __repr__(self) -> str:
+        return (f"{type(self).__name__}(world={type(self.world).__name__}, "
+                f"machine={type(self.machine).__name__}, num_envs={self.num_envs}, "
+                f"max_steps={self.max_steps})")
+
+    # ------------------------------------------------------------------ learners' API
+
+    def advance(self, actions: Any) -> VectorTransition:
+        """Step every copy and reset those that finished, at once: the learners' entry point.
+
+        Unlike :meth:`step`, nothing is encoded: the record holds the world states, labels,
+        machine configurations and rewards of the step; copies that terminated or truncated
+        are reset before this returns (as the ``SAME_STEP`` autoreset), so that the world's
+        :attr:`~crm.vector.BatchedWorld.states` are where each copy acts next. Copies left
+        waiting by :meth:`step` (``NEXT_STEP`` mode) are reset first.
+
+        Args:
+            actions: one action per copy.
+
+        Returns:
+            the :class:`VectorTransition`.
+        """
+        if not self._started:
+            raise gym.error.ResetNeeded("call reset() before advance()")
+        waiting = self._pending | self._finished
+        if waiting.any():
+            self._start(waiting, [None] * self.num_envs, None)
+        t = self._transition(actions, None)
+        done = t.terminated | t.truncated
+        if done.any():
+            self._start(done, [None] * self.num_envs, None)
+        return t
+
+    def _transition(self, actions: Any, active: np.ndarray | None) -> VectorTransition:
+        """Step the copies in ``active`` (all when None); update the machine, not reset."""
+        actions = np.asarray(actions)
+        n = self.num_envs
+        if actions.shape != (n,) or not np.issubdtype(actions.dtype, np.integer):
+            raise ValueError(f"actions must be an integer array of shape ({n},), got "
+                             f"{actions.dtype} array of shape {actions.shape}")
+        low, high = self._action_start, self._action_start + self._n_actions - 1
+        if actions.min() < low or actions.max() > high:
+            bad = int(np.flatnonzero((actions < low) | (actions > high))[0])
+            raise ValueError(f"copy {bad}: action {int(actions[bad])} is outside "
+                             f"{low}..{high}")
+        world = self.world
+        states = world.states
+        ground = world.step(actions if not self._action_start else actions - self._action_start,
+                            active)
+        next_states = world.states
+        events = np.asarray(self.lf(states, actions, next_states), dtype=np.int64)
+        labels = self._labels(events)
+        u, c = self._u, self._c
+        lookup_u = u if active is None else np.where(active, u, 0)
+        if self._nc:
+            patterns = (c != 0).astype(np.int64) @ self._zero_weights
+            edges = self._table[lookup_u, labels, patterns]
+        else:
+            edges = self._table[lookup_u, labels]
+        if active is not None:
+            edges = np.where(active, edges, 0)
+        if (edges < 0).any():
+            self._edge_error(int(np.flatnonzero(edges < 0)[0]), u, c, labels)
+        machine = self.machine
+        next_u = machine.edge_target[edges]
+        rewards = machine.edge_reward[edges]
+        if self._has_callables:
+            rewards = self._callable_rewards(rewards, edges, states, actions, next_states,
+                                             active)
+        if self._nc:
+            next_c = c + machine.edge_update[edges]
+            if (next_c < 0).any():
+                row = int(np.argmax((next_c < 0).any(axis=1)))
+                raise CounterError(
+                    f"copy {row}, state {machine.states[u[row]]}: counters {tuple(c[row])} "
+                    f"would become {tuple(next_c[row])}, which is negative")
+        else:
+            next_c = c
+        g_term = np.asarray(ground.terminated, dtype=bool)
+        terminated = machine.edge_terminal[edges] | g_term
+        unshaped = rewards
+        if self._phi is not None:
+            rewards = rewards + self._shaping_terms(u, c, next_u, next_c, g_term)
+        steps = self._steps + 1
+        truncated = np.asarray(ground.truncated, dtype=bool)
+        if self.max_steps is not None:
+            truncated = truncated | (steps >= self.max_steps)
+        if active is None:
+            self._u, self._c, self._steps = next_u, next_c, steps
+        else:
+            terminated &= active
+            truncated &= active
+            self._u = np.where(active, next_u, u)
+            self._c = np.where(active[:, None], next_c, c) if self._nc else c
+            self._steps = np.where(active, steps, self._steps)
+        return VectorTransition(states, actions, next_states, events, labels, u, c, next_u,
+                                next_c, edges, rewards, unshaped, terminated, truncated, g_term,
+                                np.asarray(ground.rewards, dtype=np.float64), self._tasks(),
+                                active)
+
+    def _tasks(self) -> np.ndarray | None:
+        return None
+
+    def _labels(self, events: np.ndarray) -> np.ndarray:
+        if self._label_of is not None:
+            if len(events) and (events.min() < 0 or events.max() >= len(self._label_of)):
+                raise LabellingError(
+                    f"the labelling function returned masks {events.min()}..{events.max()}; "
+                    f"masks of {len(self._bits)} events lie in 0..{len(self._label_of) - 1}")
+            return self._label_of[events]
+        out = np.zeros(len(events), dtype=np.int64)
+        for i, bit in enumerate(self._bits.tolist()):
+            if bit:
+                out |= ((events >> i) & 1) * bit
+        return out
+
+    def _edge_error(self, row: int, u: np.ndarray, c: np.ndarray, labels: np.ndarray) -> None:
+        machine = self.machine
+        state = machine.states[int(u[row])]
+        if machine.is_terminal(state):
+            raise MachineDefinitionError(f"copy {row} is in terminal state {state}: reset it")
+        machine.edge_index(state, tuple(int(v) for v in c[row]), int(labels[row]))
+        raise MachineDefinitionError(f"copy {row}: no edge")  # pragma: no cover
+
+    def _callable_rewards(self, rewards: np.ndarray, edges: np.ndarray, states: np.ndarray,
+                          actions: np.ndarray, next_states: np.ndarray,
+                          active: np.ndarray | None) -> np.ndarray:
+        fn_ids = self.machine.edge_fn[edges]
+        if active is not None:
+            fn_ids = np.where(active, fn_ids, -1)
+        if not (fn_ids >= 0).any():
+            return rewards
+        rewards = rewards.copy()
+        observe = self.world.observe
+        for k in np.unique(fn_ids[fn_ids >= 0]).tolist():
+            where = np.flatnonzero(fn_ids == k)
+            rewards[where] = self._evaluate(self.machine.reward_fns[k], observe(states[where]),
+                                            actions[where], observe(next_states[where]))
+        return rewards
+
+    @staticmethod
+    def _evaluate(fn: Any, s: np.ndarray, a: np.ndarray, s2: np.ndarray) -> np.ndarray:
+        """One callable reward on a batch of ground transitions."""
+        if getattr(fn, "crm_batched", False):
+            return np.asarray(fn(s, a, s2), dtype=np.float64).reshape(len(a))
+        return np.array([float(fn(x, int(b), y)) for x, b, y in zip(s, a, s2)],
+                        dtype=np.float64)
+
+    # ------------------------------------------------------------------ infos
+
+    def _reset_info(self, mask: np.ndarray) -> dict:
+        n = self.num_envs
+        info = {"events": np.zeros(n, dtype=np.int64), "machine_state": self.machine_state,
+                "counters": self._c.copy()}
+        tasks = self._tasks()
+        if tasks is not None:
+            info["task"] = tasks.copy()
+        for key in list(info):
+            info[f"_{key}"] = mask.copy()
+        return info
+
+    def _step_info(self, t: VectorTransition) -> dict:
+        n = self.num_envs
+        ids = self._state_ids[t.next_u]
+        info = {"events": t.events, "machine_state": ids, "counters": t.next_counters,
+                "ground_reward": t.ground_rewards}
+        if self._phi is not None:
+            info["unshaped_reward"] = t.unshaped_rewards
+        if t.tasks is not None:
+            info["task"] = t.tasks.copy()
+        mask = np.ones(n, dtype=bool) if t.active is None else t.active.copy()
+        for key in list(info):
+            info[f"_{key}"] = mask.copy()
+        return info
+
+    def _merge_reset_info(self, info: dict, mask: np.ndarray) -> dict:
+        """Overwrite the copies in ``mask`` with their reset info (as SyncVectorEnv does)."""
+        reset = self._reset_info(mask)
+        out = dict(info)
+        for key in ("events", "machine_state", "counters", "task"):
+            if key in reset:
+                value = np.array(out[key], copy=True)
+                value[mask] = reset[key][mask]
+                out[key] = value
+                out[f"_{key}"] = out[f"_{key}"] | mask
+        for key in ("ground_reward", "unshaped_reward"):
+            if key in out:
+                out[f"_{key}"] = out[f"_{key}"] & ~mask
+        return out
+
+    # ------------------------------------------------------------------ observations
+
+    def _get_obs(self, ground_obs: np.ndarray, u: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """Encode ground observations and machine configurations (state indices) per copy."""
+        n = len(u)
+        g = self._n_ground
+        obs = np.empty((n, g + self._eye.shape[0] + self._nc), dtype=np.float32)
+        obs[:, :g] = np.asarray(ground_obs).reshape(n, g)
+        obs[:, g:g + self._eye.shape[0]] = self._eye[u]
+        if self._nc:
+            obs[:, g + self._eye.shape[0]:] = c
+        return obs
+
+    def decode_obs(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(flat ground observations, machine state ids, counters)`` of encoded rows.
+
+        Example:
+            >>> from gridworlds.batched import make_office_vector
+            >>> env = make_office_vector(2, "Mail")
+            >>> obs, _ = env.reset(seed=0)
+            >>> ground, u, c = env.decode_obs(obs)
+            >>> ground.tolist(), u.tolist(), c.shape
+            ([[2.0, 1.0], [2.0, 1.0]], [0, 0], (2, 0))
+        """
+        obs = np.asarray(obs)
+        g, s = self._n_ground, self._eye.shape[0]
+        ground = obs[..., :g]
+        u = self._state_ids[np.argmax(obs[..., g:g + s], axis=-1)]
+        c = np.rint(obs[..., g + s:]).astype(np.int64)
+        return ground, u, c
+
+    # ------------------------------------------------------------------ shaping
+
+    def set_reward_shaping(self, shaping: Any) -> None:
+        """Install potential-based shaping on every copy (or remove it with ``None``).
+
+        ``shaping`` is a :class:`crm.shaping.PotentialShaping`; the step reward and every
+        counterfactual row are shaped with their own configuration's potential (0 at
+        terminal states and after a ground termination), as
+        :meth:`CrossProduct.set_reward_shaping <crm.crossproduct.CrossProduct.set_reward_shaping>`.
+
+        Raises:
+            TypeError: ``shaping`` has no ``potentials`` and ``discount_factor``.
+
+        Example:
+            >>> from crm.shaping import PotentialShaping
+            >>> from gridworlds.batched import make_office_vector
+            >>> env = make_office_vector(2, "Coffee")
+            >>> env.set_reward_shaping(PotentialShaping.from_machine(env.machine))
+            >>> _ = env.reset(seed=0)
+            >>> t = env.advance(np.array([0, 0]))
+            >>> t.rewards.round(4).tolist(), t.unshaped_rewards.tolist()
+            ([0.09, 0.09], [0.0, 0.0])
+        """
+        if shaping is None:
+            self.reward_shaping, self._phi, self._phi_space = None, None, None
+            return
+        if not (hasattr(shaping, "potentials") and hasattr(shaping, "discount_factor")):
+            raise TypeError(f"a batched reward shaping is a crm.shaping.PotentialShaping (its "
+                            f"potentials and discount_factor), got {type(shaping).__name__}")
+        space, phi = potential_table(self.machine, shaping.potentials)
+        self.reward_shaping, self._phi, self._phi_space = shaping, phi, space
+        self._gamma = float(shaping.discount_factor)
+
+    def _shaping_terms(self, u: np.ndarray, c: np.ndarray, next_u: np.ndarray,
+                       next_c: np.ndarray, ground_terminated: np.ndarray) -> np.ndarray:
+        space, phi = self._phi_space, self._phi
+        now = phi[_safe_ids(space, u, c)]
+        after = np.where(ground_terminated, 0.0, phi[_safe_ids(space, next_u, next_c)])
+        return self._gamma * after - now
+
+    # ------------------------------------------------------------------ counterfactuals
+
+    def counterfactual_experience(self, t: VectorTransition) -> VectorCounterfactuals:
+        """The counterfactual rows of a whole batch: each copy's transition from every
+        configuration of ``machine.counterfactual_configurations()``.
+
+        Args:
+            t: a transition of :meth:`advance` (or of the steps recorded by it).
+
+        Returns:
+            the :class:`VectorCounterfactuals` (rows without an edge for the label are marked
+            invalid); rewards are shaped with each row's own configuration when a shaping is
+            installed.
+        """
+        machine = self.machine
+        if self._cf_cache is None:
+            space = ConfigurationSpace(machine)
+            rows = space.nonterminal_ids()
+            self._cf_cache = (space, space.transitions(rows))
+        space, tr = self._cf_cache
+        labels = t.labels
+        next_ids = tr.next_ids[labels]
+        valid = tr.valid[labels]
+        next_u, next_c = space.decode(np.where(next_ids >= 0, next_ids, 0).reshape(-1))
+        n, m = next_ids.shape
+        next_u = next_u.reshape(n, m)
+        next_c = next_c.reshape(n, m, self._nc)
+        rewards = tr.rewards[labels].copy()
+        fn = tr.callables[labels]
+        if (fn >= 0).any():
+            observe = self.world.observe
+            for k in np.unique(fn[fn >= 0]).tolist():
+                copies = np.flatnonzero((fn == k).any(axis=1))
+                values = self._evaluate(machine.reward_fns[k], observe(t.states[copies]),
+                                        t.actions[copies], observe(t.next_states[copies]))
+                rewards[copies] = np.where(fn[copies] == k, values[:, None], rewards[copies])
+        u_rows, c_rows = space.decode(tr.rows)
+        g_term = t.ground_terminated[:, None]
+        if self._phi is not None:
+            now = self._phi[_safe_ids(self._phi_space, u_rows, c_rows)][None, :]
+            after = self._phi[_safe_ids(self._phi_space, next_u.reshape(-1),
+                                        next_c.reshape(n * m, -1))].reshape(n, m)
+            rewards += self._gamma * np.where(g_term, 0.0, after) - now
+        dones = tr.terminal[labels] | g_term
+        ground = self.world.observe(t.states).reshape(n, -1)
+        next_ground = self.world.observe(t.next_states).reshape(n, -1)
+        tail = self._get_obs(np.zeros((m, self._n_ground)), u_rows, c_rows)[:, self._n_ground:]
+        obs = np.concatenate([np.repeat(ground[:, None], m, 1),
+                              np.repeat(tail[None], n, 0)], axis=2).astype(np.float32)
+        next_tail = self._get_obs(np.zeros((n * m, self._n_ground)), next_u.reshape(-1),
+                                  next_c.reshape(n * m, -1))[:, self._n_ground:]
+        next_obs = np.concatenate([np.repeat(next_ground[:, None], m, 1),
+                                   next_tail.reshape(n, m, -1)], axis=2).astype(np.float32)
+        ids = self._state_ids
+        return VectorCounterfactuals(ids[u_rows], c_rows, ids[next_u], next_c, rewards, dones,
+                                     valid, obs, next_obs)
+
+
+def _safe_ids(space: ConfigurationSpace, u: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Ids in ``space``, with configurations outside it sent to the last (zero) entry."""
+    ids = space.ids(u, c)
+    return np.where(ids >= 0, ids, space.n)
+
+
+def potential_table(machine: Machine, potentials: dict) -> tuple[ConfigurationSpace, np.ndarray]:
+    """A potential as an array over configuration ids (the last entry, 0, for the rest)."""
+    top = max([max(c, default=0) for _, c in potentials] + [0])
+    space = ConfigurationSpace(machine, max_counter=top if machine.n_counters else None)
+    phi = np.zeros(space.n + 1)
+    for (u, c), value in potentials.items():
+        if u in machine.index and not machine.is_terminal(u):
+            phi[space.id_of(u, c)] = value
+    return space, phi
+
+
+class VectorMultiTaskCrossProduct(VectorCrossProduct):
+    """Several task machines over one batched world: each copy runs its own round-robin.
+
+    The batched :class:`~crm.multitask.MultiTaskCrossProduct`: the machine is the
+    :class:`~crm.multitask.TaskUnion` of ``machines``; each copy starts each episode in its
+    next task (round-robin); a seeded reset restarts the round-robin of the copies it seeds
+    at task 0; ``reset(options={"task": i})`` (an index or a name) starts that task in every
+    reset copy. ``info["task"]`` holds each copy's task index (names: :attr:`task_names`).
+
+    Args:
+        world: the batched world.
+        machines: the task machines.
+        lf: the batched labelling function.
+        max_steps: the episode time limit.
+        names: the task names.
+        autoreset_mode: as :class:`VectorCrossProduct`.
+
+    Example:
+        >>> from gridworlds.batched import BatchedOfficeWorld, office_labelling
+        >>> from gridworlds.office import CoffeeTask, MailTask
+        >>> env = VectorMultiTaskCrossProduct(BatchedOfficeWorld(2), [CoffeeTask(), MailTask()],
+        ...                                   office_labelling(), max_steps=1000)
+        >>> _, info = env.reset(seed=0)
+        >>> info["task"].tolist(), env.machine_state.tolist()
+        ([0, 0], [0, 0])
+        >>> _, info = env.reset()                  # the next task of each copy
+        >>> info["task"].tolist(), env.machine_state.tolist()
+        ([1, 1], [2, 2])
+    """
+
+    def __init__(self, world: Any, machines: Sequence[Machine], lf: Any,
+                 max_steps: int | None = None, names: Sequence[str] | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP) -> None:
+        from crm.multitask import TaskUnion
+
+        union = TaskUnion.of(machines, names)
+        starts = []
+        for i in range(len(union.tasks)):
+            union.start(i)
+            starts.append((union.index[union.u_0], tuple(union.c_0)))
+        union.start(0)
+        super().__init__(world, union, lf, max_steps=max_steps, autoreset_mode=autoreset_mode)
+        #: the task names, in round-robin order.
+        self.task_names: list[str] = list(union.names)
+        self._task_u0 = np.array([u for u, _ in starts], dtype=np.int64)
+        self._task_c0 = np.array([c for _, c in starts], dtype=np.int64).reshape(
+            len(starts), self._nc)
+        self._task = np.zeros(self.num_envs, dtype=np.int64)
+        self._next_task = np.zeros(self.num_envs, dtype=np.int64)
+
+    def _tasks(self) -> np.ndarray:
+        return self._task
+
+    def _initial(self, mask: np.ndarray, seeded: np.ndarray,
+                 options: dict | None) -> tuple[np.ndarray, np.ndarray, dict | None]:
+        task = np.where(seeded, 0, self._next_task[mask])
+        if options is not None and "task" in options:
+            options = dict(options)
+            chosen = options.pop("task")
+            if isinstance(chosen, str):
+                if chosen not in self.task_names:
+                    raise ValueError(f"unknown task {chosen!r}; tasks are {self.task_names}")
+                chosen = self.task_names.index(chosen)
+            if isinstance(chosen, bool) or not isinstance(chosen, numbers.Integral) or not (
+                    0 <= chosen < len(self.task_names)):
+                raise ValueError(f"task must be a name or an index in "
+                                 f"0..{len(self.task_names) - 1}, got {chosen!r}")
+            task = np.full(int(mask.sum()), int(chosen), dtype=np.int64)
+            options = options or None
+        task = np.asarray(task, dtype=np.int64)
+        self._task = self._task.copy()
+        self._task[mask] = task
+        self._next_task[mask] = (task + 1) % len(self.task_names)
+        return self._task_u0[task], self._task_c0[task], options
+
+
+class SingleCopy(gym.Env):
+    """One copy of a one-copy :class:`VectorCrossProduct`, as a plain ``gymnasium.Env``.
+
+    The vector env's copy through the single-env API (``reset(seed=)`` seeds the copy with
+    ``seed``, ``step(action)`` returns scalars and a dict of scalars), so that Gymnasium's and
+    Stable-Baselines3's ``check_env`` can check it and it can be compared with
+    :class:`~crm.crossproduct.CrossProduct` step by step.
+
+    Args:
+        env: a :class:`VectorCrossProduct` with ``num_envs == 1`` (its autoreset mode
+            becomes ``DISABLED``).
+
+    Raises:
+        ValueError: ``env`` has more than one copy.
+
+    Example:
+        >>> from gridworlds.batched import make_office_vector
+        >>> single = SingleCopy(make_office_vector(1, "Coffee"))
+        >>> obs, info = single.reset(seed=3)
+        >>> obs.tolist(), info["machine_state"]
+        ([2.0, 1.0, 1.0, 0.0, 0.0, 0.0], 0)
+        >>> single.step(3)[1:4]
+        (0.0, False, False)
+    """
+
+    def __init__(self, env: VectorCrossProduct) -> None:
+        if not isinstance(env, VectorCrossProduct) or env.num_envs != 1:
+            raise ValueError("SingleCopy needs a VectorCrossProduct with num_envs=1")
+        env.autoreset_mode = AutoresetMode.DISABLED
+        env.metadata = dict(env.metadata, autoreset_mode=AutoresetMode.DISABLED)
+        self.env = env
+        self.observation_space = env.single_observation_space
+        self.action_space = env.single_action_space
+        self.metadata = {"render_modes": []}
+        self._done = True
+
+    def reset(self, *, seed: int | None = None,
+              options: dict | None = None) -> tuple[np.ndarray, dict]:
+        """Reset the copy (``seed`` seeds it)."""
+        super().reset(seed=seed)
+        obs, info = self.env.reset(seed=None if seed is None else [seed], options=options)
+        self._done = False
+        return obs[0], _scalar_info(info)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Step the copy."""
+        if self._done:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        obs, rewards, terminated, truncated, info = self.env.step(
+            np.asarray([action], dtype=np.int64).reshape(1))
+        self._done = bool(terminated[0] or truncated[0])
+        return obs[0], float(rewards[0]), bool(terminated[0]), bool(truncated[0]), \
+            _scalar_info(info)
+
+
+def _scalar_info(info: dict) -> dict:
+    """The first copy's entries of a vector info (those its mask marks)."""
+    out = {}
+    for key, value in info.items():
+        if key.startswith("_") or not info[f"_{key}"][0]:
+            continue
+        v = value[0]
+        if key == "counters":
+            out[key] = tuple(int(x) for x in v)
+        elif key == "events":
+            out[key] = int(v)
+        else:
+            out[key] = v.item() if isinstance(v, np.generic) else v
+    return out

@@ -1,0 +1,357 @@
+"""Batched versions of the tabular worlds: LetterWorld, OfficeWorld and CraftWorld as arrays.
+
+Each class here is a :class:`crm.vector.BatchedWorld`: ``N`` copies of the single world
+stepped by array lookups, trajectory for trajectory the same as the single world (the same
+seeds give the same random stream: LetterWorld's coin flips come from one Gymnasium-seeded
+Generator per copy). OfficeWorld and CraftWorld are deterministic and batched from their
+tabular model by :class:`crm.vector.TabularWorld`; CraftWorld copies may each run on their
+own map. The labelling functions are the single worlds' ones, tabulated
+(:func:`crm.vector.tabular_labelling`).
+
+The ``make_*_vector`` functions are the ``vector_entry_point`` of the registered task ids, so
+``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")`` returns a
+:class:`crm.vector.VectorCrossProduct`:
+
+>>> import gymnasium
+>>> import gridworlds
+>>> envs = gymnasium.make_vec("gridworlds/Office-Coffee-v0", num_envs=4096,
+...                           vectorization_mode="vector_entry_point")
+>>> obs, info = envs.reset(seed=0)
+>>> obs.shape, envs.max_steps
+((4096, 6), 1000)
+>>> craft = gymnasium.make_vec("gridworlds/Craft-MultiTask-v0", num_envs=3, map_id=[1, 2, 3],
+...                            vectorization_mode="vector_entry_point")
+>>> craft.reset(seed=0)[1]["task"].tolist(), craft.world.layout.tolist()
+([0, 0, 0], [0, 1, 2])
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode
+
+from crm.vector import (
+    BatchedWorld,
+    CopyStreams,
+    GroundStep,
+    TableLabelling,
+    TabularWorld,
+    VectorCrossProduct,
+    VectorMultiTaskCrossProduct,
+    tabular_labelling,
+)
+from gridworlds import craft, letter, office
+
+__all__ = [
+    "BatchedCraftWorld",
+    "BatchedLetterWorld",
+    "BatchedOfficeWorld",
+    "craft_labelling",
+    "letter_labelling",
+    "make_craft_multitask_vector",
+    "make_craft_vector",
+    "make_letter_vector",
+    "make_office_vector",
+    "office_labelling",
+]
+
+
+def _no_render(render_mode: Any) -> None:
+    if render_mode is not None:
+        raise ValueError("the batched worlds do not render; build the single world with "
+                         "gymnasium.make(id, render_mode=...) to look at one copy")
+
+
+# ----------------------------------------------------------------------------- office
+
+
+@functools.cache
+def _office_template() -> TabularWorld:
+    return TabularWorld([office.OfficeWorld()], num_envs=1)
+
+
+class BatchedOfficeWorld(TabularWorld):
+    """``num_envs`` copies of :class:`gridworlds.office.OfficeWorld`.
+
+    States are the single world's indices ``y * 12 + x``; observations ``(x, y)``.
+
+    Args:
+        num_envs: the number of copies.
+
+    Example:
+        >>> world = BatchedOfficeWorld(2)
+        >>> world.reset(np.ones(2, bool), options={"start": (4, 4)})
+        >>> _ = world.step(np.array([1, 3]))
+        >>> world.observe(world.states).tolist()
+        [[5, 4], [3, 4]]
+    """
+
+    def __init__(self, num_envs: int) -> None:
+        vars(self).update(vars(_office_template().resized(num_envs)))
+
+
+@functools.cache
+def office_labelling() -> TableLabelling:
+    """:class:`gridworlds.office.OfficeLF`, tabulated over the office's cells.
+
+    Example:
+        >>> lf = office_labelling()
+        >>> lf.events_of(lf.table[7 * 12 + 10])             # (10, 7) is C
+        frozenset({<OfficeEvent.C: 'c'>})
+    """
+    return tabular_labelling(_office_template(), office.OfficeLF())
+
+
+def make_office_vector(num_envs: int, task: str, max_steps: int | None = office.TIME_LIMIT,
+                       autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                       render_mode: str | None = None) -> VectorCrossProduct:
+    """Vector entry point of ``gridworlds/Office-<task>-v0``: ``num_envs`` copies of the
+    task's cross-product.
+
+    Example:
+        >>> env = make_office_vector(3, "Patrol")
+        >>> env.num_envs, len(env.machine.nonterminal_states)
+        (3, 4)
+    """
+    _no_render(render_mode)
+    if task not in office.TASKS:
+        raise ValueError(f"unknown office task {task!r}; choose one of {sorted(office.TASKS)}")
+    return VectorCrossProduct(BatchedOfficeWorld(num_envs), office.TASKS[task](),
+                              office_labelling(), max_steps=max_steps,
+                              autoreset_mode=autoreset_mode)
+
+
+# ----------------------------------------------------------------------------- craft
+
+
+@functools.cache
+def _craft_template(maps: tuple[int, ...]) -> TabularWorld:
+    return TabularWorld([craft.CraftWorld(m) for m in maps], num_envs=1)
+
+
+def _maps(map_id: int | Sequence[int], num_envs: int) -> tuple[tuple[int, ...], np.ndarray]:
+    ids = np.broadcast_to(np.asarray(map_id, dtype=np.int64), (num_envs,))
+    for m in set(ids.tolist()):
+        if m not in craft.MAP_IDS:
+            raise ValueError(f"map_id must be in 0..{craft.MAP_IDS[-1]}, got {m}")
+    maps = tuple(sorted(set(ids.tolist())))
+    return maps, np.searchsorted(np.array(maps), ids)
+
+
+class BatchedCraftWorld(TabularWorld):
+    """``num_envs`` copies of :class:`gridworlds.craft.CraftWorld`, each on its own map.
+
+    States are global indices (``offsets[layout] + row * 41 + column``); :meth:`index` gives
+    the single world's ``row * 41 + column``.
+
+    Args:
+        num_envs: the number of copies.
+        map_id: one map for every copy, or one per copy (``0..10``).
+
+    Example:
+        >>> world = BatchedCraftWorld(3, map_id=[4, 4, 7])
+        >>> world.maps, world.layout.tolist()
+        ((4, 7), [0, 0, 1])
+    """
+
+    def __init__(self, num_envs: int, map_id: int | Sequence[int] = 0) -> None:
+        maps, layout = _maps(map_id, num_envs)
+        vars(self).update(vars(_craft_template(maps).resized(num_envs, layout)))
+        #: the maps of the layouts, in layout order.
+        self.maps = maps
+
+
+@functools.cache
+def _craft_labelling(maps: tuple[int, ...]) -> TableLabelling:
+    return tabular_labelling(_craft_template(maps), [craft.CraftLF(m) for m in maps])
+
+
+def craft_labelling(world: BatchedCraftWorld) -> TableLabelling:
+    """:class:`gridworlds.craft.CraftLF` of every map of ``world``, tabulated.
+
+    Example:
+        >>> world = BatchedCraftWorld(1, map_id=0)
+        >>> lf = craft_labelling(world)
+        >>> lf.events_of(lf.table[31 * 41 + 36])             # wood on map 0
+        frozenset({<CraftEvent.WOOD: 'a'>})
+    """
+    return _craft_labelling(world.maps)
+
+
+def make_craft_vector(num_envs: int, task: str, map_id: int | Sequence[int] = 0,
+                      max_steps: int | None = craft.TIME_LIMIT,
+                      autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                      render_mode: str | None = None) -> VectorCrossProduct:
+    """Vector entry point of ``gridworlds/Craft-<task>-v0`` (``map_id`` per copy allowed).
+
+    Example:
+        >>> env = make_craft_vector(2, "Gem", map_id=[1, 2])
+        >>> env.reset(seed=0)[0].shape
+        (2, 10)
+    """
+    _no_render(render_mode)
+    world = BatchedCraftWorld(num_envs, map_id)
+    return VectorCrossProduct(world, craft.task_machine(task), craft_labelling(world),
+                              max_steps=max_steps, autoreset_mode=autoreset_mode)
+
+
+def make_craft_multitask_vector(num_envs: int, map_id: int | Sequence[int] = 0,
+                                max_steps: int | None = craft.TIME_LIMIT,
+                                tasks: Sequence[str] | None = None,
+                                autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                                render_mode: str | None = None) -> VectorMultiTaskCrossProduct:
+    """Vector entry point of ``gridworlds/Craft-MultiTask-v0``: every copy runs the ten tasks
+    (or ``tasks``) round-robin.
+
+    Example:
+        >>> env = make_craft_multitask_vector(2, tasks=("Plank", "Gem"))
+        >>> env.task_names
+        ['Plank', 'Gem']
+    """
+    _no_render(render_mode)
+    names = tuple(craft.TASKS) if tasks is None else tuple(tasks)
+    world = BatchedCraftWorld(num_envs, map_id)
+    return VectorMultiTaskCrossProduct(world, [craft.task_machine(n) for n in names],
+                                       craft_labelling(world), max_steps=max_steps,
+                                       names=names, autoreset_mode=autoreset_mode)
+
+
+# ----------------------------------------------------------------------------- letter
+
+
+@functools.cache
+def _letter_model() -> tuple[np.ndarray, np.ndarray, int, int, int]:
+    """LetterWorld's moves before a flip, its observations, the flippable state, the state
+    it flips to, and the start."""
+    world = letter.LetterWorld(flip_probability=0.5)  # both outcomes of a flip are listed
+    n = world.n_states
+    table = np.empty((n, 4), dtype=np.int64)
+    flips: set[tuple[int, int]] = set()
+    for i in range(n):
+        for a in range(4):
+            outcomes = [j for _, j in world.transition_probabilities(i, a)]
+            table[i, a] = outcomes[0]
+            if len(outcomes) == 2:
+                flips.add((outcomes[0], outcomes[1]))
+    if len(flips) != 1:  # pragma: no cover - the world has one letter cell
+        raise RuntimeError(f"LetterWorld's model has {len(flips)} flippable cells, expected 1")
+    (flippable, flipped), = flips
+    obs = np.array([world.index_to_obs(i) for i in range(n)])
+    start = world.initial_state_distribution()[0][1]
+    for array in (table, obs):
+        array.setflags(write=False)
+    return table, obs, flippable, flipped, start
+
+
+class BatchedLetterWorld(BatchedWorld):
+    """``num_envs`` copies of :class:`gridworlds.letter.LetterWorld`.
+
+    A copy draws from its own Gymnasium-seeded stream exactly when the single world does
+    (on entering the letter cell while it shows A), so that the same seed gives the same
+    flips. States are the single world's indices.
+
+    Args:
+        num_envs: the number of copies.
+        flip_probability: the probability that entering A turns it into B.
+
+    Example:
+        >>> world = BatchedLetterWorld(2, flip_probability=1.0)
+        >>> world.reset(np.ones(2, bool), seeds=[0, 1])
+        >>> for action in (1, 1):                           # left, left: onto A
+        ...     _ = world.step(np.array([action, 0]))
+        >>> world.observe(world.states).tolist()            # the first copy flipped it
+        [[1, 1, 1], [0, 1, 5]]
+    """
+
+    def __init__(self, num_envs: int, flip_probability: float = 0.5) -> None:
+        p = float(flip_probability)
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"flip_probability must lie in [0, 1], got {flip_probability!r}")
+        self.flip_probability = p
+        self.num_envs = int(num_envs)
+        model = letter.LetterWorld(flip_probability=p)
+        self._model = model
+        self.single_observation_space = model.observation_space
+        self.single_action_space = model.action_space
+        self.n_states = model.n_states
+        self._next, self._obs, self._flippable, self._flipped, self._start = _letter_model()
+        self._next_flat = self._next.reshape(-1)
+        self.states = np.full(self.num_envs, self._start, dtype=np.int64)
+        self.streams = CopyStreams.from_seeds([None] * self.num_envs, buffer=64, gymnasium=True)
+
+    def reset(self, mask: np.ndarray, seeds: Sequence[int | None] | None = None,
+              options: dict | None = None) -> None:
+        """Put the copies in ``mask`` on the start (or ``options["state"]``); reseed those
+        with a seed."""
+        start = self._start
+        if options:
+            obs, _ = self._model.reset(options=options)
+            start = self._model.obs_to_index(obs)
+        if seeds is not None:
+            copies = np.flatnonzero(mask)
+            self.streams.reseed(copies, [seeds[i] for i in copies.tolist()])
+        self.states = np.where(mask, start, self.states)
+
+    def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> GroundStep:
+        """Move the copies in ``active``; those entering A draw their flip."""
+        moved = self._next_flat[self.states * 4 + actions]
+        entering = moved == self._flippable
+        if active is not None:
+            entering &= active
+        if entering.any():
+            u = self.streams.draw(entering)
+            moved = np.where(entering & (u < self.flip_probability), self._flipped, moved)
+        self.states = moved if active is None else np.where(active, moved, self.states)
+        return GroundStep.quiet(self.num_envs)
+
+    def observe(self, states: np.ndarray) -> np.ndarray:
+        """``[b_revealed, row, col]`` of each state."""
+        return self._obs[states]
+
+
+@functools.cache
+def letter_labelling() -> TableLabelling:
+    """:class:`gridworlds.letter.LetterLF`, tabulated over LetterWorld's states.
+
+    Example:
+        >>> lf = letter_labelling()
+        >>> [sorted(e.name for e in lf.events_of(m)) for m in lf.table[[8, 29, 12]]]
+        [['A'], ['B'], ['C']]
+    """
+    table, obs, flippable, flipped, _ = _letter_model()
+    lf = letter.LetterLF()
+    masks = TableLabelling(letter.LetterEvent, {}, n_states=1)
+    out = np.full(len(obs), -1, dtype=np.int64)
+    for i in range(len(obs)):
+        for a in range(4):
+            for j in {int(table[i, a])} | ({flipped} if table[i, a] == flippable else set()):
+                mask = masks.mask_of(lf(obs[i], a, obs[j]))
+                if out[j] >= 0 and out[j] != mask:  # pragma: no cover - LetterLF reads s'
+                    raise RuntimeError("LetterLF is not a function of the next state")
+                out[j] = mask
+    for j in np.flatnonzero(out < 0).tolist():
+        out[j] = masks.mask_of(lf(obs[j], 0, obs[j]))
+    return TableLabelling.from_table(letter.LetterEvent, out)
+
+
+def make_letter_vector(num_envs: int, task: str = "count", max_steps: int = 100,
+                       flip_probability: float = 0.5,
+                       autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                       render_mode: str | None = None) -> VectorCrossProduct:
+    """Vector entry point of ``gridworlds/Letter-<Task>-v0``.
+
+    Example:
+        >>> env = make_letter_vector(2, "count")
+        >>> env.machine.n_counters, env.reset(seed=0)[0].shape
+        (1, (2, 7))
+    """
+    _no_render(render_mode)
+    if task not in letter.TASKS:
+        raise ValueError(f"unknown LetterWorld task {task!r}; known: {sorted(letter.TASKS)}")
+    return VectorCrossProduct(BatchedLetterWorld(num_envs, flip_probability),
+                              letter.TASKS[task](), letter_labelling(), max_steps=max_steps,
+                              autoreset_mode=autoreset_mode)
