@@ -57,6 +57,7 @@ __all__ = [
     "VectorMultiTaskCrossProduct",
     "VectorTransition",
     "batched_reward",
+    "evaluate_reward",
 ]
 
 #: label tables are dense over masks of at most this many events of the labelling function.
@@ -168,6 +169,21 @@ class VectorCounterfactuals(NamedTuple):
     valid: np.ndarray
     obs: np.ndarray
     next_obs: np.ndarray
+
+
+def evaluate_reward(fn: Any, s: np.ndarray, a: np.ndarray, s_prime: np.ndarray) -> np.ndarray:
+    """A callable reward on a batch of ground transitions (observations, actions, next
+    observations): one call if it is marked :func:`batched_reward`, else one per row.
+
+    Example:
+        >>> evaluate_reward(lambda s, a, s_prime: float(s_prime[0]), np.zeros((2, 1)),
+        ...                 np.array([0, 1]), np.array([[3.0], [4.0]])).tolist()
+        [3.0, 4.0]
+    """
+    if getattr(fn, "crm_batched", False):
+        return np.asarray(fn(s, a, s_prime), dtype=np.float64).reshape(len(a))
+    return np.array([float(fn(x, int(b), y)) for x, b, y in zip(s, a, s_prime)],
+                    dtype=np.float64)
 
 
 def _seeds(seed: Any, n: int) -> list[int | None]:
@@ -345,15 +361,20 @@ class VectorCrossProduct(VectorEnv):
         c0 = np.tile(np.asarray(self.machine.c_0, dtype=np.int64), (k, 1)).reshape(k, self._nc)
         return u0, c0, options
 
-    def _start(self, mask: np.ndarray, seeds: list[int | None], options: dict | None) -> None:
-        seeded = np.array([s is not None for s in seeds], dtype=bool)[mask]
+    def _start(self, mask: np.ndarray, seeds: list[int | None] | None = None,
+               options: dict | None = None) -> None:
+        if seeds is None:
+            seeded = np.zeros(int(mask.sum()), dtype=bool)
+        else:
+            seeded = np.array([s is not None for s in seeds], dtype=bool)[mask]
         u0, c0, world_options = self._initial(mask, seeded, options)
         self.world.reset(mask, seeds, world_options)
-        self._u[mask] = u0
-        self._c[mask] = c0
-        self._steps[mask] = 0
-        self._pending[mask] = False
-        self._finished[mask] = False
+        # new arrays, never in place: a VectorTransition holds the old ones
+        u, c, steps = self._u.copy(), self._c.copy(), self._steps.copy()
+        u[mask], c[mask], steps[mask] = u0, c0, 0
+        self._u, self._c, self._steps = u, c, steps
+        self._pending = self._pending & ~mask
+        self._finished = self._finished & ~mask
 
     # ------------------------------------------------------------------ Gymnasium API
 
@@ -404,7 +425,7 @@ class VectorCrossProduct(VectorEnv):
         active = None
         if mode is AutoresetMode.NEXT_STEP and self._pending.any():
             pending = self._pending.copy()
-            self._start(pending, [None] * self.num_envs, None)
+            self._start(pending)
             active = ~pending
         elif mode is AutoresetMode.DISABLED and self._finished.any():
             raise gym.error.ResetNeeded(
@@ -427,7 +448,7 @@ class VectorCrossProduct(VectorEnv):
                                       t.next_counters)
             final_info = {key: value for key, value in info.items() if not key.startswith("_")}
             final_info.update({f"_{key}": done.copy() for key in list(final_info)})
-            self._start(done, [None] * self.num_envs, None)
+            self._start(done)
             info = self._merge_reset_info(info, done)
             info["final_obs"] = np.array([final_obs[i] if d else None
                                           for i, d in enumerate(done.tolist())], dtype=object)
@@ -448,7 +469,7 @@ class VectorCrossProduct(VectorEnv):
 
     # ------------------------------------------------------------------ learners' API
 
-    def advance(self, actions: Any) -> VectorTransition:
+    def advance(self, actions: Any, active: np.ndarray | None = None) -> VectorTransition:
         """Step every copy and reset those that finished, at once: the learners' entry point.
 
         Unlike :meth:`step`, nothing is encoded: the record holds the world states, labels,
@@ -459,6 +480,8 @@ class VectorCrossProduct(VectorEnv):
 
         Args:
             actions: one action per copy.
+            active: the copies that step (default all); the others keep their state and
+                their entries of the record are meaningless.
 
         Returns:
             the :class:`VectorTransition`.
@@ -467,11 +490,11 @@ class VectorCrossProduct(VectorEnv):
             raise gym.error.ResetNeeded("call reset() before advance()")
         waiting = self._pending | self._finished
         if waiting.any():
-            self._start(waiting, [None] * self.num_envs, None)
-        t = self._transition(actions, None)
+            self._start(waiting)
+        t = self._transition(actions, active)
         done = t.terminated | t.truncated
         if done.any():
-            self._start(done, [None] * self.num_envs, None)
+            self._start(done)
         return t
 
     def _transition(self, actions: Any, active: np.ndarray | None) -> VectorTransition:
@@ -544,6 +567,12 @@ class VectorCrossProduct(VectorEnv):
     def _tasks(self) -> np.ndarray | None:
         return None
 
+    @property
+    def tasks(self) -> np.ndarray | None:
+        """Each copy's current task index (multi-task envs), else ``None``."""
+        tasks = self._tasks()
+        return None if tasks is None else tasks.copy()
+
     def _labels(self, events: np.ndarray) -> np.ndarray:
         if self._label_of is not None:
             if len(events) and (events.min() < 0 or events.max() >= len(self._label_of)):
@@ -577,17 +606,10 @@ class VectorCrossProduct(VectorEnv):
         observe = self.world.observe
         for k in np.unique(fn_ids[fn_ids >= 0]).tolist():
             where = np.flatnonzero(fn_ids == k)
-            rewards[where] = self._evaluate(self.machine.reward_fns[k], observe(states[where]),
+            rewards[where] = evaluate_reward(self.machine.reward_fns[k], observe(states[where]),
                                             actions[where], observe(next_states[where]))
         return rewards
 
-    @staticmethod
-    def _evaluate(fn: Any, s: np.ndarray, a: np.ndarray, s2: np.ndarray) -> np.ndarray:
-        """One callable reward on a batch of ground transitions."""
-        if getattr(fn, "crm_batched", False):
-            return np.asarray(fn(s, a, s2), dtype=np.float64).reshape(len(a))
-        return np.array([float(fn(x, int(b), y)) for x, b, y in zip(s, a, s2)],
-                        dtype=np.float64)
 
     # ------------------------------------------------------------------ infos
 
@@ -735,7 +757,7 @@ class VectorCrossProduct(VectorEnv):
             observe = self.world.observe
             for k in np.unique(fn[fn >= 0]).tolist():
                 copies = np.flatnonzero((fn == k).any(axis=1))
-                values = self._evaluate(machine.reward_fns[k], observe(t.states[copies]),
+                values = evaluate_reward(machine.reward_fns[k], observe(t.states[copies]),
                                         t.actions[copies], observe(t.next_states[copies]))
                 rewards[copies] = np.where(fn[copies] == k, values[:, None], rewards[copies])
         u_rows, c_rows = space.decode(tr.rows)

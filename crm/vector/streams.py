@@ -105,11 +105,14 @@ class CopyStreams:
         """
         if k > self.size:
             raise ValueError(f"cannot peek {k} values with a buffer of {self.size}")
-        low = self._pos > self.size - k
-        if low.any():
-            self._refill(np.flatnonzero(low))
-        cols = self._pos[:, None] + np.arange(k)
-        return self._buf[self._rows[:, None], cols]
+        if self._pos.max(initial=0) > self.size - k:
+            self._refill(np.flatnonzero(self._pos > self.size - k))
+        flat = self._buf.reshape(-1)
+        start = self._rows * self.size + self._pos
+        out = np.empty((len(start), k))
+        for i in range(k):
+            out[:, i] = flat.take(start + i)
+        return out
 
     def advance(self, used: np.ndarray) -> None:
         """Consume ``used[i]`` uniforms of copy ``i`` (after :meth:`peek`)."""

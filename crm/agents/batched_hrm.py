@@ -1,0 +1,319 @@
+"""Batched hierarchical RMs: ``R`` independent :class:`~crm.agents.hrm.HRMAgent` runs at once.
+
+:class:`BatchedHRMAgent` is :class:`~crm.agents.hrm.HRMAgent` (``option_learning="all"``, its
+default and the JAIR code's) for ``R`` runs on the ``R`` copies of a
+:class:`~crm.vector.VectorCrossProduct`: per run a controller table ``(ground states,
+options)`` and option policies ``(options, ground states, actions)``, the same options (one
+per edge between different machine states, failure edges left out unless
+``failure_options=True``), the same off-policy option updates (every option whose start is
+possible after the previous step's label learns from each step, with ``r_max`` / ``r_min``
+on reaching its target / another state), the same SMDP controller updates, and each run's
+random stream drawn as the single agent with the same seed draws it -- so a batch reproduces
+the single runs step for step. Reward machines only (a counting machine's options depend on
+the configurations a run meets).
+
+>>> from gridworlds.batched import make_office_vector
+>>> agent = BatchedHRMAgent(make_office_vector(4, "Coffee"), seeds=range(4))
+>>> [(o.start[0], o.target[0]) for o in agent.options]       # get coffee, go to the office
+[(0, 1), (1, -1)]
+>>> history = agent.learn(total_steps=2000)
+>>> history.rewards.shape, agent.num_timesteps
+((4, 2000), 2000)
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from crm.agents.batched import BatchedQLearningAgent, pick_ties, row_max, row_view, rows_of
+from crm.agents.hrm import Option
+from crm.vector.crossproduct import VectorCrossProduct, VectorTransition, evaluate_reward
+
+__all__ = ["BatchedHRMAgent"]
+
+
+class BatchedHRMAgent(BatchedQLearningAgent):
+    """Tabular HRM, one independent run per copy of a vector env (see the module docstring).
+
+    Args:
+        env: a :class:`~crm.vector.VectorCrossProduct` over a tabular world and a reward
+            machine.
+        epsilon: exploration rate of the controller and the options.
+        learning_rate: step size of both levels.
+        discount_factor: discount of both levels.
+        initial_q: initial value of every controller and option entry.
+        r_max: added to an option's reward when it reaches its target.
+        r_min: added when the machine moves elsewhere.
+        failure_options: also make options for edges into a terminal state that pay
+            ``<= 0``.
+        seeds: one seed per run (an int ``s``: ``s, s + 1, ...``).
+        shaping: as :class:`~crm.agents.batched.BatchedQLearningAgent` (the controller
+            learns from the shaped reward, the options from the machine's).
+        dtype: the tables' float type.
+
+    Raises:
+        TypeError: a counting reward machine, or not a vector cross-product.
+        ValueError: a hyper-parameter out of range, or ``r_max < r_min``.
+
+    Example:
+        >>> from gridworlds.batched import make_office_vector
+        >>> agent = BatchedHRMAgent(make_office_vector(2, "Patrol"), seeds=[0, 1])
+        >>> agent.controller.shape, agent.policies.shape   # runs x ... (4 options)
+        ((2, 108, 4), (2, 4, 108, 4))
+    """
+
+    def __init__(self, env: VectorCrossProduct, epsilon: float = 0.1,
+                 learning_rate: float = 0.5, discount_factor: float = 0.9, *,
+                 initial_q: float = 2.0, r_max: float = 1.0, r_min: float = 0.0,
+                 failure_options: bool = False, seeds: int | Sequence[int | None] = 0,
+                 shaping: Sequence[Any] | None = None, dtype: Any = np.float64) -> None:
+        if isinstance(env, VectorCrossProduct) and env.machine.n_counters:
+            raise TypeError("BatchedHRMAgent learns on reward machines; for a counting reward "
+                            "machine use crm.agents.hrm.HRMAgent, whose options follow the "
+                            "configurations a run meets")
+        for name, value in (("r_max", r_max), ("r_min", r_min)):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+                    np.isfinite(value)):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        if r_max < r_min:
+            raise ValueError(f"r_max ({r_max}) must not be below r_min ({r_min})")
+        self.r_max, self.r_min = float(r_max), float(r_min)
+        self.failure_options = bool(failure_options)
+        super().__init__(env, epsilon, learning_rate, discount_factor, initial_q=initial_q,
+                         seeds=seeds, shaping=shaping, dtype=dtype)
+
+    # ------------------------------------------------------------------ set-up
+
+    def _init_tables(self) -> None:
+        # no Q table of configurations: the controller and the option policies (_build)
+        self.q = np.zeros((self.n_runs, 0, 0, self.n_actions), dtype=self.dtype)
+
+    def _build(self) -> None:
+        super()._build()
+        machine = self.machine
+        n_u = len(machine.nonterminal_states)
+        options: list[Option] = []
+        ids: dict[Option, int] = {}
+        of_state: list[list[int]] = []
+        for ui in range(n_u):  # in the order of counterfactual_configurations(): states
+            u = machine.states[ui]
+            found: list[int] = []
+            edges = machine.table[ui, :, 0]
+            for edge in sorted(set(edges[edges >= 0].tolist())):
+                target = machine.states[machine.edge_target[edge]]
+                if target == u:
+                    continue
+                if (not self.failure_options and machine.edge_terminal[edge]
+                        and machine.edge_fn[edge] < 0 and machine.edge_reward[edge] <= 0):
+                    continue  # a failure edge
+                option = Option((u, ()), (target, ()))
+                if option not in ids:
+                    ids[option] = len(options)
+                    options.append(option)
+                if ids[option] not in found:
+                    found.append(ids[option])
+            of_state.append(found)
+        #: the options, in the single agent's order (ids are positions).
+        self.options = options
+        n_o = len(options)
+        width = max([len(f) for f in of_state] + [1])
+        self._opts = np.full((n_u + len(machine.terminal_states), width), 0, dtype=np.int64)
+        self._n_opts = np.zeros(len(self._opts), dtype=np.int64)
+        for ui, found in enumerate(of_state):
+            self._opts[ui, :len(found)] = found
+            self._n_opts[ui] = len(found)
+        self._pad = np.arange(width)[None, :] >= self._n_opts[:, None]
+        # start states (j) of the options, in option order of first appearance
+        starts = list(dict.fromkeys(machine.index[o.start[0]] for o in options))
+        self._start_state = np.array(starts, dtype=np.int64)
+        where = {s: j for j, s in enumerate(starts)}
+        self._start_of = np.array([where[machine.index[o.start[0]]] for o in options],
+                                  dtype=np.int64)
+        target = np.array([machine.index[o.target[0]] for o in options], dtype=np.int64)
+        # what every label does to every start state
+        n_labels = machine.table.shape[1]
+        table = machine.table[:, :, 0]
+        edges = table[self._start_state] if len(starts) else np.zeros((0, n_labels), int)
+        edges = edges.T  # (labels, starts)
+        ok = edges >= 0
+        safe = np.where(ok, edges, 0)
+        nxt = np.where(ok, machine.edge_target[safe], -1)
+        self._ok = ok
+        self._next_state = nxt
+        self._edge_of = edges
+        self._reward = np.where(ok, machine.edge_reward[safe], 0.0)
+        self._fn = np.where(ok, machine.edge_fn[safe], -1)
+        self._has_fn = bool((self._fn >= 0).any())
+        self._left = nxt != self._start_state[None, :]  # the start state changed
+        self._reached = nxt[:, self._start_of] == target[None, :]
+        # which start states are possible next, after a label
+        self._possible_after = (ok[:, :, None] & (nxt[:, :, None]
+                                                  == self._start_state[None, None, :])).any(1)
+        n, g = self.n_runs, self.n_ground
+        self.controller = np.full((n, g, n_o), self.initial_q, dtype=self.dtype)
+        self.policies = np.full((n, n_o, g, self.n_actions), self.initial_q, dtype=self.dtype)
+        self._pf = self.policies.reshape(-1)
+        self._pv = row_view(self.policies) if n_o else None
+        self._cf_flat = self.controller.reshape(-1)
+        self._n_o = n_o
+        self._option = np.full(n, -1, dtype=np.int64)
+        self._running = np.zeros(n, dtype=bool)
+        self._start_k = np.zeros(n, dtype=np.int64)
+        self._start_g = np.zeros(n, dtype=np.int64)
+        self._acc = np.zeros(n)
+        self._disc = np.ones(n)
+        self._possible = np.ones((n, len(starts)), dtype=bool)
+        self._last = (np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64))
+
+    def memory_per_run(self) -> int:
+        """Bytes of one run's controller, option policies and random buffer.
+
+        Example:
+            >>> from gridworlds.batched import make_office_vector
+            >>> BatchedHRMAgent(make_office_vector(2, "Coffee")).memory_per_run()
+            12736
+        """
+        return int(self.controller[0].nbytes + self.policies[0].nbytes
+                   + self.streams._buf[0].nbytes)
+
+    # ------------------------------------------------------------------ acting
+
+    def _controller_values(self, g: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """``controller[run, g, options of k]``, padded with ``-inf``."""
+        opts = self._opts[k]
+        cells = (self._runs_g + g)[:, None] * self._n_o + opts
+        values = self._cf_flat[cells].astype(np.float64)
+        return np.where(self._pad[k], -np.inf, values)
+
+    def _act(self, g: np.ndarray, k: np.ndarray, epsilon: float,
+             active: np.ndarray | None) -> np.ndarray:
+        live = np.ones(self.n_runs, dtype=bool) if active is None else active
+        need = live & (~self._running | (self._start_k != k))
+        if need.any():
+            has = need & (self._n_opts[k] > 0)
+            values = self._controller_values(g, k) if self._n_o else None
+            if has.any():
+                choice = self._choose(values, epsilon, has, self._n_opts[k])
+                chosen = self._opts[k, np.minimum(choice, self._opts.shape[1] - 1)]
+            else:
+                chosen = np.full(self.n_runs, -1, dtype=np.int64)
+            self._option = np.where(has, chosen, np.where(need, -1, self._option))
+            self._running = self._running | need
+            self._start_k = np.where(need, k, self._start_k)
+            self._start_g = np.where(need, g, self._start_g)
+            self._acc = np.where(need, 0.0, self._acc)
+            self._disc = np.where(need, 1.0, self._disc)
+        option = self._option
+        plain = option < 0  # no option here: one uniform, a random action
+        u = self.streams.peek(2 if epsilon else 1)
+        if self._n_o:
+            rows = (self._runs * self._n_o + np.maximum(option, 0)) * self.n_ground + g
+            values = rows_of(self._pv, rows, self.n_actions, self.dtype)
+            greedy, several = pick_ties(values, row_max(values), u[:, 1] if epsilon else u[:, 0])
+        else:
+            greedy = np.zeros(self.n_runs, dtype=np.int64)
+            several = np.zeros(self.n_runs, dtype=bool)
+        if epsilon:
+            explore = u[:, 0] < epsilon
+            action = np.where(explore, (u[:, 1] * self.n_actions).astype(np.int64), greedy)
+            used = 1 + (explore | several)
+        else:
+            action, used = greedy, several.astype(np.int64)
+        action = np.where(plain, (u[:, 0] * self.n_actions).astype(np.int64), action)
+        used = np.where(plain, 1, used)
+        self.streams.advance(np.where(live, used, 0))
+        return action
+
+    # ------------------------------------------------------------------ learning
+
+    def _learn(self, g, k, a, r, g2, k2, t: VectorTransition, active) -> None:
+        live = np.ones(self.n_runs, dtype=bool) if active is None else active
+        if self._n_o:
+            self._learn_options(g, a, g2, t, live)
+        self._last = (np.where(live, g2, self._last[0]), np.where(live, k2, self._last[1]))
+        acc = self._acc + self._disc * r
+        disc = self._disc * self.discount_factor
+        self._acc = np.where(live & self._running, acc, self._acc)
+        self._disc = np.where(live & self._running, disc, self._disc)
+        closing = live & self._running & ((k2 != k) | t.terminated)
+        if closing.any():
+            self._close(closing, g2, k2, t.terminated)
+
+    def _learn_options(self, g, a, g2, t: VectorTransition, live) -> None:
+        labels = t.labels
+        start_of = self._start_of
+        ok = self._ok[labels]
+        rewards = self._reward[labels]
+        if self._has_fn:
+            rewards = self._callable_rewards(rewards, labels, t)
+        machine_end = self.machine.edge_terminal[t.edges]
+        ground_ended = t.terminated & ~machine_end
+        ended = self._left[labels] | ground_ended[:, None]
+        reached = self._reached[labels]
+        ended_o = ended[:, start_of]
+        bonus = np.where(reached, self.r_max, np.where(ended_o, self.r_min, 0.0))
+        update = (ok & self._possible)[:, start_of] & live[:, None]
+        real = t.next_u
+        self._possible = np.where(
+            live[:, None], self._possible_after[labels]
+            | (real[:, None] == self._start_state[None, :]), self._possible)
+        n_o, n_g, n_a = self._n_o, self.n_ground, self.n_actions
+        run_o = (self._runs * n_o)[:, None] + np.arange(n_o)[None, :]
+        rows2 = run_o * n_g + g2[:, None]
+        best = row_max(rows_of(self._pv, rows2, n_a, self.dtype))
+        bootstrap = np.where(ended_o, 0.0, best)
+        target = rewards[:, start_of] + bonus + self.discount_factor * bootstrap
+        cells = (run_o * n_g + g[:, None]) * n_a + a[:, None]
+        old = self._pf[cells]
+        new = old + self.learning_rate * (target - old)
+        self._pf[cells] = np.where(update, new, old)
+
+    def _callable_rewards(self, rewards: np.ndarray, labels: np.ndarray,
+                          t: VectorTransition) -> np.ndarray:
+        fn = self._fn[labels]
+        rewards = rewards.copy()
+        observe = self.world.observe
+        for k in np.unique(fn[fn >= 0]).tolist():
+            copies = np.flatnonzero((fn == k).any(axis=1))
+            values = evaluate_reward(self.machine.reward_fns[k], observe(t.states[copies]),
+                                     t.actions[copies], observe(t.next_states[copies]))
+            rewards[copies] = np.where(fn[copies] == k, values[:, None], rewards[copies])
+        return rewards
+
+    def _close(self, closing: np.ndarray, g2: np.ndarray, k2: np.ndarray,
+               terminated: np.ndarray) -> None:
+        """The controller's SMDP update of the options that end (bootstrap unless
+        terminated)."""
+        update = closing & (self._option >= 0)
+        if update.any() and self._n_o:
+            target = self._acc.copy()
+            boot = update & ~terminated & (self._n_opts[k2] > 0)
+            if boot.any():
+                best = row_max(self._controller_values(g2, k2))
+                target = np.where(boot, target + self._disc * np.where(boot, best, 0.0), target)
+            cells = (self._runs_g + self._start_g) * self._n_o + np.maximum(self._option, 0)
+            old = self._cf_flat[cells]
+            new = old + self.learning_rate * (target - old)
+            self._cf_flat[cells] = np.where(update, new, old)
+        self._running = self._running & ~closing
+
+    def _episode_start(self, mask: np.ndarray) -> None:
+        self._running = self._running & ~mask
+        self._possible = np.where(mask[:, None], True, self._possible)
+
+    def _episode_end(self, t: VectorTransition, done: np.ndarray, g2: np.ndarray,
+                     k2: np.ndarray) -> None:
+        # cut off by the time limit: the option still running bootstraps
+        cut = done & self._running
+        if cut.any():
+            self._close(cut, g2, k2, np.zeros(self.n_runs, dtype=bool))
+
+    def _episode_cut(self, cut: np.ndarray) -> None:
+        cut = cut & self._running
+        if cut.any():
+            self._close(cut, self._last[0], self._last[1], np.zeros(self.n_runs, dtype=bool))
+        self._running = np.zeros(self.n_runs, dtype=bool)
