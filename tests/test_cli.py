@@ -140,3 +140,32 @@ def test_tune_command_records_the_study(tmp_path, capsys):
     assert len(data["trials"]) == 2 and data["attrs"]["metric"] == "success_rate"
     assert cli.main(["tune", "puck-crm", "--algo", "PPO", "--trials", "1"]) == 2
     assert "no search space" in capsys.readouterr().err
+
+
+def test_office_runs_the_same_on_both_engines(tmp_path, capsys):
+    args = ["run", "office", "--no-progress", "--steps", "800", "--every", "200", "--seeds", "2"]
+    assert cli.main([*args, "--out", str(tmp_path / "b")]) == 0  # batched, the default
+    assert cli.main([*args, "--out", str(tmp_path / "s"), "--engine", "single"]) == 0
+    assert read_csv(tmp_path / "b" / "curves.csv") == read_csv(tmp_path / "s" / "curves.csv")
+
+
+def test_run_office_jair_writes_curves_table_and_plot(tmp_path, capsys):
+    published = tmp_path / "published"
+    published.mkdir()
+    (published / "office-single-crm.txt").write_text("1\t0.1\t0.2\t0.3\n2\t0.4\t0.95\t1.0\n")
+    out = tmp_path / "out"
+    assert cli.main(["run", "office-jair", "--methods", "crm,hrm-rs", "--experiments", "single",
+                     "--seeds", "2", "--steps", "2000", "--out", str(out), "--published",
+                     str(published), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    crm_row = next(line for line in text.splitlines() if line.startswith("| crm |"))
+    hrm_row = next(line for line in text.splitlines() if line.startswith("| hrm-rs |"))
+    assert "/ 0.95" in crm_row and crm_row.endswith("/ 2k |")  # beside the published curve
+    assert "/" not in hrm_row.split("|")[2]  # no published curve for it here
+    lines = (out / "office-single-crm.txt").read_text().splitlines()
+    assert len(lines) == 2 and lines[-1].split("\t")[0] == "2"  # 2000 steps: points at 1k, 2k
+    assert (out / "office-single-hrm-rs.txt").exists() and (out / "office-single.png").exists()
+    record = json.loads((out / "run.json").read_text())
+    assert record["seeds"] == 2 and record["batches"][0]["runs"] == 2
+    assert (out / "summary.md").read_text().strip() in text
+    assert json.loads((out / "normalisers.json").read_text())["office-single"]["CoffeeMail"] > 0

@@ -244,6 +244,9 @@ class BatchedQLearningAgent:
             :class:`~crm.shaping.PotentialShaping` or ``None`` per run.
         dtype: the Q tables' float type (``float32`` halves their memory; the runs are then
             no longer bit-identical to the single agent's).
+        max_counter: counting machines: the largest counter the tables start with room for
+            (default: see :class:`~crm.vector.ConfigurationSpace`); a run that counts
+            further grows every table, as the single agent's table grows.
 
     Raises:
         TypeError: ``env`` is not a vector cross-product.
@@ -264,7 +267,8 @@ class BatchedQLearningAgent:
     def __init__(self, env: VectorCrossProduct, epsilon: float = 0.1,
                  learning_rate: float = 0.5, discount_factor: float = 0.9, *,
                  initial_q: float = 2.0, seeds: int | Sequence[int | None] = 0,
-                 shaping: Sequence[Any] | None = None, dtype: Any = np.float64) -> None:
+                 shaping: Sequence[Any] | None = None, dtype: Any = np.float64,
+                 max_counter: int | None = None) -> None:
         if not isinstance(env, VectorCrossProduct):
             raise TypeError(f"{type(self).__name__} learns on a crm.vector.VectorCrossProduct, "
                             f"got {type(env).__name__}")
@@ -295,7 +299,7 @@ class BatchedQLearningAgent:
         self._action_start = int(env.single_action_space.start)
         self.num_timesteps = 0
         self._runs = np.arange(n)
-        self.space = ConfigurationSpace(self.machine)
+        self.space = ConfigurationSpace(self.machine, max_counter)
         self.n_ground = int(world.n_states)
         self.dtype = np.dtype(dtype)
         self._init_tables()
@@ -428,7 +432,8 @@ class BatchedQLearningAgent:
         """A hook: the runs in ``done`` finished their episode on ``t``."""
 
     def _run(self, learn: bool, episodes: int | None, steps: int | None,
-             record_rewards: bool, reset_seeds: list[int | None]) -> BatchedHistory:
+             record_rewards: bool, reset_seeds: list[int | None],
+             progress: bool = False) -> BatchedHistory:
         for name, value in (("total_episodes", episodes), ("total_steps", steps)):
             if value is not None and (isinstance(value, bool) or not isinstance(
                     value, numbers.Integral) or value < 1):
@@ -451,7 +456,16 @@ class BatchedQLearningAgent:
         active = None
         taken = np.zeros(n, dtype=np.int64)
         t_step = 0
+        bar = None
+        if progress and steps is not None:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=steps, unit="step", leave=False,
+                       desc=f"{type(self).__name__} x {n}")
+            tick = max(1, steps // 200)
         while t_step < limit:
+            if bar is not None and t_step % tick == 0:
+                bar.update(min(tick, steps - bar.n))
             if episodes is not None:
                 running = finished < episodes
                 if not running.any():
@@ -496,6 +510,8 @@ class BatchedQLearningAgent:
                 self._episode_start(done)
             else:
                 g, k = g2, k2
+        if bar is not None:
+            bar.close()
         if learn:
             cut = length > 0
             if cut.any():
@@ -512,7 +528,7 @@ class BatchedQLearningAgent:
         self._update(g, k, a, r, g2, k2, t, active)
 
     def learn(self, total_steps: int | None = None, total_episodes: int | None = None,
-              record_rewards: bool = True) -> BatchedHistory:
+              record_rewards: bool = True, progress_bar: bool = False) -> BatchedHistory:
         """Train every run for ``total_steps`` steps (or ``total_episodes`` episodes each).
 
         As the single agent's ``learn``, each call starts new episodes (the first call
@@ -523,24 +539,32 @@ class BatchedQLearningAgent:
             total_steps: the steps of each run.
             total_episodes: the episodes of each run (runs that are done wait).
             record_rewards: keep every step's reward (``(R, steps)`` floats).
+            progress_bar: show a progress bar (with ``total_steps``).
 
         Returns:
             the :class:`BatchedHistory`.
         """
         seeds, self._reset_seeds = self._reset_seeds or [None] * self.n_runs, None
-        return self._run(True, total_episodes, total_steps, record_rewards, seeds)
+        return self._run(True, total_episodes, total_steps, record_rewards, seeds, progress_bar)
 
-    def evaluate(self, n_episodes: int = 10, seed: int | None = None,
+    def evaluate(self, n_episodes: int = 10, seed: int | Sequence[int] | None = None,
                  max_steps: int | None = None) -> BatchedHistory:
         """Run every run's greedy policy for ``n_episodes`` episodes (no learning).
 
         Args:
             n_episodes: episodes per run.
-            seed: the seed of every copy's first reset (default: the streams continue).
+            seed: the seed of every copy's first reset, or one per run (default: the
+                streams continue).
             max_steps: stop each run after this many steps in all.
         """
-        seeds = [seed] * self.n_runs if seed is not None else (
-            self._reset_seeds or [None] * self.n_runs)
+        if seed is None:
+            seeds = self._reset_seeds or [None] * self.n_runs
+        elif isinstance(seed, numbers.Integral):
+            seeds = [int(seed)] * self.n_runs
+        else:
+            seeds = [int(s) for s in seed]
+            if len(seeds) != self.n_runs:
+                raise ValueError(f"give one seed, or one per run ({self.n_runs})")
         if seed is None:
             self._reset_seeds = None
         return self._run(False, n_episodes, max_steps, True, seeds)

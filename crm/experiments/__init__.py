@@ -10,6 +10,7 @@ Modules: :mod:`~crm.experiments.cases` (the case studies as data),
 Ray), :mod:`~crm.experiments.results` (curves per algorithm, CSV),
 :mod:`~crm.experiments.stats` (IQM, bootstrap CIs, probability of improvement, profiles),
 :mod:`~crm.experiments.plots`, :mod:`~crm.experiments.report`, :mod:`~crm.experiments.tune`
-(Optuna), :mod:`~crm.experiments.tabular` (``crm run office`` / ``letter``) and
+(Optuna), :mod:`~crm.experiments.tabular` (``crm run office`` / ``letter``),
+:mod:`~crm.experiments.jair` (the JAIR protocol: ``crm run office-jair`` / ``craft-jair``) and
 :mod:`~crm.experiments.cli`.
 """

@@ -4,7 +4,9 @@ Experiments live in :data:`EXPERIMENTS`, a dict ``name -> Experiment``; adding a
 sub-command of ``crm run``:
 
 * ``crm run office`` / ``crm run letter`` -- tabular Q-learning vs counterfactual Q-learning
-  against the exact optimum (:mod:`crm.experiments.tabular`);
+  against the exact optimum (:mod:`crm.experiments.tabular`), on the batched engine;
+* ``crm run office-jair`` / ``crm run craft-jair`` -- the JAIR 2022 protocol, six methods,
+  multi-task and single-task, against the published curves (:mod:`crm.experiments.jair`);
 * ``crm run puck-rm`` -- case study 1, the sequential task (RM): DQN, C-DQN, A2C, PPO;
 * ``crm run puck-crm`` -- case study 2, the counting task (CRM): DDPG, TD3, SAC, their
   counterfactual versions, A2C and PPO.
@@ -19,7 +21,7 @@ gets ``curves.csv``, ``summary.md`` and figures (:mod:`crm.experiments.report`).
 (:mod:`crm.experiments.tune`) in a SQLite file that several processes can share.
 
 >>> sorted(EXPERIMENTS)
-['letter', 'office', 'puck-crm', 'puck-rm']
+['craft-jair', 'letter', 'office', 'office-jair', 'puck-crm', 'puck-rm']
 >>> main(["run", "office", "--help"])  # doctest: +ELLIPSIS
 usage: crm run office [-h] ...
 0
@@ -37,6 +39,7 @@ from pathlib import Path
 
 from crm.errors import closest
 from crm.experiments.cases import CASES, CaseStudy, fast_mode, get_case
+from crm.experiments.jair import JairExperiment
 from crm.experiments.tabular import LETTER, OFFICE, positive_int
 
 __all__ = ["EXPERIMENTS", "CaseStudyExperiment", "Experiment", "main"]
@@ -290,6 +293,10 @@ EXPERIMENTS: dict[str, Experiment] = {
         "exact optimum",
         experiment, experiment.add_arguments)
        for experiment in (OFFICE, LETTER)},
+    **{f"{world}-jair": Experiment(
+        f"the JAIR 2022 protocol on {world}: QL, QL+RS, CRM, CRM+RS, HRM, HRM+RS, multi-task "
+        "and single-task, against the published curves", JairExperiment(world),
+        JairExperiment(world).add_arguments) for world in ("office", "craft")},
     "puck-rm": Experiment("case study 1: SB3 agents vs counterfactual DQN on the sequential "
                           "PuckWorld task (an RM)",
                           CaseStudyExperiment(1), CaseStudyExperiment(1).add_arguments),

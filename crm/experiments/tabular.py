@@ -32,6 +32,23 @@ __all__ = ["AGENTS", "LETTER", "OFFICE", "TabularExperiment", "positive_int"]
 AGENTS = {"QL": "QLearningAgent", "CQL": "CounterfactualQLearningAgent"}
 
 
+def _train_batched(make_vector: Callable, agent: str, seeds: list[int], steps: int,
+                   every: int, progress: bool) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """All seeds of one (task, agent) as one batch: the runs of :func:`_train`, exactly."""
+    from crm.agents import batched
+
+    env = make_vector(len(seeds))
+    learner = getattr(batched, "Batched" + AGENTS[agent])(env, seeds=seeds)
+    history = learner.learn(total_steps=steps, progress_bar=progress)
+    at, rates = history.curves(every=every)
+    greedy = learner.evaluate(10, seed=seeds, max_steps=min(steps, 2000))
+    out = []
+    for r in range(len(seeds)):
+        lengths = greedy.run(r).lengths
+        out.append((at, rates[r], float(lengths.mean()) if len(lengths) else float("inf")))
+    return out
+
+
 def _train(make_env: Callable, agent: str, seed: int, steps: int, every: int,
            progress: bool) -> tuple[np.ndarray, np.ndarray, float]:
     """One training run: ``(curve steps, reward per step, greedy episode length)``."""
@@ -63,6 +80,10 @@ class TabularExperiment:
         description: what is learned, for the help text.
         out: default output folder.
         solve_kwargs: arguments of :func:`crm.solve.solve` (e.g. a counter bound).
+        make_vectors: returns ``{task name: function num_envs -> VectorCrossProduct}`` for
+            the batched engine (``--engine batched``, the default when given): every seed of
+            a (task, agent) is one run of one batched agent, the same run as the single
+            agent's with that seed, step for step.
         baseline: ``"zero"`` normalises reward per step by the optimum's (the published
             metric); ``"random"`` maps the uniformly random policy to 0 and the optimum to 1
             (for tasks whose optimal reward per step is not positive).
@@ -97,6 +118,7 @@ class TabularExperiment:
     description: str = ""
     solve_kwargs: dict = field(default_factory=dict)
     baseline: str = "zero"
+    make_vectors: Callable[[], dict[str, Callable]] | None = None
 
     @functools.cached_property
     def tasks(self) -> dict[str, Callable]:
@@ -119,9 +141,14 @@ class TabularExperiment:
                             min(2, os.cpu_count() or 1),
                             help="parallel training processes (default: up to 2)")
         parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+        engines = ("batched", "single") if self.make_vectors is not None else ("single",)
+        parser.add_argument("--engine", choices=engines, default=engines[0],
+                            help="batched: all seeds of a task and agent as one batch of "
+                                 "array-stepped runs (the same runs as single, faster); "
+                                 f"single: one agent per run (default {engines[0]})")
 
     def train(self, seeds: int, steps: int, every: int, jobs: int = 1,
-              progress: bool = True) -> tuple[dict, dict]:
+              progress: bool = True, engine: str = "single") -> tuple[dict, dict]:
         """Solve every task and train every agent on it for each seed.
 
         Returns:
@@ -141,6 +168,21 @@ class TabularExperiment:
         runs = [(task, agent, seed) for task in self.tasks for agent in AGENTS
                 for seed in range(seeds)]
         results: dict[tuple[str, str, int], tuple] = {}
+        if engine == "batched":
+            if self.make_vectors is None:
+                raise ValueError(f"{self.title} has no batched engine (make_vectors)")
+            vectors = self.make_vectors()
+            with tqdm(total=len(runs), desc=f"crm run {self.title}", unit="run",
+                      disable=not progress) as bar:
+                for task in self.tasks:
+                    for agent in AGENTS:
+                        bar.set_postfix_str(f"{task} {agent} x {seeds} seeds")
+                        out = _train_batched(vectors[task], agent, list(range(seeds)), steps,
+                                             every, False)
+                        for seed, result in enumerate(out):
+                            results[task, agent, seed] = result
+                        bar.update(seeds)
+            return {run: results[run] for run in runs}, optimum
         with tqdm(total=len(runs), desc=f"crm run {self.title}", unit="run",
                   disable=not progress) as bar:
             if jobs == 1:
@@ -166,7 +208,7 @@ class TabularExperiment:
             return 2
         t0 = time.perf_counter()
         results, optimum = self.train(args.seeds, args.steps, args.every, args.jobs,
-                                      not args.no_progress)
+                                      not args.no_progress, getattr(args, "engine", "single"))
         args.out.mkdir(parents=True, exist_ok=True)
         self._write_csv(args.out / "curves.csv", results, optimum)
         print(self.summary(results, optimum, args.seeds, args.steps, args.every))
@@ -275,6 +317,19 @@ def _office_tasks() -> dict[str, Callable]:
     return {task: functools.partial(make_office_task, task) for task in TASKS}
 
 
+def _office_vectors() -> dict[str, Callable]:
+    from gridworlds.batched import make_office_vector
+    from gridworlds.office import TASKS
+
+    return {task: functools.partial(make_office_vector, task=task) for task in TASKS}
+
+
+def _letter_vectors() -> dict[str, Callable]:
+    from gridworlds.batched import make_letter_vector
+
+    return {"count": functools.partial(make_letter_vector, task="count")}
+
+
 def _letter_tasks() -> dict[str, Callable]:
     from gridworlds.letter import make_letter_task
 
@@ -283,8 +338,10 @@ def _letter_tasks() -> dict[str, Callable]:
 
 #: the OfficeWorld experiment (``crm run office``).
 OFFICE = TabularExperiment("office", _office_tasks, steps=50_000, seeds=5, every=1000,
-                           out="results/office", description="the four OfficeWorld tasks")
+                           out="results/office", description="the four OfficeWorld tasks",
+                           make_vectors=_office_vectors)
 #: the LetterWorld counting experiment (``crm run letter``).
 LETTER = TabularExperiment("letter", _letter_tasks, steps=50_000, seeds=5, every=500,
                            out="results/letter", solve_kwargs={"counter_bound": 40},
-                           baseline="random", description="the LetterWorld counting task")
+                           baseline="random", description="the LetterWorld counting task",
+                           make_vectors=_letter_vectors)

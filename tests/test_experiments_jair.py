@@ -7,13 +7,17 @@ import numpy as np
 import pytest
 
 from crm.agents.tabular import CounterfactualQLearningAgent, QLearningAgent
-from crm.jair_protocol import (
+from crm.experiments.jair import (
+    EXPERIMENTS,
     METHODS,
     WINDOWS,
     ProtocolCurves,
     TaskSet,
+    craft_task_sets,
     normalised_curve,
+    office_task_set,
     read_published_curve,
+    run_batched,
     run_one,
     run_protocol,
 )
@@ -118,3 +122,44 @@ def test_published_curves(tmp_path):
     path.write_text("1.0\t0.1\t0.2\n")
     with pytest.raises(ValueError, match="line 1: expected four numbers"):
         read_published_curve(path)
+
+
+# ----------------------------------------------------------------------------- batched engine
+
+
+@pytest.mark.parametrize("methods", [("ql", "ql-rs"), ("crm", "crm-rs"), ("hrm", "hrm-rs")])
+def test_the_batched_engine_gives_the_single_engines_curves(methods):
+    office = office_task_set(multi_task=True)
+    batched = run_batched(office, methods, seeds=[0, 5], total_steps=2500, window=20,
+                          n_points=25)
+    for method in methods:
+        single = run_protocol(office, method, seeds=[0, 5], total_steps=2500, window=20,
+                              n_points=25, engine="single")
+        assert np.array_equal(batched[method].runs, single.runs)
+        assert batched[method].normalisers == single.normalisers
+    assert run_protocol(office, methods[0], seeds=[0, 5], total_steps=2500, window=20,
+                        n_points=25).runs.tolist() == batched[methods[0]].runs.tolist()
+
+
+def test_craft_maps_share_one_batch():
+    sets = craft_task_sets(multi_task=False, maps=[1, 3])
+    normalisers = {}
+    curves = run_batched(sets, ["crm"], seeds=[0, 1], total_steps=800, window=5,
+                         n_points=8, normalisers=normalisers)["crm"]
+    single = run_protocol(sets, "crm", seeds=[0, 1], total_steps=800, window=5, n_points=8,
+                          engine="single")
+    assert np.array_equal(curves.runs, single.runs) and curves.runs.shape == (4, 8)
+    assert set(normalisers) == {"craft-single-M1", "craft-single-M3"}
+    with pytest.raises(ValueError, match="one agent family"):
+        run_batched(sets, ["crm", "hrm"], seeds=[0], total_steps=10, window=1)
+    with pytest.raises(ValueError, match="share one make_vector"):
+        run_batched([sets[0], COFFEE], ["crm"], seeds=[0], total_steps=10, window=1)
+    with pytest.raises(ValueError, match="engine"):
+        run_protocol(COFFEE, "crm", seeds=[0], total_steps=10, window=1, engine="gpu")
+
+
+def test_experiments_are_the_papers():
+    assert EXPERIMENTS["office"].steps == 100_000 and EXPERIMENTS["office"].seeds == 60
+    assert EXPERIMENTS["craft"].steps == 2_000_000 and EXPERIMENTS["craft-single"].seeds == 6
+    assert [ts.layout for ts in craft_task_sets()] == list(range(1, 11))
+    assert office_task_set(False).names == ("CoffeeMail",)  # the paper's single task, t3

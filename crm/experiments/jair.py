@@ -1,0 +1,928 @@
+"""The evaluation protocol of the JAIR reward-machine paper, for one method on one task set.
+
+Toro Icarte et al. (`JAIR 2022 <https://arxiv.org/abs/2010.03950>`_) report learning curves
+of *normalised reward*:
+
+1. each finished episode's reward per step (episode reward / episode length) is divided by
+   its task's reward per step under the optimal policy run epsilon-greedily with
+   ``epsilon = 0.1``, from the exact solver. By default that is the same statistic as the
+   curve's, the expected reward per step *of an episode*
+   (:meth:`crm.solve.Solution.episode_reward_per_step`), so that the epsilon-greedy optimal
+   policy scores 1; ``normaliser="rate"`` uses the long-run rate ``E[return] / E[length]``
+   (:meth:`crm.solve.Solution.reward_per_step`) instead, under which it scores less than 1
+   (0.96 on the office coffee task, 0.88 on coffee-and-mail: short failed episodes count
+   as much as long successful ones in a per-episode mean);
+2. the curve is the running mean of that over the last ``window`` finished episodes,
+   sampled every 1% of training (0 before the first episode ends);
+3. the plotted band is the 25th, 50th and 75th percentile over runs (seeds, and maps for
+   CraftWorld).
+
+Multi-task runs draw the task of each episode round-robin over one ground env
+(:class:`~crm.multitask.MultiTaskCrossProduct`); each episode is normalised by its own
+task. The methods are tabular Q-learning on the cross-product (``"ql"``), counterfactual
+Q-learning (``"crm"``), hierarchical RMs (``"hrm"``), each also with automated reward
+shaping (``"-rs"``, :func:`crm.shaping.shape`). Rewards are the task's own (unshaped) in
+the curves, whatever the agent learns from.
+
+:func:`run_protocol` runs the protocol for a list of seeds (and task sets, e.g. one per
+CraftWorld map) and returns :class:`ProtocolCurves`; :func:`run_one` runs one of its runs,
+:func:`normalised_curve` turns recorded episodes into a curve, :func:`read_published_curve`
+reads the paper's summary files for comparison.
+
+Two engines run the same protocol: ``engine="single"`` trains one agent per run
+(:mod:`crm.agents.tabular`, :mod:`crm.agents.hrm`); ``engine="batched"`` (the default when
+the task sets can be batched, i.e. have ``make_vector``) trains every run of every given
+method at once on a :class:`~crm.vector.VectorCrossProduct` with the batched agents
+(:mod:`crm.agents.batched`, :mod:`crm.agents.batched_hrm`), whose runs are the single runs
+with the same seeds, step for step -- so both engines give the same curves, the batched one
+in a fraction of the time. :data:`EXPERIMENTS` holds the paper's four experiments (office
+and craft, multi-task and single-task) and :class:`JairExperiment` is the ``crm run
+office-jair`` / ``crm run craft-jair`` command.
+
+>>> from gridworlds.office import CoffeeTask, MailTask, OfficeLF, OfficeWorld
+>>> office = TaskSet("office-2", OfficeWorld, lambda: [CoffeeTask(), MailTask()], OfficeLF,
+...                  task_names=("coffee", "mail"))
+>>> curves = run_protocol(office, "crm", seeds=[0, 1], total_steps=3000, window=50)
+>>> curves.runs.shape, curves.steps[:3].tolist(), curves.percentiles.shape
+((2, 100), [30, 60, 90], (3, 100))
+>>> sorted(round(v, 4) for v in curves.normalisers.values())  # 1/29, 1/15 without exploring
+[0.0223, 0.0525]
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import numbers
+import platform
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from crm.automaton.machine import Machine
+from crm.crossproduct import CrossProduct
+
+__all__ = [
+    "EXPERIMENTS",
+    "METHODS",
+    "WINDOWS",
+    "JairExperiment",
+    "ProtocolCurves",
+    "TaskSet",
+    "craft_task_sets",
+    "normalised_curve",
+    "office_task_set",
+    "read_published_curve",
+    "run_batched",
+    "run_one",
+    "run_protocol",
+]
+
+#: the methods of the paper's tabular experiments.
+METHODS = ("ql", "ql-rs", "crm", "crm-rs", "hrm", "hrm-rs")
+#: the running-mean windows of the paper: (world, multi-task?) -> episodes.
+WINDOWS = {("office", True): 400, ("office", False): 100,
+           ("craft", True): 1000, ("craft", False): 100}
+
+
+@dataclass(frozen=True)
+class TaskSet:
+    """The tasks of one experiment over one ground world (one run's environment).
+
+    Attributes:
+        name: a name for the set (e.g. ``"office"`` or ``"craft-M3"``).
+        make_ground: builds the ground env (a fresh one per run).
+        make_machines: builds the task machines, in round-robin order (fresh per run).
+        make_lf: builds the labelling function.
+        task_names: one name per task (default ``"0"``, ``"1"``, ...).
+        max_steps: the episode time limit (the paper: 1000).
+        make_vector: builds the batched env of the batched engine, called as
+            ``make_vector(num_envs, layouts)`` with one :attr:`layout` per copy (task sets
+            with the same ``make_vector`` share one batch); ``None``: single engine only.
+        layout: what tells this task set's copies apart in a shared batch (a CraftWorld
+            map id).
+
+    Example:
+        >>> from gridworlds.office import PatrolTask, OfficeLF, OfficeWorld
+        >>> single = TaskSet("office-t4", OfficeWorld, lambda: [PatrolTask()], OfficeLF)
+        >>> single.names, single.multi_task
+        (('0',), False)
+    """
+
+    name: str
+    make_ground: Callable[[], gym.Env]
+    make_machines: Callable[[], Sequence[Machine]]
+    make_lf: Callable[[], Any]
+    task_names: tuple[str, ...] | None = None
+    max_steps: int = 1000
+    make_vector: Callable[[int, list], Any] | None = None
+    layout: Any = None
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The task names."""
+        if self.task_names is not None:
+            return tuple(self.task_names)
+        return tuple(str(i) for i in range(len(self.make_machines())))
+
+    @property
+    def multi_task(self) -> bool:
+        """Whether the set has more than one task."""
+        return len(self.names) > 1
+
+    def make_env(self) -> CrossProduct:
+        """The run's env: a cross-product, or a round-robin multi-task one."""
+        machines = list(self.make_machines())
+        if len(machines) == 1:
+            return CrossProduct(self.make_ground(), machines[0], self.make_lf(),
+                                max_steps=self.max_steps)
+        from crm.multitask import MultiTaskCrossProduct
+
+        return MultiTaskCrossProduct(self.make_ground(), machines, self.make_lf(),
+                                     max_steps=self.max_steps, names=self.names)
+
+    def normalisers(self, epsilon: float = 0.1, discount_factor: float = 0.9,
+                    statistic: str = "episode") -> dict[str, float]:
+        """Each task's reward per step of the epsilon-greedy optimal policy (exact solver).
+
+        Args:
+            epsilon: the exploration rate of the optimal policy.
+            discount_factor: the discount the policy is optimal for.
+            statistic: ``"episode"`` (the mean over episodes of return / length) or
+                ``"rate"`` (the long-run ``E[return] / E[length]``).
+
+        Example:
+            >>> from gridworlds.office import CoffeeTask, OfficeLF, OfficeWorld
+            >>> coffee = TaskSet("t1", OfficeWorld, lambda: [CoffeeTask()], OfficeLF)
+            >>> [round(coffee.normalisers(statistic=s)["0"], 4) for s in ("episode", "rate")]
+            [0.0525, 0.0548]
+        """
+        from crm.solve import solve
+
+        if statistic not in ("episode", "rate"):
+            raise ValueError(f"statistic must be 'episode' or 'rate', got {statistic!r}")
+        out = {}
+        for name, machine in zip(self.names, self.make_machines()):
+            env = CrossProduct(self.make_ground(), machine, self.make_lf(),
+                               max_steps=self.max_steps)
+            solution = solve(env, discount_factor)
+            out[name] = (solution.episode_reward_per_step(epsilon) if statistic == "episode"
+                         else solution.reward_per_step(epsilon))
+        return out
+
+
+@dataclass(frozen=True)
+class ProtocolCurves:
+    """Normalised-reward curves of one method on one or more task sets, over runs.
+
+    Attributes:
+        method: the method (one of :data:`METHODS`).
+        task_sets: the names of the task sets run.
+        seeds: the seeds run (each on every task set).
+        steps: the sample points, in training steps (every 1% of training).
+        runs: one curve per run (task set x seed, task sets outermost), shape
+            ``(n_runs, n_points)``.
+        normalisers: ``{"<task set>/<task>": reward per step}`` of every task.
+        percentiles: the 25th, 50th and 75th percentile over runs, shape ``(3, n_points)``.
+
+    Example:
+        >>> curves = ProtocolCurves("crm", ("a",), (0, 1), np.array([10, 20]),
+        ...                         np.array([[0.2, 0.8], [0.4, 1.0]]), {})
+        >>> curves.percentiles[1].round(6).tolist(), curves.first_reaching(0.85)
+        ([0.3, 0.9], 20)
+        >>> round(curves.median_at(15), 6)
+        0.3
+    """
+
+    method: str
+    task_sets: tuple[str, ...]
+    seeds: tuple[int, ...]
+    steps: np.ndarray
+    runs: np.ndarray
+    normalisers: dict[str, float]
+    percentiles: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "percentiles",
+                           np.percentile(self.runs, [25, 50, 75], axis=0))
+
+    def first_reaching(self, level: float = 0.9, percentile: int = 50) -> int | None:
+        """The first sample point where the 25th/50th/75th percentile reaches ``level``."""
+        row = self.percentiles[{25: 0, 50: 1, 75: 2}[percentile]]
+        hits = np.flatnonzero(row >= level)
+        return int(self.steps[hits[0]]) if len(hits) else None
+
+    def median_at(self, step: int) -> float:
+        """The median at the last sample point not after ``step``."""
+        i = np.searchsorted(self.steps, step, side="right") - 1
+        return float(self.percentiles[1, max(i, 0)])
+
+
+def normalised_curve(
+    ends: np.ndarray,
+    rates: np.ndarray,
+    total_steps: int,
+    window: int,
+    n_points: int = 100,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The running mean of normalised episode rewards, sampled ``n_points`` times.
+
+    Args:
+        ends: the training step at which each episode ended (non-decreasing).
+        rates: each episode's normalised reward per step.
+        total_steps: the training budget.
+        window: the running mean covers the last ``window`` episodes ended by a sample point.
+        n_points: the number of sample points, evenly spaced up to ``total_steps``.
+
+    Returns:
+        ``(steps, values)``; a value is 0 before the first episode ends.
+
+    Example:
+        >>> steps, values = normalised_curve(np.array([3, 5, 9]), np.array([0.0, 0.5, 1.0]),
+        ...                                  total_steps=10, window=2, n_points=5)
+        >>> steps.tolist(), values.tolist()
+        ([2, 4, 6, 8, 10], [0.0, 0.0, 0.25, 0.25, 0.75])
+    """
+    ends, rates = np.asarray(ends), np.asarray(rates, dtype=np.float64)
+    steps = np.round(np.arange(1, n_points + 1) * total_steps / n_points).astype(np.int64)
+    done = np.searchsorted(ends, steps, side="right")  # episodes ended by each point
+    total = np.concatenate([[0.0], np.cumsum(rates)])
+    first = np.maximum(done - window, 0)
+    count = done - first
+    values = np.where(count > 0, (total[done] - total[first]) / np.maximum(count, 1), 0.0)
+    return steps, values
+
+
+class _EpisodeRecorder(gym.Wrapper):
+    """Records, per finished episode: the step it ended at, its task, its unshaped reward
+    and length (the agent sees the env unchanged)."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.ends: list[int] = []
+        self.tasks: list[str] = []
+        self.returns: list[float] = []
+        self.lengths: list[int] = []
+        self._t = 0
+        self._ret = 0.0
+        self._len = 0
+        self._task = "0"
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._ret, self._len = 0.0, 0
+        self._task = str(info.get("task", "0"))
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._t += 1
+        self._ret += float(info.get("unshaped_reward", reward))
+        self._len += 1
+        if terminated or truncated:
+            self.ends.append(self._t)
+            self.tasks.append(self._task)
+            self.returns.append(self._ret)
+            self.lengths.append(self._len)
+        return obs, reward, terminated, truncated, info
+
+
+def _agent(method: str, env: gym.Env, seed: int, gamma: float, kwargs: dict) -> Any:
+    from crm.agents.hrm import HRMAgent
+    from crm.agents.tabular import CounterfactualQLearningAgent, QLearningAgent
+
+    cls = {"ql": QLearningAgent, "crm": CounterfactualQLearningAgent,
+           "hrm": HRMAgent}[method.removesuffix("-rs")]
+    return cls(env, discount_factor=gamma, seed=seed, **kwargs)
+
+
+def _check(method: str, total_steps: Any, window: Any) -> None:
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
+    for name, value in (("total_steps", total_steps), ("window", window)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+
+def run_one(
+    task_set: TaskSet,
+    method: str,
+    seed: int,
+    total_steps: int,
+    window: int,
+    *,
+    discount_factor: float = 0.9,
+    agent_kwargs: dict | None = None,
+    normalisers: dict[str, float] | None = None,
+    n_points: int = 100,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One run of the protocol: train ``method`` on ``task_set`` with ``seed``.
+
+    Args:
+        task_set: the tasks and world.
+        method: one of :data:`METHODS`.
+        seed: the agent's seed (it also seeds the env's first reset).
+        total_steps: the training budget in steps.
+        window: the running-mean window in episodes (see :data:`WINDOWS`).
+        discount_factor: the agents' (and the shaping's) discount.
+        agent_kwargs: more keyword arguments of the agent (``epsilon``, ``learning_rate``,
+            ``initial_q``, ...).
+        normalisers: the tasks' normalisers (default: :meth:`TaskSet.normalisers`).
+        n_points: the number of sample points.
+
+    Returns:
+        ``(steps, values)`` of the run's normalised-reward curve.
+
+    Raises:
+        ValueError: an unknown method or a non-positive budget or window.
+
+    Example:
+        >>> from gridworlds.office import CoffeeTask, OfficeLF, OfficeWorld
+        >>> coffee = TaskSet("t1", OfficeWorld, lambda: [CoffeeTask()], OfficeLF)
+        >>> steps, values = run_one(coffee, "crm-rs", seed=0, total_steps=1000, window=10,
+        ...                         n_points=4)
+        >>> steps.tolist(), len(values)
+        ([250, 500, 750, 1000], 4)
+    """
+    _check(method, total_steps, window)
+    if normalisers is None:
+        normalisers = task_set.normalisers(discount_factor=discount_factor)
+    env = task_set.make_env()
+    if method.endswith("-rs"):
+        from crm.shaping import shape
+
+        shape(env, discount_factor)
+    recorder = _EpisodeRecorder(env)
+    agent = _agent(method, recorder, seed, discount_factor, dict(agent_kwargs or {}))
+    agent.learn(total_steps=int(total_steps), progress_bar=False)
+    rates = np.array([r / n / normalisers[t] for r, n, t in
+                      zip(recorder.returns, recorder.lengths, recorder.tasks)])
+    return normalised_curve(np.array(recorder.ends, dtype=np.int64), rates, int(total_steps),
+                            int(window), n_points)
+
+
+def run_protocol(
+    task_sets: TaskSet | Sequence[TaskSet],
+    method: str,
+    seeds: Sequence[int],
+    total_steps: int,
+    window: int,
+    *,
+    discount_factor: float = 0.9,
+    agent_kwargs: dict | None = None,
+    n_points: int = 100,
+    normaliser: str = "episode",
+    engine: str = "auto",
+) -> ProtocolCurves:
+    """Run the JAIR protocol: ``method`` on every task set with every seed.
+
+    Args:
+        task_sets: one :class:`TaskSet` or several (e.g. one per CraftWorld map); every
+            (task set, seed) pair is one run.
+        method: one of :data:`METHODS`.
+        seeds: the seeds.
+        total_steps: the training budget of each run, in steps.
+        window: the running-mean window in episodes (the paper's: :data:`WINDOWS`).
+        discount_factor: the agents' discount (the paper: 0.9).
+        agent_kwargs: more keyword arguments of the agents.
+        n_points: the number of sample points (the paper: every 1% of training).
+        normaliser: ``"episode"`` or ``"rate"`` (see the module docstring and
+            :meth:`TaskSet.normalisers`).
+        engine: ``"single"`` (one agent per run), ``"batched"`` (:func:`run_batched`) or
+            ``"auto"`` (batched when every task set has the same ``make_vector``).
+
+    Returns:
+        the :class:`ProtocolCurves`.
+
+    Raises:
+        ValueError: an unknown method, no seeds, or a non-positive budget or window.
+
+    Example:
+        Q-learning on the office coffee task, three seeds, a tiny budget:
+
+        >>> from gridworlds.office import CoffeeTask, OfficeLF, OfficeWorld
+        >>> coffee = TaskSet("office-t1", OfficeWorld, lambda: [CoffeeTask()], OfficeLF)
+        >>> curves = run_protocol(coffee, "ql", seeds=[0, 1, 2], total_steps=2000, window=10,
+        ...                       n_points=20)
+        >>> curves.runs.shape, curves.seeds, curves.task_sets
+        ((3, 20), (0, 1, 2), ('office-t1',))
+    """
+    _check(method, total_steps, window)
+    sets = [task_sets] if isinstance(task_sets, TaskSet) else list(task_sets)
+    seeds = tuple(int(s) for s in seeds)
+    if not seeds or not sets:
+        raise ValueError("give at least one seed and one task set")
+    if engine not in ("auto", "single", "batched"):
+        raise ValueError(f"engine must be 'auto', 'single' or 'batched', got {engine!r}")
+    if engine == "batched" or (engine == "auto" and _batchable(sets)):
+        return run_batched(sets, [method], seeds, total_steps, window,
+                           discount_factor=discount_factor, agent_kwargs=agent_kwargs,
+                           n_points=n_points, normaliser=normaliser)[method]
+    curves, norms, steps = [], {}, None
+    for ts in sets:
+        normalisers = ts.normalisers(discount_factor=discount_factor, statistic=normaliser)
+        norms.update({f"{ts.name}/{t}": v for t, v in normalisers.items()})
+        for seed in seeds:
+            steps, values = run_one(ts, method, seed, total_steps, window,
+                                    discount_factor=discount_factor, agent_kwargs=agent_kwargs,
+                                    normalisers=normalisers, n_points=n_points)
+            curves.append(values)
+    return ProtocolCurves(method, tuple(ts.name for ts in sets), seeds, steps,
+                          np.array(curves), norms)
+
+
+def read_published_curve(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read one of the paper's summary files (steps in thousands, 25th, 50th, 75th percentile).
+
+    Args:
+        path: a tab-separated file, one line per sample point.
+
+    Returns:
+        ``(steps, percentiles)``: steps in training steps, percentiles of shape
+        ``(3, n_points)`` (25th, 50th, 75th).
+
+    Raises:
+        ValueError: a line without four numbers (the message names the line).
+
+    Example:
+        >>> import tempfile, os
+        >>> with tempfile.NamedTemporaryFile("w", suffix=".txt", delete=False) as f:
+        ...     _ = f.write("1.0\\t0.1\\t0.2\\t0.3\\n2.0\\t0.4\\t0.5\\t0.6\\n")
+        >>> steps, bands = read_published_curve(f.name)
+        >>> steps.tolist(), bands[1].tolist()
+        ([1000, 2000], [0.2, 0.5])
+        >>> os.remove(f.name)
+    """
+    rows = []
+    for number, line in enumerate(Path(path).read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        parts = line.split()
+        try:
+            values = [float(p) for p in parts]
+        except ValueError:
+            values = []
+        if len(values) != 4:
+            raise ValueError(f"{path}, line {number}: expected four numbers (steps in "
+                             f"thousands, 25th, 50th, 75th percentile), got {line!r}")
+        rows.append(values)
+    data = np.array(rows).reshape(-1, 4)
+    return np.round(data[:, 0] * 1000).astype(np.int64), data[:, 1:].T
+
+
+# ----------------------------------------------------------------------------- batched engine
+
+_AGENT_OF = {"ql": "BatchedQLearningAgent", "crm": "BatchedCounterfactualQLearningAgent",
+             "hrm": "BatchedHRMAgent"}
+
+
+def _batchable(sets: Sequence[TaskSet]) -> bool:
+    return all(ts.make_vector is not None and ts.make_vector == sets[0].make_vector
+               for ts in sets)
+
+
+def run_batched(
+    task_sets: TaskSet | Sequence[TaskSet],
+    methods: Sequence[str],
+    seeds: Sequence[int],
+    total_steps: int,
+    window: int,
+    *,
+    discount_factor: float = 0.9,
+    agent_kwargs: dict | None = None,
+    n_points: int = 100,
+    normaliser: str = "episode",
+    normalisers: dict[str, dict[str, float]] | None = None,
+    progress: bool = False,
+) -> dict[str, ProtocolCurves]:
+    """The protocol for several methods of one agent family at once, on the batched engine.
+
+    Every (method, task set, seed) is one copy of one :class:`~crm.vector.VectorCrossProduct`
+    (built by the task sets' shared ``make_vector``) and one run of one batched agent; the
+    ``-rs`` methods' runs are shaped (:class:`~crm.shaping.PotentialShaping`), the others
+    not, in the same batch. A run is the single engine's run with the same seed, step for
+    step.
+
+    Args:
+        task_sets: task sets with the same ``make_vector``.
+        methods: methods of one family, e.g. ``["crm", "crm-rs"]``.
+        seeds: the seeds (each on every task set).
+        total_steps: the training budget of each run.
+        window: the running-mean window in episodes.
+        discount_factor: the agents' and the shaping's discount.
+        agent_kwargs: more keyword arguments of the agents.
+        n_points: the number of sample points.
+        normaliser: ``"episode"`` or ``"rate"``.
+        normalisers: the normalisers per task set name (``{set: {task: value}}``), computed
+            with :meth:`TaskSet.normalisers` where missing (and added to the dict).
+        progress: show a progress bar.
+
+    Returns:
+        ``{method: ProtocolCurves}``.
+
+    Raises:
+        ValueError: methods of different families, task sets that cannot share a batch, an
+            unknown method, no seeds, or a bad budget or window.
+
+    Example:
+        >>> curves = run_batched(office_task_set(multi_task=False), ["ql", "ql-rs"],
+        ...                      seeds=[0, 1], total_steps=2000, window=10, n_points=4)
+        >>> sorted(curves), curves["ql-rs"].runs.shape
+        (['ql', 'ql-rs'], (2, 4))
+    """
+    from crm.agents import batched, batched_hrm
+    from crm.shaping import PotentialShaping
+
+    methods = list(methods)
+    for method in methods:
+        _check(method, total_steps, window)
+    family = {m.removesuffix("-rs") for m in methods}
+    if len(family) != 1:
+        raise ValueError(f"one batch runs one agent family; got {methods}")
+    sets = [task_sets] if isinstance(task_sets, TaskSet) else list(task_sets)
+    seeds = tuple(int(s) for s in seeds)
+    if not seeds or not sets:
+        raise ValueError("give at least one seed and one task set")
+    if not _batchable(sets):
+        raise ValueError("the task sets must share one make_vector to be batched")
+    normalisers = {} if normalisers is None else normalisers
+    for ts in sets:
+        if ts.name not in normalisers:
+            normalisers[ts.name] = ts.normalisers(discount_factor=discount_factor,
+                                                  statistic=normaliser)
+    runs = [(m, ts, seed) for m in methods for ts in sets for seed in seeds]
+    env = sets[0].make_vector(len(runs), [ts.layout for _, ts, _ in runs])
+    shaping = None
+    if any(m.endswith("-rs") for m in methods):
+        potential = PotentialShaping.from_machine(env.machine, discount_factor)
+        shaping = [potential if m.endswith("-rs") else None for m, _, _ in runs]
+    family_name = family.pop()
+    module = batched_hrm if family_name == "hrm" else batched
+    agent = getattr(module, _AGENT_OF[family_name])(
+        env, discount_factor=discount_factor, seeds=[seed for _, _, seed in runs],
+        shaping=shaping, **dict(agent_kwargs or {}))
+    history = agent.learn(total_steps=int(total_steps), record_rewards=False,
+                          progress_bar=progress)
+    order = np.argsort(history.episode_run, kind="stable")
+    run_of = history.episode_run[order]
+    bounds = np.searchsorted(run_of, np.arange(len(runs) + 1))
+    out: dict[str, ProtocolCurves] = {}
+    curves: dict[str, list[np.ndarray]] = {m: [] for m in methods}
+    steps = None
+    for r, (method, ts, _) in enumerate(runs):
+        mine = order[bounds[r]:bounds[r + 1]]
+        names = ts.names
+        norm = np.array([normalisers[ts.name][n] for n in names])
+        tasks = (history.episode_task[mine] if history.episode_task is not None
+                 else np.zeros(len(mine), dtype=np.int64))
+        rates = history.episode_unshaped_return[mine] / history.episode_length[mine] / norm[tasks]
+        steps, values = normalised_curve(history.episode_end[mine], rates, int(total_steps),
+                                         int(window), n_points)
+        curves[method].append(values)
+    norms = {f"{ts.name}/{t}": v for ts in sets for t, v in normalisers[ts.name].items()}
+    for method in methods:
+        out[method] = ProtocolCurves(method, tuple(ts.name for ts in sets), seeds, steps,
+                                     np.array(curves[method]), norms)
+    return out
+
+
+# ----------------------------------------------------------------------------- the experiments
+
+
+def _office_vector(num_envs: int, layouts: list, multi_task: bool) -> Any:
+    from crm.vector import VectorCrossProduct, VectorMultiTaskCrossProduct
+    from gridworlds.batched import BatchedOfficeWorld, office_labelling
+    from gridworlds.office import TASKS
+
+    if multi_task:
+        return VectorMultiTaskCrossProduct(BatchedOfficeWorld(num_envs),
+                                           [cls() for cls in TASKS.values()], office_labelling(),
+                                           max_steps=1000, names=list(TASKS))
+    return VectorCrossProduct(BatchedOfficeWorld(num_envs), TASKS["CoffeeMail"](),
+                              office_labelling(), max_steps=1000)
+
+
+def _office_machines(multi_task: bool) -> list:
+    from gridworlds.office import TASKS
+
+    return [cls() for cls in TASKS.values()] if multi_task else [TASKS["CoffeeMail"]()]
+
+
+def office_task_set(multi_task: bool = True) -> TaskSet:
+    """The office experiment of the paper: the four tasks round-robin (``multi_task``), or
+    task t3 (coffee and mail, then the office) alone.
+
+    Example:
+        >>> office_task_set().names, office_task_set(False).names
+        (('Coffee', 'Mail', 'CoffeeMail', 'Patrol'), ('CoffeeMail',))
+    """
+    from gridworlds.office import TASKS, OfficeLF, OfficeWorld
+
+    names = tuple(TASKS) if multi_task else ("CoffeeMail",)
+    return TaskSet("office" if multi_task else "office-single", OfficeWorld,
+                   functools.partial(_office_machines, multi_task), OfficeLF, task_names=names,
+                   make_vector=functools.partial(_office_vector, multi_task=multi_task))
+
+
+def _craft_vector(num_envs: int, layouts: list, multi_task: bool) -> Any:
+    from gridworlds.batched import make_craft_multitask_vector, make_craft_vector
+
+    if multi_task:
+        return make_craft_multitask_vector(num_envs, map_id=list(layouts))
+    return make_craft_vector(num_envs, "Gem", map_id=list(layouts))
+
+
+def _craft_machines(multi_task: bool) -> list:
+    from gridworlds.craft import TASKS, task_machine
+
+    return [task_machine(n) for n in TASKS] if multi_task else [task_machine("Gem")]
+
+
+def craft_task_sets(multi_task: bool = True, maps: Sequence[int] = range(1, 11)
+                    ) -> list[TaskSet]:
+    """The craft experiment of the paper, one task set per map: the ten tasks round-robin
+    (``multi_task``), or t10 (the gem) alone.
+
+    Example:
+        >>> sets = craft_task_sets(False, maps=[1, 2])
+        >>> [ts.name for ts in sets], sets[0].names, sets[1].layout
+        (['craft-single-M1', 'craft-single-M2'], ('Gem',), 2)
+    """
+    from gridworlds.craft import TASKS, CraftLF, CraftWorld
+
+    names = tuple(TASKS) if multi_task else ("Gem",)
+    make_vector = functools.partial(_craft_vector, multi_task=multi_task)
+    prefix = "craft" if multi_task else "craft-single"
+    return [TaskSet(f"{prefix}-M{m}", functools.partial(CraftWorld, m),
+                    functools.partial(_craft_machines, multi_task),
+                    functools.partial(CraftLF, m), task_names=names, make_vector=make_vector,
+                    layout=int(m)) for m in maps]
+
+
+@dataclass(frozen=True)
+class _Setting:
+    """One of the paper's four experiments."""
+
+    world: str
+    multi_task: bool
+    steps: int
+    seeds: int
+    n_points: int
+    columns: tuple[int, ...]
+
+    @property
+    def name(self) -> str:
+        return self.world if self.multi_task else f"{self.world}-single"
+
+    @property
+    def window(self) -> int:
+        return WINDOWS[(self.world, self.multi_task)]
+
+
+#: the paper's experiments: budgets, seeds per task set, sample points and table columns.
+EXPERIMENTS: dict[str, _Setting] = {
+    s.name: s for s in (
+        _Setting("office", True, 100_000, 60, 100, (10_000, 20_000, 30_000, 50_000, 100_000)),
+        _Setting("office", False, 100_000, 60, 100, (10_000, 20_000, 30_000, 50_000, 100_000)),
+        _Setting("craft", True, 2_000_000, 6, 200, (200_000, 500_000, 800_000, 1_000_000,
+                                                    2_000_000)),
+        _Setting("craft", False, 2_000_000, 6, 200, (200_000, 500_000, 800_000, 1_000_000,
+                                                     2_000_000)),
+    )
+}
+
+
+def _fast() -> bool:
+    from crm.experiments.cases import fast_mode
+
+    return fast_mode()
+
+
+def _methods(text: str) -> tuple[str, ...]:
+    names = tuple(m.strip() for m in text.split(",") if m.strip())
+    for m in names:
+        if m not in METHODS:
+            raise argparse.ArgumentTypeError(f"unknown method {m!r}; choose from "
+                                             f"{', '.join(METHODS)}")
+    return names or METHODS
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    """``1-10`` or ``1,3,5``."""
+    try:
+        if "-" in text:
+            lo, hi = text.split("-")
+            return tuple(range(int(lo), int(hi) + 1))
+        return tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a range (1-10) or a list (1,3), got "
+                                         f"{text!r}") from None
+
+
+def _write_curve(path: Path, curves: ProtocolCurves) -> None:
+    """The paper's summary format: steps in thousands, then the 25th/50th/75th percentile."""
+    lines = [f"{t / 1000:g}\t{a:.4f}\t{b:.4f}\t{c:.4f}"
+             for t, a, b, c in zip(curves.steps, *curves.percentiles)]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def _first(steps: np.ndarray, median: np.ndarray, level: float = 0.9) -> int | None:
+    hits = np.flatnonzero(median >= level)
+    return int(steps[hits[0]]) if len(hits) else None
+
+
+def _at(steps: np.ndarray, median: np.ndarray, step: int) -> float:
+    i = int(np.searchsorted(steps, step, side="right")) - 1
+    return float(median[max(i, 0)])
+
+
+@dataclass(frozen=True)
+class JairExperiment:
+    """``crm run office-jair`` / ``crm run craft-jair``: the paper's protocol, both experiments
+    (multi-task and single-task) and six methods, with curves, a table and a plot against the
+    published curves.
+
+    Writes to ``--out``: ``<experiment>-<method>.txt`` (the paper's summary format: steps in
+    thousands, then the 25th, 50th and 75th percentile of the normalised reward over runs),
+    ``normalisers.json``, ``run.json`` (the invocation and the time of each batch),
+    ``summary.md`` (medians at the paper's columns beside the published ones) and
+    ``<experiment>.png`` (ours over theirs, when ``--published`` holds their curves).
+
+    Attributes:
+        world: ``"office"`` or ``"craft"``.
+
+    Example:
+        >>> parser = argparse.ArgumentParser()
+        >>> JairExperiment("craft").add_arguments(parser)
+        >>> args = parser.parse_args(["--methods", "crm,hrm", "--maps", "1-3"])
+        >>> args.methods, args.maps, args.experiments
+        (('crm', 'hrm'), (1, 2, 3), ('multi', 'single'))
+    """
+
+    world: str
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        """Add ``--methods``, ``--experiments``, ``--seeds``, ``--steps``, ``--maps``,
+        ``--engine``, ``--out``, ``--published``, ``--no-progress``."""
+        multi = EXPERIMENTS[self.world]
+        fast = _fast()
+        seeds = 2 if fast else multi.seeds
+        steps = (3000 if self.world == "office" else 20_000) if fast else multi.steps
+        parser.add_argument("--methods", type=_methods, default=METHODS,
+                            help=f"comma-separated methods (default {','.join(METHODS)})")
+        parser.add_argument("--experiments", type=lambda t: tuple(
+            x.strip() for x in t.split(",") if x.strip() in ("multi", "single")),
+            default=("multi", "single"), help="multi, single or both (default both)")
+        parser.add_argument("--seeds", type=int, default=seeds,
+                            help=f"seeds per task set (default {seeds}; the paper's "
+                                 f"{multi.seeds})")
+        parser.add_argument("--steps", type=int, default=steps,
+                            help=f"training steps per run (default {steps:,}; the paper's "
+                                 f"{multi.steps:,})")
+        if self.world == "craft":
+            maps = (1, 2) if fast else tuple(range(1, 11))
+            parser.add_argument("--maps", type=_int_list, default=maps,
+                                help="CraftWorld maps (default 1-10, the paper's)")
+        parser.add_argument("--engine", choices=("batched", "single"), default="batched",
+                            help="batched runs (default) or one agent per run")
+        parser.add_argument("--out", type=Path, default=Path("results") / f"{self.world}-jair",
+                            help=f"output folder (default results/{self.world}-jair)")
+        parser.add_argument("--published", type=Path,
+                            default=Path("benchmarks") / "jair" / "published",
+                            help="folder of the paper's summary curves (for the plot)")
+        parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+    def task_sets(self, multi_task: bool, args: argparse.Namespace) -> list[TaskSet]:
+        """The task sets of one experiment."""
+        if self.world == "office":
+            return [office_task_set(multi_task)]
+        return craft_task_sets(multi_task, args.maps)
+
+    def __call__(self, args: argparse.Namespace) -> int:
+        if args.seeds < 1 or args.steps < 1:
+            print(f"crm run {self.world}-jair: --seeds and --steps must be positive",
+                  file=sys.stderr)
+            return 2
+        args.out.mkdir(parents=True, exist_ok=True)
+        norm_path = args.out / "normalisers.json"
+        normalisers = json.loads(norm_path.read_text()) if norm_path.exists() else {}
+        record: dict[str, Any] = {
+            "command": "crm run " + f"{self.world}-jair " + " ".join(sys.argv[3:]),
+            "methods": list(args.methods), "experiments": list(args.experiments),
+            "seeds": args.seeds, "steps": args.steps, "engine": args.engine,
+            "maps": list(getattr(args, "maps", ())), "python": platform.python_version(),
+            "numpy": np.__version__, "machine": platform.machine(), "batches": []}
+        results: dict[tuple[str, str], ProtocolCurves] = {}
+        start = time.perf_counter()
+        families = [[m for m in args.methods if m.removesuffix("-rs") == f]
+                    for f in ("ql", "crm", "hrm")]
+        for kind in args.experiments:
+            setting = EXPERIMENTS[self.world if kind == "multi" else f"{self.world}-single"]
+            sets = self.task_sets(kind == "multi", args)
+            for ts in sets:
+                if ts.name not in normalisers:
+                    normalisers[ts.name] = ts.normalisers()
+            norm_path.write_text(json.dumps(normalisers, indent=1) + "\n")
+            n_points = max(1, round(setting.n_points * args.steps / setting.steps)) \
+                if args.steps < setting.steps else setting.n_points
+            for family in [f for f in families if f]:
+                t0 = time.perf_counter()
+                seeds = range(args.seeds)
+                if args.engine == "batched":
+                    out = run_batched(sets, family, seeds, args.steps, setting.window,
+                                      n_points=n_points, normalisers=normalisers,
+                                      progress=not args.no_progress)
+                else:
+                    out = {m: run_protocol(sets, m, seeds, args.steps, setting.window,
+                                           n_points=n_points, engine="single")
+                           for m in family}
+                seconds = time.perf_counter() - t0
+                record["batches"].append({"experiment": setting.name, "methods": family,
+                                          "runs": len(family) * len(sets) * args.seeds,
+                                          "seconds": round(seconds, 1)})
+                for method, curves in out.items():
+                    results[setting.name, method] = curves
+                    _write_curve(args.out / f"{setting.name}-{method}.txt", curves)
+                print(f"{setting.name}: {', '.join(family)} "
+                      f"({len(family) * len(sets) * args.seeds} runs x {args.steps:,} steps) "
+                      f"in {seconds:.0f} s", flush=True)
+        record["seconds"] = round(time.perf_counter() - start, 1)
+        (args.out / "run.json").write_text(json.dumps(record, indent=1) + "\n")
+        summary = self.summary(results, args.published)
+        (args.out / "summary.md").write_text(summary + "\n", encoding="utf-8")
+        print(summary)
+        self.plot(results, args.published, args.out)
+        print(f"wrote {args.out} in {record['seconds']:.0f} s")
+        return 0
+
+    def summary(self, results: dict, published: Path) -> str:
+        """The table of medians at the paper's columns, ours beside theirs."""
+        lines = []
+        for name in dict.fromkeys(n for n, _ in results):
+            setting = EXPERIMENTS[name]
+            cols = setting.columns
+            head = " | ".join(f"{c // 1000}k" if c < 1_000_000 else f"{c / 1e6:g}M"
+                              for c in cols)
+            lines += [f"### {name} (median normalised reward, ours / published)", "",
+                      f"| method | {head} | median >= 0.9 first at |",
+                      "|---" * (len(cols) + 2) + "|"]
+            for (n, method), curves in results.items():
+                if n != name:
+                    continue
+                ours = curves.percentiles[1]
+                theirs = None
+                path = published / f"{name}-{method}.txt"
+                if path.exists():
+                    theirs = read_published_curve(path)
+                cells = []
+                for c in cols:
+                    cell = f"{_at(curves.steps, ours, c):.2f}"
+                    if theirs is not None:
+                        cell += f" / {_at(theirs[0], theirs[1][1], c):.2f}"
+                    cells.append(cell)
+                first = _first(curves.steps, ours)
+                reach = "never" if first is None else f"{first / 1000:g}k"
+                if theirs is not None:
+                    f2 = _first(theirs[0], theirs[1][1])
+                    reach += " / " + ("never" if f2 is None else f"{f2 / 1000:g}k")
+                lines.append(f"| {method} | " + " | ".join(cells) + f" | {reach} |")
+            lines.append("")
+        return "\n".join(lines)
+
+    def plot(self, results: dict, published: Path, out: Path) -> None:
+        """One figure per experiment: every method, ours (solid, IQR band) over theirs."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        colours = {"ql": "tab:orange", "ql-rs": "tab:red", "crm": "tab:blue",
+                   "crm-rs": "tab:cyan", "hrm": "tab:green", "hrm-rs": "tab:olive"}
+        for name in dict.fromkeys(n for n, _ in results):
+            fig, ax = plt.subplots(figsize=(7.5, 4.2))
+            for (n, method), curves in results.items():
+                if n != name:
+                    continue
+                c = colours[method]
+                p25, p50, p75 = curves.percentiles
+                ax.plot(curves.steps, p50, color=c, label=f"{method} (ours)")
+                ax.fill_between(curves.steps, p25, p75, color=c, alpha=0.15)
+                path = published / f"{name}-{method}.txt"
+                if path.exists():
+                    steps, bands = read_published_curve(path)
+                    ax.plot(steps, bands[1], color=c, ls="--", lw=1,
+                            label=f"{method} (published)")
+            ax.axhline(1.0, color="k", lw=0.6, ls=":")
+            ax.set(title=f"{name}: median and IQR over runs (dashed: JAIR 2022)",
+                   xlabel="training steps", ylabel="normalised reward", ylim=(-0.05, 1.15))
+            ax.legend(fontsize=7, ncol=2, loc="lower right")
+            fig.tight_layout()
+            fig.savefig(out / f"{name}.png", dpi=110)
+            plt.close(fig)
