@@ -111,6 +111,7 @@ from crm.automaton import RewardMachine
 from crm.crossproduct import CrossProduct
 from crm.label import LabellingFunction, event
 from crm.multitask import MultiTaskCrossProduct
+from gridworlds.core import check_render_mode, warn_no_render_mode
 
 __all__ = [
     "ENV_IDS",
@@ -313,12 +314,7 @@ class CraftWorld(gym.Env):
 
     def __init__(self, map_id: int = 0, render_mode: str | None = None) -> None:
         self.map_id = _check_map_id(map_id)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"unsupported render_mode {render_mode!r}; choose one of "
-                f"{self.metadata['render_modes']} or None"
-            )
-        self.render_mode = render_mode
+        self.render_mode = check_render_mode(render_mode, self.metadata, "CraftWorld")
         self.rows = load_map(self.map_id)
         self.action_space = spaces.Discrete(4)
         self.observation_space = spaces.Box(
@@ -364,10 +360,7 @@ class CraftWorld(gym.Env):
 
     def render(self) -> str | np.ndarray | None:
         if self.render_mode is None:
-            gym.logger.warn(
-                "CraftWorld.render() called without a render_mode; create the env with "
-                "render_mode='ansi' or 'rgb_array'."
-            )
+            warn_no_render_mode("CraftWorld", self.metadata)
             return None
         if self._pos is None:
             raise gym.error.ResetNeeded("call reset() before render()")

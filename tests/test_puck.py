@@ -489,7 +489,7 @@ def test_rgb_array_rendering():
     env.close()
     quiet = PuckWorld()
     quiet.reset(seed=0)
-    with pytest.warns(UserWarning, match="render_mode=None"):
+    with pytest.warns(UserWarning, match="without a render_mode; create the env with"):
         assert quiet.render() is None
 
 

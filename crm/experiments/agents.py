@@ -14,15 +14,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from crm.experiments.cases import ALGORITHMS, CaseStudy, get_case
+from crm.wrappers import ScaleReward
 
 __all__ = [
     "HYPERPARAMS",
     "AgentConfig",
-    "RewardScale",
     "agent_config",
     "build_model",
     "make_training_envs",
@@ -156,37 +155,13 @@ def agent_config(case: int | str | CaseStudy, algo: str,
     return HYPERPARAMS[c.case][algo].with_overrides(overrides)
 
 
-class RewardScale(gym.Wrapper):
-    """Multiplies the reward the learner sees, *and* the rewards of the step's counterfactual
-    rows, by ``scale`` (evaluation runs on unwrapped envs and reports the task's rewards).
-
-    Example:
-        >>> scaled, plain = RewardScale(get_case(2).make_env(), 0.1), get_case(2).make_env()
-        >>> _, _ = scaled.reset(seed=0), plain.reset(seed=0)
-        >>> action = np.zeros(2, dtype=np.float32)
-        >>> bool(np.isclose(scaled.step(action)[1], 0.1 * plain.step(action)[1]))
-        True
-    """
-
-    transforms_counterfactual_rows = True  # scales the rows too, so the agents accept it
-
-    def __init__(self, env: gym.Env, scale: float) -> None:
-        super().__init__(env)
-        self.scale = float(scale)
-
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        rows = info.get("counterfactual")
-        if rows is not None:
-            info["counterfactual"] = rows._replace(rewards=rows.rewards * self.scale)
-        return obs, reward * self.scale, terminated, truncated, info
-
-
 def make_training_envs(case: int | str | CaseStudy, n_envs: int, seed: int,
                        reward_scale: float = 1.0):
     """``n_envs`` training envs of ``case`` in a ``DummyVecEnv`` (each in a ``Monitor``).
 
     Env ``i`` is reset with seed ``seed * 1000 + i`` first (then continues its own stream).
+    With ``reward_scale != 1`` each env is wrapped in :class:`crm.wrappers.ScaleReward`, which
+    scales the real reward and the step's counterfactual rows alike.
 
     Example:
         >>> venv = make_training_envs("puck-crm", n_envs=2, seed=0)
@@ -201,7 +176,7 @@ def make_training_envs(case: int | str | CaseStudy, n_envs: int, seed: int,
 
     def make():
         env = c.make_env()
-        return Monitor(env if reward_scale == 1.0 else RewardScale(env, reward_scale))
+        return Monitor(env if reward_scale == 1.0 else ScaleReward(env, reward_scale))
 
     venv = DummyVecEnv([make for _ in range(n_envs)])
     venv.seed(seed * 1000)

@@ -191,7 +191,9 @@ def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | No
     Args:
         case: a :class:`CaseStudy`, its number or its name.
         algo: a tunable algorithm (see :data:`SEARCH_SPACES`).
-        trials: finished trials the study should hold (trials of earlier calls count).
+        trials: finished trials the study should hold (trials of earlier calls count: a
+            study that holds them runs nothing more; trials an interrupted call left running
+            are marked failed, so never run two calls on one study at once).
         steps: environment steps per trial (default: the case's budget).
         seeds: the seeds each trial runs on (its value is the mean over them).
         evaluation: default: the case's evaluation.
@@ -247,6 +249,16 @@ def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | No
         study.set_user_attr("evaluation", dataclasses.asdict(evaluation))
         study.set_user_attr("algo", algo)
         study.set_user_attr("variant", variant)
+    # a study resumed after an interruption: trials left RUNNING by a killed process never
+    # finish (they would count as work in flight forever), and a finished study must not get
+    # extra trials (every algorithm gets the same tuning budget)
+    for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        study._storage.set_trial_state_values(t._trial_id, optuna.trial.TrialState.FAIL)
+    finished = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,
+                                                             optuna.trial.TrialState.PRUNED)))
+    if finished >= trials:
+        return study
+    workers = max(1, min(workers, trials - finished))
     args = dict(case=c.name, algo=algo, steps=steps, seeds=list(seeds), trials=trials,
                 evaluation=dataclasses.asdict(evaluation), metric=metric, variant=variant,
                 storage=storage, name=name, seed=seed)
@@ -276,6 +288,16 @@ def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | No
     else:
         raise ValueError(f"unknown backend {backend!r}; choose from local, ray")
     return optuna.load_study(study_name=name, storage=_storage(storage))
+
+
+@dataclasses.dataclass(frozen=True)
+class _DefineByRun:
+    """Ray Tune's define-by-run space for ``algo`` (module level: Ray pickles its searcher)."""
+
+    algo: str
+
+    def __call__(self, trial) -> None:
+        suggest(trial, self.algo)
 
 
 def _tune_ray(args: dict[str, Any], workers: int) -> None:
@@ -308,17 +330,23 @@ def _tune_ray(args: dict[str, Any], workers: int) -> None:
     study = optuna.load_study(study_name=args["name"], storage=_storage(args["storage"]))
     done = sum(t.state.is_finished() for t in study.trials)
     first = [t.params for t in study.trials if t.state == optuna.trial.TrialState.WAITING]
-    search = OptunaSearch(space=lambda trial: (suggest(trial, algo), None)[1], metric="score",
+    search = OptunaSearch(space=_DefineByRun(algo), metric="score",
                           mode="max", points_to_evaluate=first or None,
                           sampler=optuna.samplers.TPESampler(seed=args["seed"]),
                           study_name=args["name"], storage=_storage(args["storage"]))
     points = max(1, math.ceil(args["steps"] / evaluation.every)) + 1
+    url = args["storage"]
+    logs = (Path(url[len("sqlite:///"):]).parent if url.startswith("sqlite:///")
+            else Path("results") / "tune") / "ray"
     tuner = ray_tune.Tuner(
         ray_tune.with_resources(trainable, {"cpu": 1}),
+        run_config=ray_tune.RunConfig(name=args["name"], storage_path=str(logs.resolve()),
+                                      verbose=0),
         tune_config=ray_tune.TuneConfig(
             search_alg=search, num_samples=max(0, args["trials"] - done),
             scheduler=ASHAScheduler(metric="score", mode="max", max_t=points * len(args["seeds"]),
-                                    grace_period=3), max_concurrent_trials=workers),
+                                    grace_period=min(3, points)),
+            max_concurrent_trials=workers),
     )
     tuner.fit()
 
