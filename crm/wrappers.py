@@ -8,8 +8,10 @@ counterfactual agents check the wrapper chain when they are built and refuse suc
 
 Accepted are wrappers that change neither observations nor rewards (``TimeLimit``,
 ``OrderEnforcing``, ``PassiveEnvChecker``, ``RecordEpisodeStatistics``, ``RecordVideo``,
-SB3's ``Monitor``, action wrappers such as ``RescaleAction``, and any wrapper that overrides
-neither ``step`` nor ``reset``), and wrappers that declare
+SB3's ``Monitor``, action wrappers such as ``RescaleAction``, any wrapper that overrides
+neither ``step`` nor ``reset``, and any that declares ``observes_only = True``: it promises
+to pass every step and reset through unchanged, only reading them -- a recorder, a logger),
+and wrappers that declare
 ``transforms_counterfactual_rows = True``: they promise to transform the step's
 ``info["counterfactual"]`` rows (a :class:`~crm.crossproduct.CounterfactualRows`) exactly as
 they transform the real transition. :class:`ScaleReward` is one.
@@ -103,17 +105,26 @@ def is_passive(wrapper: gym.Wrapper) -> bool:
 
     True for Gymnasium's ``TimeLimit``, ``OrderEnforcing``, ``PassiveEnvChecker``,
     ``RecordEpisodeStatistics`` and rendering wrappers, SB3's ``Monitor`` (exactly these
-    classes), and any wrapper that overrides neither ``step`` nor ``reset``. (``TimeLimit``
-    only truncates: :func:`crm.solve.solve` reads its limit.)
+    classes), any wrapper that overrides neither ``step`` nor ``reset``, and any whose class
+    declares ``observes_only = True`` (a recorder of one's own: it promises to return what
+    the env returns, unchanged). (``TimeLimit`` only truncates: :func:`crm.solve.solve`
+    reads its limit.)
 
     Example:
         >>> import gymnasium as gym
         >>> env = gym.make("FrozenLake-v1")           # TimeLimit, OrderEnforcing, ...
         >>> is_passive(env), is_passive(gym.wrappers.ClipAction(gym.make("Pendulum-v1")))
         (True, False)
+        >>> class CountSteps(gym.Wrapper):
+        ...     observes_only = True                  # reads the steps, changes nothing
+        ...     def step(self, action):
+        ...         self.n = getattr(self, "n", 0) + 1
+        ...         return self.env.step(action)
+        >>> is_passive(CountSteps(env))
+        True
     """
     cls = type(wrapper)
-    if _name(cls) in _PASSIVE:
+    if _name(cls) in _PASSIVE or getattr(cls, "observes_only", False) is True:
         return True
     return cls.step is gym.Wrapper.step and cls.reset is gym.Wrapper.reset
 

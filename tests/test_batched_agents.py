@@ -163,15 +163,16 @@ def test_helpers_and_errors():
 
 def test_steps_to_09_distributions_agree():
     """30 single runs (seeds 0..29) against 30 batched runs of other seeds (1000..1029) on the
-    office coffee task: independent samples of one distribution if the engine is right
-    (benchmarks/bench_batched.py --agreement runs every office task and both learners).
-    Runs stop once they reached 0.9."""
-    task = "Coffee"
+    office coffee task: independent samples of one distribution if the engine is right.
+    Runs stop once they reached 0.9. A learning rate of 1 (the world is deterministic) halves
+    the steps; benchmarks/bench_batched.py --agreement runs every office task, both learners,
+    at the published settings."""
+    task, every, budget, n = "Coffee", 250, 12_000, 30
+    hyper = {"learning_rate": 1.0}
     optimum = solve(make_office_task(task)).reward_per_step(0.1)
-    every, budget, n = 500, 30_000, 30
     single = []
     for seed in range(n):
-        agent = CounterfactualQLearningAgent(make_office_task(task), seed=seed)
+        agent = CounterfactualQLearningAgent(make_office_task(task), seed=seed, **hyper)
         reached, t = np.inf, 0
         while t < budget:
             h = agent.learn(total_steps=every, progress_bar=False)  # each call: a new episode
@@ -181,7 +182,7 @@ def test_steps_to_09_distributions_agree():
                 break
         single.append(reached)
     batched = BatchedCounterfactualQLearningAgent(make_office_vector(n, task),
-                                                  seeds=range(1000, 1000 + n))
+                                                  seeds=range(1000, 1000 + n), **hyper)
     mine = np.full(n, np.inf)
     t = 0
     while t < budget and np.isinf(mine).any():
@@ -192,5 +193,5 @@ def test_steps_to_09_distributions_agree():
     assert np.isfinite(single).all() and np.isfinite(mine).all()
     assert stats.mannwhitneyu(single, mine).pvalue > 0.01
     assert stats.ks_2samp(single, mine).pvalue > 0.01
-    # the test has power: the same runs 3000 steps later are told apart
-    assert stats.mannwhitneyu(single, mine + 3000).pvalue < 0.01
+    # the test has power: the same runs 1000 steps later are told apart
+    assert stats.mannwhitneyu(single, mine + 1000).pvalue < 0.01

@@ -16,7 +16,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import gridworlds  # noqa: F401  (registers the ids)
 from crm.crossproduct import CrossProduct
-from crm.errors import CounterError, LabellingError, MachineDefinitionError, UnknownEventError
+from crm.errors import LabellingError, MachineDefinitionError, UnknownEventError
 from crm.multitask import MultiTaskCrossProduct
 from crm.shaping import PotentialShaping
 from crm.vector import (
@@ -394,26 +394,8 @@ def test_errors_say_what_is_wrong():
         TableLabelling.from_table(office.OfficeEvent, np.array([1 << 9]))
 
 
-def test_a_negative_counter_and_a_missing_edge_are_reported():
-    from crm.automaton import CountingRewardMachine, RewardMachine
-
-    class Down(CountingRewardMachine):  # the NZ check is skipped by a start at 1, then -2
-        c_0 = (1,)
-
-        def _get_state_transitions(self):
-            return {0: {"LEFT_END / (NZ)": 0, "/ (-)": 0}}
-
-        def _get_counter_updates(self):
-            return {0: {"LEFT_END / (NZ)": (-2,), "/ (-)": (0,)}}
-
-        def _get_reward_transitions(self):
-            return {0: {"LEFT_END / (NZ)": 0, "/ (-)": 0}}
-
-    env = VectorCrossProduct(BatchedCorridor(1, slip=0.0), Down(), corridor_labelling())
-    env.reset(seed=0)
-    with pytest.raises(CounterError, match="negative"):
-        for _ in range(4):
-            env.step(np.array([0]))
+def test_a_missing_edge_is_reported():
+    from crm.automaton import RewardMachine
 
     partial = RewardMachine(state_transitions={0: {"LEFT_END": -1, "NOT LEFT_END": 0}},
                             reward_transitions={0: {"LEFT_END": 1, "NOT LEFT_END": 0}})

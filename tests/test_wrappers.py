@@ -31,6 +31,14 @@ class Declares(gym.Wrapper):
     transforms_counterfactual_rows = True
 
 
+class Records(gym.Wrapper):  # overrides step, but only reads it, and says so
+    observes_only = True
+
+    def step(self, action):
+        self.last = self.env.step(action)
+        return self.last
+
+
 # name: (wrap, keeps rows, keeps rows for a learner that ignores declarations, passive)
 WRAPPERS = {
     "TimeLimit": (lambda e: gym.wrappers.TimeLimit(e, 10), True, True, True),
@@ -40,6 +48,7 @@ WRAPPERS = {
     "RescaleAction": (lambda e: gym.wrappers.RescaleAction(make_slider_cp(), -1, 1), True, True,
                       False),
     "Declares": (Declares, True, False, True),
+    "Records": (Records, True, True, True),
     "ScaleReward": (lambda e: ScaleReward(e, 2.0), True, False, False),
     "TransformReward": (lambda e: gym.wrappers.TransformReward(e, lambda r: r), False, False,
                         False),

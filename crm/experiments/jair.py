@@ -55,13 +55,14 @@ import argparse
 import functools
 import json
 import numbers
+import os
 import platform
 import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -262,7 +263,10 @@ def normalised_curve(
 
 class _EpisodeRecorder(gym.Wrapper):
     """Records, per finished episode: the step it ended at, its task, its unshaped reward
-    and length (the agent sees the env unchanged)."""
+    and length. It returns every step and reset unchanged, and says so
+    (``observes_only``), so counterfactual agents accept it (see :mod:`crm.wrappers`)."""
+
+    observes_only: ClassVar[bool] = True
 
     def __init__(self, env: gym.Env):
         super().__init__(env)
@@ -730,7 +734,15 @@ def _write_curve(path: Path, curves: ProtocolCurves) -> None:
     """The paper's summary format: steps in thousands, then the 25th/50th/75th percentile."""
     lines = [f"{t / 1000:g}\t{a:.4f}\t{b:.4f}\t{c:.4f}"
              for t, a, b, c in zip(curves.steps, *curves.percentiles)]
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    _write_atomic(path, "\n".join(lines) + "\n")
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file, so an interrupted run leaves
+    either the old file or the new one."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
 
 
 def _first(steps: np.ndarray, median: np.ndarray, level: float = 0.9) -> int | None:
@@ -741,6 +753,13 @@ def _first(steps: np.ndarray, median: np.ndarray, level: float = 0.9) -> int | N
 def _at(steps: np.ndarray, median: np.ndarray, step: int) -> float:
     i = int(np.searchsorted(steps, step, side="right")) - 1
     return float(median[max(i, 0)])
+
+
+class _Bands(NamedTuple):
+    """A curve as the summary files hold it (what the table and plot read)."""
+
+    steps: np.ndarray
+    percentiles: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -811,6 +830,10 @@ class JairExperiment:
                   file=sys.stderr)
             return 2
         args.out.mkdir(parents=True, exist_ok=True)
+        earlier = []
+        if (args.out / "run.json").exists():
+            before = json.loads((args.out / "run.json").read_text())
+            earlier = [*before.pop("earlier", []), before]
         norm_path = args.out / "normalisers.json"
         normalisers = json.loads(norm_path.read_text()) if norm_path.exists() else {}
         record: dict[str, Any] = {
@@ -818,7 +841,8 @@ class JairExperiment:
             "methods": list(args.methods), "experiments": list(args.experiments),
             "seeds": args.seeds, "steps": args.steps, "engine": args.engine,
             "maps": list(getattr(args, "maps", ())), "python": platform.python_version(),
-            "numpy": np.__version__, "machine": platform.machine(), "batches": []}
+            "numpy": np.__version__, "machine": platform.machine(), "batches": [],
+            "earlier": earlier}
         results: dict[tuple[str, str], ProtocolCurves] = {}
         start = time.perf_counter()
         families = [[m for m in args.methods if m.removesuffix("-rs") == f]
@@ -829,7 +853,7 @@ class JairExperiment:
             for ts in sets:
                 if ts.name not in normalisers:
                     normalisers[ts.name] = ts.normalisers()
-            norm_path.write_text(json.dumps(normalisers, indent=1) + "\n")
+            _write_atomic(norm_path, json.dumps(normalisers, indent=1) + "\n")
             n_points = max(1, round(setting.n_points * args.steps / setting.steps)) \
                 if args.steps < setting.steps else setting.n_points
             for family in [f for f in families if f]:
@@ -847,6 +871,7 @@ class JairExperiment:
                 record["batches"].append({"experiment": setting.name, "methods": family,
                                           "runs": len(family) * len(sets) * args.seeds,
                                           "seconds": round(seconds, 1)})
+                _write_atomic(args.out / "run.json", json.dumps(record, indent=1) + "\n")
                 for method, curves in out.items():
                     results[setting.name, method] = curves
                     _write_curve(args.out / f"{setting.name}-{method}.txt", curves)
@@ -854,13 +879,28 @@ class JairExperiment:
                       f"({len(family) * len(sets) * args.seeds} runs x {args.steps:,} steps) "
                       f"in {seconds:.0f} s", flush=True)
         record["seconds"] = round(time.perf_counter() - start, 1)
-        (args.out / "run.json").write_text(json.dumps(record, indent=1) + "\n")
+        _write_atomic(args.out / "run.json", json.dumps(record, indent=1) + "\n")
+        results = {**self.read_results(args.out), **results}
         summary = self.summary(results, args.published)
-        (args.out / "summary.md").write_text(summary + "\n", encoding="utf-8")
+        _write_atomic(args.out / "summary.md", summary + "\n")
         print(summary)
         self.plot(results, args.published, args.out)
         print(f"wrote {args.out} in {record['seconds']:.0f} s")
         return 0
+
+    def read_results(self, out: Path) -> dict[tuple[str, str], _Bands]:
+        """The curves an earlier invocation wrote to ``out`` (other methods or experiments of
+        this world, run separately): their steps and percentile bands."""
+        found = {}
+        for name in EXPERIMENTS:
+            if EXPERIMENTS[name].world != self.world:
+                continue
+            for method in METHODS:
+                path = out / f"{name}-{method}.txt"
+                if path.exists():
+                    steps, bands = read_published_curve(path)
+                    found[name, method] = _Bands(steps, bands)
+        return found
 
     def summary(self, results: dict, published: Path) -> str:
         """The table of medians at the paper's columns, ours beside theirs."""

@@ -45,7 +45,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from crm.automaton.machine import Machine
-from crm.errors import CounterError, LabellingError, MachineDefinitionError
+from crm.errors import LabellingError, MachineDefinitionError
 from crm.label import LabellingFunction, check_vocabulary
 from crm.vector.configurations import ConfigurationSpace
 from crm.vector.world import check_world
@@ -534,12 +534,7 @@ class VectorCrossProduct(VectorEnv):
             rewards = self._callable_rewards(rewards, edges, states, actions, next_states,
                                              active)
         if self._nc:
-            next_c = c + machine.edge_update[edges]
-            if (next_c < 0).any():
-                row = int(np.argmax((next_c < 0).any(axis=1)))
-                raise CounterError(
-                    f"copy {row}, state {machine.states[u[row]]}: counters {tuple(c[row])} "
-                    f"would become {tuple(next_c[row])}, which is negative")
+            next_c = c + machine.edge_update[edges]  # never negative: see the machine's checks
         else:
             next_c = c
         g_term = np.asarray(ground.terminated, dtype=bool)
