@@ -152,18 +152,27 @@ class CounterfactualRows(NamedTuple):
 
 class _Batch(NamedTuple):
     """Everything of a counterfactual batch that depends only on the label (and, for the rows
-    of ``info["counterfactual"]``, on the real configuration left out)."""
+    of ``info["counterfactual"]``, on the real configuration left out), cached by the env.
 
-    u_idx: np.ndarray  # state index of each row's configuration
-    c: np.ndarray  # its counters, (N, n_counters)
-    next_u: np.ndarray  # the state index each row moves to
-    next_c: np.ndarray  # and its counters
-    machine_obs: np.ndarray  # one-hot state and counters of each row, as observed
-    next_machine_obs: np.ndarray
-    rewards: np.ndarray  # constant rewards (0 where a callable pays)
-    fns: list  # (reward callable, its edge, the rows it pays)
-    dones: np.ndarray  # machine termination
-    infos: CounterfactualInfo | None
+    Read by field name only; the arrays are read-only (they are shared by every later batch of
+    the same label).
+    """
+
+    u_idx: np.ndarray  #: state index of each row's configuration
+    c: np.ndarray  #: its counters, ``(N, n_counters)``
+    next_u: np.ndarray  #: the state index each row moves to
+    next_c: np.ndarray  #: and its counters
+    machine_obs: np.ndarray  #: one-hot state and counters of each row, as observed
+    next_machine_obs: np.ndarray  #: the same after the step
+    rewards: np.ndarray  #: constant rewards (0 where a callable pays)
+    fns: list[tuple[int, np.ndarray]]  #: (edge with a reward callable, the rows it pays)
+    dones: np.ndarray  #: machine termination
+    infos: CounterfactualInfo | None  #: the rows' configurations (``None`` for step rows)
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The per-row arrays (every field but ``fns`` and ``infos``)."""
+        return (self.u_idx, self.c, self.next_u, self.next_c, self.machine_obs,
+                self.next_machine_obs, self.rewards, self.dones)
 
 
 def _same(x: Any, y: Any) -> bool:
@@ -272,11 +281,12 @@ class CrossProduct(gym.Env):
         self.lf = lf
         self.max_steps = None if max_steps is None else int(max_steps)
 
-        self._event_enum: type[enum.Enum] | None = None
-        self._member_bits: dict[enum.Enum, int] = {}
         enum_cls = vocabulary(lf)
         if enum_cls is not None:
-            self._adopt_vocabulary(enum_cls)
+            self._check_vocabulary(enum_cls)
+        #: compiles what the labelling function returns into the machine's label bits
+        self._encode = machine.label_encoder.for_labelling_function(
+            enum_cls, on_new_enum=self._check_vocabulary)
 
         ground_space = ground_env.observation_space
         self._ground_space = ground_space
@@ -377,58 +387,10 @@ class CrossProduct(gym.Env):
 
     # ------------------------------------------------------------------ vocabulary
 
-    def _adopt_vocabulary(self, enum_cls: type[enum.Enum]) -> None:
+    def _check_vocabulary(self, enum_cls: type[enum.Enum]) -> None:
+        """The labelling function's events must be writable and cover the formulas' events."""
         check_vocabulary(enum_cls, type(self.lf).__name__)
         self.machine.check_events([m.name for m in enum_cls])
-        self._event_enum = enum_cls
-        # keyed by identity: with an IntEnum, 1, True and members of another IntEnum compare
-        # (and hash) equal to a member, but they are not events
-        self._member_bits = {
-            id(m): 1 << self.machine.bit_of[m.name] if m.name in self.machine.bit_of else 0
-            for m in enum_cls
-        }
-
-    def _label(self, events: Any) -> int:
-        bits = 0
-        member_bits = self._member_bits
-        try:
-            for ev in events:
-                bits |= member_bits[id(ev)]
-        except KeyError:
-            return self._label_slow(events)
-        except TypeError as err:
-            raise LabellingError(
-                f"the labelling function returned {events!r}; it must return a set of Enum "
-                "members"
-            ) from err
-        return bits
-
-    def _label_slow(self, events: Any) -> int:
-        if isinstance(events, (str, bytes)):
-            raise LabellingError(
-                f"the labelling function returned the string {events!r}; it must return a set "
-                "of Enum members"
-            )
-        events = list(events)
-        for ev in events:
-            if not isinstance(ev, enum.Enum):
-                known = f" of {self._event_enum.__name__}" if self._event_enum else ""
-                raise LabellingError(
-                    f"the labelling function returned {ev!r} ({type(ev).__name__}) among its "
-                    f"events; events are Enum members{known}, not their values"
-                )
-            if self._event_enum is None:
-                self._adopt_vocabulary(type(ev))
-            elif type(ev) is not self._event_enum:
-                raise LabellingError(
-                    f"the labelling function returned {ev!r}, a member of "
-                    f"{type(ev).__name__}, but its events are {self._event_enum.__name__}"
-                )
-        member_bits = self._member_bits
-        bits = 0
-        for ev in events:
-            bits |= member_bits[id(ev)]
-        return bits
 
     # ------------------------------------------------------------------ observations
 
@@ -551,7 +513,7 @@ class CrossProduct(gym.Env):
         s = self._ground_obs
         s_next, ground_reward, g_terminated, g_truncated, info = self.ground_env.step(action)
         events = self.lf(s, action, s_next)
-        label = self._label(events)
+        label = self._encode(events)
         edge, next_ui, next_c, machine_done = machine.step_index(ui, c, label)
         reward = machine.reward(edge, s, action, s_next)
         g_terminated = bool(g_terminated)
@@ -638,7 +600,7 @@ class CrossProduct(gym.Env):
             label = last[3]
         else:
             self._check_transition(ground_obs, action, next_ground_obs)
-            label = self._label(self.lf(ground_obs, action, next_ground_obs))
+            label = self._encode(self.lf(ground_obs, action, next_ground_obs))
         batch = self._cf_cache.get(label) or self._cf_batch(label)
         ground_terminated = bool(ground_terminated)
         obs, next_obs, rewards = self._rows(batch, ground_obs, action, next_ground_obs,
@@ -748,8 +710,13 @@ class CrossProduct(gym.Env):
         position = np.full(len(other), -1)
         position[rows] = np.arange(len(rows))
         fns = [(edge, position[where[other[where]]]) for edge, where in batch.fns]
-        sub = _Batch(*(array[rows] for array in batch[:7]), [f for f in fns if len(f[1])],
-                     batch.dones[rows], None)
+        sub = _Batch(
+            u_idx=batch.u_idx[rows], c=batch.c[rows], next_u=batch.next_u[rows],
+            next_c=batch.next_c[rows], machine_obs=batch.machine_obs[rows],
+            next_machine_obs=batch.next_machine_obs[rows], rewards=batch.rewards[rows],
+            fns=[(edge, where) for edge, where in fns if len(where)], dones=batch.dones[rows],
+            infos=None,
+        )
         self._cf_cache.put((label, ui, c), sub)
         return sub
 
@@ -772,10 +739,11 @@ class CrossProduct(gym.Env):
             where = np.flatnonzero(fn_ids == k)
             fns.append((int(edges[where[0]]), where))
         infos = CounterfactualInfo(machine.states, u_idx, c, next_u, next_c)
-        batch = _Batch(u_idx, c, next_u, next_c, machine_obs, next_machine_obs, rewards, fns,
-                       machine.edge_terminal[edges], infos)
+        batch = _Batch(u_idx=u_idx, c=c, next_u=next_u, next_c=next_c, machine_obs=machine_obs,
+                       next_machine_obs=next_machine_obs, rewards=rewards, fns=fns,
+                       dones=machine.edge_terminal[edges], infos=infos)
         # shared by every later batch of this label (infos is returned as is): read-only
-        for array in (*batch[:7], batch.dones, *vars(infos).values()):
+        for array in (*batch.arrays(), *vars(infos).values()):
             if isinstance(array, np.ndarray):
                 array.flags.writeable = False
         self._cf_cache.put(label, batch)

@@ -14,13 +14,16 @@ from crm.automaton.machine import (
     Machine,
     RewardMachine,
 )
+from crm.automaton.tables import CompiledTables, LabelEncoder
 
 __all__ = [
+    "CompiledTables",
     "ConstantReward",
     "Counterexample",
     "CountingRewardMachine",
     "Edge",
     "Formula",
+    "LabelEncoder",
     "Machine",
     "RewardMachine",
     "equivalent",

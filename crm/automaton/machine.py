@@ -10,7 +10,6 @@ lookup. Everything that can be wrong with the dictionaries is reported at constr
 
 from __future__ import annotations
 
-import enum
 import itertools
 import json
 import math
@@ -30,13 +29,12 @@ from crm.automaton.checks import (
     vocabulary_of,
 )
 from crm.automaton.formula import Formula, event_positions, normalise, parse_formula
+from crm.automaton.tables import CompiledTables, LabelEncoder
 from crm.errors import (
     CounterError,
-    LabellingError,
     MachineDefinitionError,
     RewardError,
     UnknownEventError,
-    closest,
 )
 
 RewardFn = Callable[[Any, Any, Any], float]
@@ -46,9 +44,6 @@ MAX_TABLE_CELLS = 1 << 24
 #: most configurations the default counterfactual search enumerates (with or without a
 #: counter bound); a machine's ``max_configurations`` attribute overrides it.
 MAX_CONFIGURATIONS = 10_000
-#: tables up to this many cells keep a plain-list mirror for fast single steps; larger ones
-#: are indexed as arrays (a list copy of a 2**24-cell table would cost over a gigabyte).
-SMALL_TABLE_CELLS = 1 << 16
 #: labels compiled at once: bounds the temporary arrays of a machine with many events.
 _LABEL_CHUNK = 1 << 16
 
@@ -131,6 +126,11 @@ class Machine:
         bit_of: ``bit_of[event]`` is the event's bit in a compiled label.
         n_counters: the number of counters (0 for a reward machine).
         edges: ``edges[state]`` lists the state's :class:`Edge` objects in definition order.
+        tables: the compiled lookup tables, a :class:`~crm.automaton.tables.CompiledTables`
+            (``table``, ``edge_target`` ... are also attributes of the machine).
+        label_encoder: the :class:`~crm.automaton.tables.LabelEncoder` from event sets to
+            compiled labels (:meth:`label_bits`); a cross-product derives its strict encoder
+            of labelling-function output from it.
 
     Example:
         A machine defined the paper's way, by overriding the dictionary methods:
@@ -476,38 +476,17 @@ class Machine:
                         "never fire; remove it or reorder the formulas"
                     )
             first += len(state_edges)
-        self.table = table
         self._flat_edges = flat
-        self.edge_target = np.array([self.index[e.target] for e in flat], dtype=np.int64)
-        self.edge_update = np.array([e.update for e in flat], dtype=np.int64).reshape(
-            len(flat), self.n_counters
+        self.tables = CompiledTables.build(
+            table,
+            np.array([self.index[e.target] for e in flat], dtype=np.int64),
+            np.array([e.update for e in flat], dtype=np.int64).reshape(len(flat), self.n_counters),
+            [e.reward for e in flat],
+            n_u,
         )
-        self.edge_terminal = self.edge_target >= n_u
-        # rewards: constants in an array, callables deduplicated so each runs once per step
-        self.edge_reward = np.array(
-            [0.0 if callable(e.reward) else e.reward for e in flat], dtype=np.float64
-        )
-        fns: list[RewardFn] = []
-        fn_id = []
-        for e in flat:
-            if callable(e.reward):
-                if e.reward not in fns:
-                    fns.append(e.reward)
-                fn_id.append(fns.index(e.reward))
-            else:
-                fn_id.append(-1)
-        self.reward_fns = fns
-        self.edge_fn = np.array(fn_id, dtype=np.int64)
+        self.label_encoder = LabelEncoder(self.bit_of, self._known_events, self._known_enum)
         self._zero_weights = 1 << np.arange(self.n_counters, dtype=np.int64)
         self._edges_at: dict[tuple[int, int], np.ndarray] = {}
-        # plain-list mirrors of the per-edge arrays: a single step indexes Python lists, much
-        # cheaper than numpy scalars; the table itself only when it is small
-        self._py_table = table.tolist() if table.size <= SMALL_TABLE_CELLS else None
-        self._py_target = self.edge_target.tolist()
-        self._py_terminal = self.edge_terminal.tolist()
-        self._py_update = [tuple(row) for row in self.edge_update.tolist()]
-        self._py_reward = self.edge_reward.tolist()
-        self._py_fn = [fns[k] if k >= 0 else None for k in fn_id]
         self._check_complete()
 
     def _check_complete(self) -> None:
@@ -592,6 +571,43 @@ class Machine:
             found = self._edges_at[(ui, pattern)] = np.flatnonzero(used[1:])
         return found
 
+    # ------------------------------------------------------------------ compiled tables
+
+    @property
+    def table(self) -> np.ndarray:
+        """The edge table ``table[state index, label, zero-pattern]`` (:attr:`tables`)."""
+        return self.tables.table
+
+    @property
+    def edge_target(self) -> np.ndarray:
+        """The state index each edge enters (see :class:`~crm.automaton.tables.CompiledTables`)."""
+        return self.tables.edge_target
+
+    @property
+    def edge_update(self) -> np.ndarray:
+        """Each edge's counter update, shape ``(edges, counters)``."""
+        return self.tables.edge_update
+
+    @property
+    def edge_terminal(self) -> np.ndarray:
+        """Whether each edge enters a terminal state."""
+        return self.tables.edge_terminal
+
+    @property
+    def edge_reward(self) -> np.ndarray:
+        """Each edge's constant reward (0.0 where a callable pays)."""
+        return self.tables.edge_reward
+
+    @property
+    def edge_fn(self) -> np.ndarray:
+        """Position of each edge's reward callable in :attr:`reward_fns` (``-1``: a constant)."""
+        return self.tables.edge_fn
+
+    @property
+    def reward_fns(self) -> list[RewardFn]:
+        """The distinct reward callables, in order of first use."""
+        return list(self.tables.reward_fns)
+
     # ------------------------------------------------------------------ checks against a vocabulary
 
     def check_events(self, known: Collection[str]) -> None:
@@ -627,39 +643,7 @@ class Machine:
             crm.errors.LabellingError: a label is a collection of events, got the string 'AB';
             write {'AB'} for one event
         """
-        if isinstance(events, (str, bytes)) or not isinstance(events, Iterable):
-            hint = f"; write {{{events!r}}} for one event" if isinstance(events, str) else ""
-            raise LabellingError(
-                f"a label is a collection of events, got "
-                f"{'the string ' if isinstance(events, str) else ''}{events!r}{hint}"
-            )
-        bits = 0
-        for ev in events:
-            if isinstance(ev, enum.Enum):
-                if self._known_enum is not None and type(ev) is not self._known_enum:
-                    raise LabellingError(
-                        f"{ev!r} is a member of {type(ev).__name__}, but the machine's events "
-                        f"are {self._known_enum.__name__}"
-                    )
-                name = ev.name
-            elif isinstance(ev, str):
-                name = ev
-            else:
-                raise LabellingError(
-                    f"the label holds {ev!r} ({type(ev).__name__}); events are Enum members "
-                    "or their names"
-                )
-            bit = self.bit_of.get(name)
-            if bit is not None:
-                bits |= 1 << bit
-            elif self._known_events is not None and name not in self._known_events:
-                close = closest(name, self._known_events)
-                raise LabellingError(
-                    f"unknown event {name!r} in the label"
-                    + (f" (did you mean {close!r}?)" if close else "")
-                    + f"; the machine's events are {', '.join(sorted(self._known_events))}"
-                )
-        return bits
+        return self.label_encoder(events)
 
     def edge_index(self, u: int, c: Sequence[int], label: int) -> int:
         """Index of the edge taken from (u, c) on a compiled label."""
@@ -759,13 +743,14 @@ class Machine:
         for i, v in enumerate(c):
             if v:
                 pattern |= 1 << i
-        rows = self._py_table
-        edge = rows[ui][label][pattern] if rows is not None else int(self.table[ui, label, pattern])
+        t = self.tables
+        rows = t.table_list
+        edge = rows[ui][label][pattern] if rows is not None else int(t.table[ui, label, pattern])
         if edge < 0:
             self.edge_index(self.states[ui], c, label)  # raises the descriptive error
         if c:
-            c = tuple(v + d for v, d in zip(c, self._py_update[edge]))
-        return edge, self._py_target[edge], c, self._py_terminal[edge]
+            c = tuple(v + d for v, d in zip(c, t.update_list[edge]))
+        return edge, t.target_list[edge], c, t.terminal_list[edge]
 
     def step_batch(
         self, u_idx: np.ndarray, counters: np.ndarray, label: int
@@ -806,8 +791,9 @@ class Machine:
 
     def reward(self, edge: int, s: Any, a: Any, s_prime: Any) -> float:
         """Reward of one edge on a ground transition (see :meth:`call_reward`)."""
-        fn = self._py_fn[edge]
-        return self._py_reward[edge] if fn is None else self.call_reward(edge, s, a, s_prime)
+        t = self.tables
+        return (t.reward_list[edge] if t.fn_list[edge] is None
+                else self.call_reward(edge, s, a, s_prime))
 
     def call_reward(self, edge: int, s: Any, a: Any, s_prime: Any) -> float:
         """Run edge ``edge``'s reward callable on a ground transition and check its value.
@@ -1151,7 +1137,7 @@ class CountingRewardMachine(Machine):
         start = (self.index[self.u_0], tuple(self.c_0))
         seen = {start}
         queue = deque([start])
-        targets, updates = self._py_target, self._py_update
+        targets, updates = self.tables.target_list, self.tables.update_list
         while queue:
             ui, c = queue.popleft()
             for edge in self._edges_from(ui, self._pattern(c)).tolist():
