@@ -333,7 +333,7 @@ def run_one(
         shape(env, discount_factor)
     recorder = _EpisodeRecorder(env)
     agent = _agent(method, recorder, seed, discount_factor, dict(agent_kwargs or {}))
-    agent.learn(total_steps=int(total_steps), progress_bar=False)
+    agent.learn(total_timesteps=int(total_steps))
     rates = np.array([r / n / normalisers[t] for r, n, t in
                       zip(recorder.returns, recorder.lengths, recorder.tasks)])
     return normalised_curve(np.array(recorder.ends, dtype=np.int64), rates, int(total_steps),

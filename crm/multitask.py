@@ -270,7 +270,7 @@ class MultiTaskCrossProduct(CrossProduct):
         >>> env = MultiTaskCrossProduct(OfficeWorld(), [CoffeeTask(), MailTask()],
         ...                             OfficeLF(), max_steps=1000)
         >>> agent = CounterfactualQLearningAgent(env, seed=0)
-        >>> _ = agent.learn(total_steps=30_000, progress_bar=False)
+        >>> _ = agent.learn(total_timesteps=30_000)
         >>> agent.evaluate(2, seed=0).lengths.tolist()   # coffee, then mail: both optimal
         [15, 29]
     """

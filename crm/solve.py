@@ -34,6 +34,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from crm._compat import old_predict_info
 from crm.crossproduct import CrossProduct
 from crm.errors import CRMError, ObservationError
 from crm.wrappers import is_passive
@@ -102,7 +103,8 @@ class Solution:
         >>> obs, info = env.reset(seed=0)
         >>> episode_return, steps, done = 0.0, 0, False
         >>> while not done:
-        ...     obs, reward, terminated, truncated, info = env.step(solution.predict(obs, info))
+        ...     action, _ = solution.predict(obs, info=info)
+        ...     obs, reward, terminated, truncated, info = env.step(action)
         ...     episode_return, steps = episode_return + reward, steps + 1
         ...     done = terminated or truncated
         >>> episode_return, steps, solution.expected_steps
@@ -130,21 +132,40 @@ class Solution:
         return (f"Solution({len(self.states)} product states, discount {self.discount_factor}, "
                 f"start value {self.start_value:.6g}, expected steps {self.expected_steps:.6g})")
 
-    def predict(self, obs: Any, info: dict | None = None) -> int:
-        """The optimal action for a cross-product observation (an agent's ``predict``).
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+        *,
+        info: dict | None = None,
+    ) -> tuple[int, None]:
+        """The optimal action for a cross-product observation, as SB3's ``predict`` gives it.
 
         Args:
-            obs: an observation of the solved env.
-            info: its info dict (needed for a custom observation encoding: the machine
-                configuration is read from it).
+            observation: an observation of the solved env.
+            state: SB3's recurrent state; unused.
+            episode_start: SB3's episode starts; unused.
+            deterministic: unused (the optimal policy is deterministic).
+            info: the observation's info dict (needed for a custom observation encoding: the
+                machine configuration is read from it).
 
         Returns:
-            the action, in the env's action space (``action_space.start`` included).
+            ``(action, None)``: the action, in the env's action space (``action_space.start``
+            included), and no state. The old call ``predict(obs, info)`` (an info dict in the
+            second place) still returns the action alone, with a ``DeprecationWarning``.
 
         Raises:
             ObservationError: the observation's product state is not reachable from the
                 initial distribution.
         """
+        old_info = old_predict_info("Solution", state)
+        if old_info is not None:
+            return self._action(observation, old_info)
+        return self._action(observation, info), None
+
+    def _action(self, obs: Any, info: dict | None) -> int:
         cp = self.env
         if info is not None and "machine_state" in info:
             ground, u, c = cp.to_ground_obs(obs), info["machine_state"], info["counters"]

@@ -137,7 +137,7 @@ def test_hrm_converges_to_the_myopic_composition_not_the_optimum():
     myopic = myopic_steps((2, 1), OfficeEvent.COFFEE, OfficeEvent.OFFICE)
     assert (optimal, myopic) == (15, 31)
     agent = HRMAgent(env, seed=0)
-    agent.learn(total_steps=40_000, progress_bar=False)
+    agent.learn(total_timesteps=40_000)
     h = agent.evaluate(3, seed=0, max_steps=300)
     assert h.lengths.tolist() == [myopic] * 3 and h.returns.tolist() == [1.0] * 3
 
@@ -147,7 +147,7 @@ def test_hrm_learns_the_optimum_where_the_options_are_not_myopic(task):
     env = make_office_task(task)
     optimal = solve(env).expected_steps
     agent = HRMAgent(env, seed=0)
-    agent.learn(total_steps=30_000, progress_bar=False)
+    agent.learn(total_timesteps=30_000)
     assert agent.evaluate(2, seed=0, max_steps=300).lengths.tolist() == [optimal] * 2
 
 
@@ -155,11 +155,11 @@ def test_hrm_with_shaping_and_on_a_counting_task():
     env = make_office_task("Mail")
     shape(env)
     agent = HRMAgent(env, seed=1)
-    agent.learn(total_steps=30_000, progress_bar=False)
+    agent.learn(total_timesteps=30_000)
     assert agent.evaluate(1, seed=0, max_steps=300).lengths.tolist() == [29]
     count = make_letter_task("count")
     agent = HRMAgent(count, seed=0)
-    history = agent.learn(total_steps=20_000, progress_bar=False)
+    history = agent.learn(total_timesteps=20_000).history
     # it learns to finish: a policy truncated at 100 steps would end 200 episodes in 20k
     assert history.rewards[-5000:].mean() > history.rewards[:2000].mean() + 0.03
     assert len(history.returns) > 400
@@ -169,11 +169,11 @@ def test_hrm_with_shaping_and_on_a_counting_task():
 def test_predict_same_seed_and_arguments():
     env = make_office_task("Coffee")
     a, b = HRMAgent(env, seed=3), HRMAgent(make_office_task("Coffee"), seed=3)
-    ha = a.learn(total_steps=3000, progress_bar=False)
-    hb = b.learn(total_steps=3000, progress_bar=False)
+    ha = a.learn(total_timesteps=3000).history
+    hb = b.learn(total_timesteps=3000).history
     assert np.array_equal(ha.rewards, hb.rewards) and np.array_equal(ha.lengths, hb.lengths)
     obs, info = env.reset(seed=0)
-    assert a.predict(obs, info) in range(4)
+    assert a.predict(obs, info=info, deterministic=True)[0] in range(4)
     with pytest.raises(ValueError, match="r_max"):
         HRMAgent(env, r_max=0.0, r_min=1.0)
     with pytest.raises(ValueError, match="finite"):

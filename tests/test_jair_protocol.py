@@ -49,7 +49,7 @@ def history_curve(agent_cls, task_set, seed, total_steps, window, tasks_of):
     """The same run, by hand: the agent's own History, normalised per task."""
     norms = task_set.normalisers()
     agent = agent_cls(task_set.make_env(), seed=seed)
-    h = agent.learn(total_steps=total_steps, progress_bar=False)
+    h = agent.learn(total_timesteps=total_steps).history
     rates = [r / n / norms[tasks_of(i)] for i, (r, n) in enumerate(zip(h.returns, h.lengths))]
     return normalised_curve(h.steps, np.array(rates), total_steps, window)[1]
 

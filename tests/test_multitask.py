@@ -138,7 +138,7 @@ def test_solve_solves_the_current_task():
 def test_counterfactual_q_learning_learns_all_four_office_tasks_at_once():
     env = office_multitask()
     agent = CounterfactualQLearningAgent(env, seed=0)
-    agent.learn(total_steps=35_000, progress_bar=False)
+    agent.learn(total_timesteps=35_000)
     h = agent.evaluate(4, seed=0, max_steps=4000)  # the seed starts the round-robin at Coffee
     assert h.lengths.tolist() == [15, 29, 29, 30]
     assert h.returns.tolist() == [1.0] * 4
@@ -147,7 +147,7 @@ def test_counterfactual_q_learning_learns_all_four_office_tasks_at_once():
 def test_plain_q_learning_sees_one_task_at_a_time():
     env = office_multitask()
     agent = QLearningAgent(env, seed=0)
-    agent.learn(total_steps=4000, progress_bar=False)
+    agent.learn(total_timesteps=4000)
     seen = {env.machine.task_of(u)[0] for u, _ in agent.configurations if u >= 0}
     assert seen <= set(NAMES) and len(seen) >= 2
 
@@ -169,7 +169,7 @@ def test_hrm_and_shaping_on_the_union():
         for u in TASKS[name]().nonterminal_states:
             per_task += len(single.options_at(u))
     assert len(agent.options) == per_task
-    history = agent.learn(total_steps=3000, progress_bar=False)
+    history = agent.learn(total_timesteps=3000).history
     assert history.rewards.size == 3000
 
 

@@ -88,7 +88,7 @@ def test_policy_invariance_on_every_office_task(task, kwargs):
     obs, info = env.reset(seed=0)
     total, steps, done = 0.0, 0, False
     while not done:
-        obs, _, terminated, truncated, info = env.step(shaped.predict(obs, info))
+        obs, _, terminated, truncated, info = env.step(shaped.predict(obs, info=info, deterministic=True)[0])
         total, steps, done = total + info["unshaped_reward"], steps + 1, terminated or truncated
     assert (total, steps) == (1.0, unshaped.expected_steps)
 
@@ -215,7 +215,7 @@ def test_tabular_agents_learn_the_optimum_with_shaping(cls, budget):
     shape(env)
     agent = cls(env, seed=0)
     for _ in range(budget // 3000):  # (seed 0 gets there in 12k and 6k steps)
-        agent.learn(total_steps=3000, progress_bar=False)
+        agent.learn(total_timesteps=3000)
         if agent.evaluate(1, seed=0, max_steps=100).lengths.tolist() == [15]:
             break
     h = agent.evaluate(3, seed=1, max_steps=100)
@@ -227,7 +227,7 @@ def test_counterfactual_tabular_update_uses_the_shaped_rows():
     env = make_office_task("CoffeeMail")
     shaping = shape(env)
     agent = CounterfactualQLearningAgent(env, learning_rate=1.0, initial_q=0.0, seed=0)
-    agent.learn(total_steps=1, progress_bar=False)  # one step from the start, every state
+    agent.learn(total_timesteps=1)  # one step from the start, every state
     k = {u: agent.configurations.index((u, ())) for u in (0, 1, 2, 3)}
     q = agent.q[agent._ground_index(np.array([2, 1])), :, :]
     moved = np.flatnonzero(q[k[0]])

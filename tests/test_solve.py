@@ -59,13 +59,17 @@ def test_the_optimal_policy_drives_the_env(task):
     obs, info = env.reset(seed=0)
     rewards = []
     while not rewards or not terminated:
-        obs, reward, terminated, truncated, info = env.step(solution.predict(obs, info))
+        obs, reward, terminated, truncated, info = env.step(solution.predict(obs, info=info, deterministic=True)[0])
         rewards.append(reward)
         assert len(rewards) < 100
     assert (len(rewards), sum(rewards), rewards[-1]) == (SHORTEST[task], 1.0, 1.0)
-    obs, _ = env.reset(seed=0)
+    obs, info = env.reset(seed=0)
     assert solution.predict(obs) == solution.predict(obs, info={"machine_state": 0,
                                                                 "counters": ()})
+    action, state = solution.predict(obs)
+    assert state is None and action in range(4)
+    with pytest.warns(DeprecationWarning, match="predict"):
+        assert solution.predict(obs, info) == action  # the old call: the action alone
 
 
 def test_letterworld_expectations():
@@ -149,7 +153,7 @@ def test_errors():
     solution = solve(env, counter_bound=5)
     obs, info = env.reset(seed=0)
     with pytest.raises(ObservationError, match="not reachable"):
-        solution.predict(obs, {"machine_state": 0, "counters": (9,)})
+        solution.predict(obs, info={"machine_state": 0, "counters": (9,)})
     assert "product states" in repr(solution)
 
 
@@ -234,7 +238,7 @@ def test_ground_terminations_end_episodes_but_do_not_count_as_success():
         obs, info = env.reset()
         done = False
         while not done:
-            obs, reward, terminated, truncated, info = env.step(solution.predict(obs, info))
+            obs, reward, terminated, truncated, info = env.step(solution.predict(obs, info=info, deterministic=True)[0])
             done = terminated or truncated
         wins += reward
     assert 0.5 < stats.success_probability < 0.95

@@ -28,7 +28,7 @@ CHUNK = 1000
 def steps_to_optimal(agent, optimal_steps: int, budget: int) -> int | None:
     """Train in chunks; the steps after which one greedy episode takes ``optimal_steps``."""
     for done in range(CHUNK, budget + 1, CHUNK):
-        agent.learn(total_steps=CHUNK, progress_bar=False)
+        agent.learn(total_timesteps=CHUNK)
         if agent.evaluate(1, seed=0, max_steps=2 * optimal_steps).lengths.tolist() == [
                 optimal_steps]:
             return done
@@ -49,7 +49,7 @@ def test_counterfactual_q_learning_reaches_the_optimum_on_every_office_task(task
 @pytest.mark.parametrize("seed", [0, 1])
 def test_counterfactuals_learn_faster_than_plain_q_learning(seed):
     env = make_letter_task("count")
-    rates = [cls(env, seed=seed).learn(total_steps=10_000, progress_bar=False).rewards.mean()
+    rates = [cls(env, seed=seed).learn(total_timesteps=10_000).history.rewards.mean()
              for cls in (QLearningAgent, CounterfactualQLearningAgent)]
     optimum = solve(env, counter_bound=30).reward_per_step(0.1)
     assert rates[0] < rates[1] < optimum
@@ -58,14 +58,14 @@ def test_counterfactuals_learn_faster_than_plain_q_learning(seed):
 def test_q_learning_learns_letterworld_bc():
     env = make_letter_task("bc")
     agent = QLearningAgent(env, seed=0)
-    agent.learn(total_steps=20_000, progress_bar=False)
+    agent.learn(total_timesteps=20_000)
     lengths = agent.evaluate(200, seed=0).lengths
     assert abs(lengths.mean() - solve(env).expected_steps) < 1.0  # optimum: 8 steps on average
 
 
 def history_of(cls, seed, task="count", steps=3000):
     agent = cls(make_letter_task(task), seed=seed)
-    return agent, agent.learn(total_steps=steps, progress_bar=False)
+    return agent, agent.learn(total_timesteps=steps).history
 
 
 @pytest.mark.parametrize("cls", [QLearningAgent, CounterfactualQLearningAgent])
@@ -93,16 +93,41 @@ def test_history_arrays_are_consistent():
 
 def test_learn_by_episodes_and_by_steps():
     agent = QLearningAgent(make_letter_task("bc"), seed=0)
-    assert len(agent.learn(total_episodes=7, progress_bar=False)) == 7
-    h = agent.learn(total_episodes=1000, total_steps=50, progress_bar=False)  # steps come first
-    assert h.rewards.size == 50
+    assert len(agent.learn(total_episodes=7).history) == 7
+    assert agent.learn(total_timesteps=50, total_episodes=1000) is agent  # SB3: the agent
+    h = agent.history
+    assert h.rewards.size == 50  # the step budget came first
     assert agent.num_timesteps == 50 + sum(
         QLearningAgent(make_letter_task("bc"), seed=0)
-        .learn(total_episodes=7, progress_bar=False).lengths)
-    with pytest.raises(ValueError, match="total_episodes, total_steps"):
+        .learn(total_episodes=7).history.lengths)
+    with pytest.raises(ValueError, match="total_timesteps, total_episodes"):
         agent.learn()
-    with pytest.raises(ValueError, match="total_steps must be a positive integer"):
-        agent.learn(total_steps=0)
+    with pytest.raises(ValueError, match="total_timesteps must be a positive integer"):
+        agent.learn(total_timesteps=0)
+
+
+def test_the_old_learn_and_predict_spellings_still_work_with_a_warning():
+    env = make_letter_task("bc")
+    agent, twin = QLearningAgent(env, seed=0), QLearningAgent(make_letter_task("bc"), seed=0)
+    with pytest.warns(DeprecationWarning, match="total_steps"):
+        old = agent.learn(total_steps=200, progress_bar=False)
+    new = twin.learn(total_timesteps=200).history
+    assert isinstance(old, History) and np.array_equal(old.rewards, new.rewards)
+    obs, info = env.reset(seed=0)
+    with pytest.warns(DeprecationWarning, match="predict"):
+        action = agent.predict(obs, info)
+    assert action == twin.predict(obs, info=info, deterministic=True)[0]
+    with pytest.raises(ValueError, match="not both"), pytest.warns(DeprecationWarning):
+        agent.learn(100, total_steps=100)
+
+
+def test_predict_explores_unless_deterministic():
+    env = make_letter_task("bc")
+    agent = QLearningAgent(env, epsilon=1.0, seed=0)
+    obs, _ = env.reset(seed=0)
+    agent.q[:] = np.arange(4.0)  # action 3 is greedy everywhere
+    assert {agent.predict(obs)[0] for _ in range(50)} == {0, 1, 2, 3}  # epsilon = 1: uniform
+    assert {agent.predict(obs, deterministic=True)[0] for _ in range(50)} == {3}
 
 
 def row_ids(agent, infos):
@@ -171,7 +196,7 @@ def test_q_table_grows_with_new_crm_configurations():
     env = CrossProduct(LetterWorld(flip_probability=0.2), machine, LetterLF(), max_steps=200)
     agent = QLearningAgent(env, seed=0, epsilon=0.5)
     assert agent.q.shape == (42, 4, 4)
-    agent.learn(total_steps=20_000, progress_bar=False)
+    agent.learn(total_timesteps=20_000)
     seen = agent.configurations
     assert max(c[0] for _, c in seen) > 3 and len(seen) > 4
     assert agent.q.shape[0] == 42 and agent.q.shape[1] >= len(seen)
@@ -183,7 +208,7 @@ def test_q_table_grows_with_new_crm_configurations():
 def test_ground_observations_without_a_model_are_numbered_on_first_sight():
     env = CrossProduct(Corridor(slip=0.0), LeftThenRight(), CorridorLF(), max_steps=30)
     agent = CounterfactualQLearningAgent(env, seed=0)
-    agent.learn(total_steps=3000, progress_bar=False)
+    agent.learn(total_timesteps=3000)
     assert sorted(agent._ground_ids.values()) == list(range(7))  # 7 cells, dense ids
     assert agent.q.shape[0] >= 7
 
@@ -191,7 +216,7 @@ def test_ground_observations_without_a_model_are_numbered_on_first_sight():
 def test_bounce_count_crm_on_corridor_learns():
     env = CrossProduct(Corridor(slip=0.0), BounceCount(), CorridorLF(), max_steps=40)
     agent = CounterfactualQLearningAgent(env, seed=0)
-    agent.learn(total_steps=8000, progress_bar=False)
+    agent.learn(total_timesteps=8000)
     h = agent.evaluate(3, seed=0)
     # left end three times (2 counted down, then the zero edge), then the right end: 3 + 2 + 6
     assert h.lengths.tolist() == [11, 11, 11]
@@ -211,7 +236,7 @@ def test_terminal_rows_do_not_bootstrap_but_truncation_does():
     lf = lambda s, a, s2: {Flag.GOAL} if s2[0] == 6 else set()  # noqa: E731
     env = CrossProduct(Corridor(slip=0.0), goal_rm(), lf, max_steps=1)
     agent = QLearningAgent(env, learning_rate=1.0, initial_q=2.0, epsilon=0.0, seed=0)
-    agent.learn(total_episodes=1, progress_bar=False)
+    agent.learn(total_episodes=1)
     (g,), (a,) = np.nonzero(agent.q[:, 0] != 2.0)
     assert agent.q[g, 0, a] == pytest.approx(0.9 * 2.0)  # truncated: r + discount * max Q
     term_env = CrossProduct(Corridor(slip=0.0), goal_rm(), lf)
@@ -246,8 +271,8 @@ def test_predict_and_evaluate():
     obs, info = env.reset(seed=0)
     row = agent.q[agent._indices(obs, info)[1:]]
     best = set(np.flatnonzero(row == row.max()).tolist())
-    assert {agent.predict(obs) for _ in range(20)} <= best  # decoded from the observation
-    assert {agent.predict(obs, info) for _ in range(20)} <= best  # or read from info
+    assert {agent.predict(obs, deterministic=True)[0] for _ in range(20)} <= best  # decoded from the observation
+    assert {agent.predict(obs, info=info, deterministic=True)[0] for _ in range(20)} <= best  # or read from info
     h = agent.evaluate(2, seed=0)
     assert h.lengths.tolist() == [15, 15] and h.returns.tolist() == [1.0, 1.0]
     cut = agent.evaluate(3, max_steps=20)
@@ -257,7 +282,7 @@ def test_predict_and_evaluate():
 def test_works_through_wrappers():
     env = gym.wrappers.RecordEpisodeStatistics(make_office_task("Coffee"))
     agent = CounterfactualQLearningAgent(env, seed=0)
-    h = agent.learn(total_episodes=3, progress_bar=False)
+    h = agent.learn(total_episodes=3).history
     assert len(h) == 3 and agent.cp is env.unwrapped
 
 
@@ -293,11 +318,11 @@ def test_discrete_ground_space_and_shifted_actions():
     env = CrossProduct(Shift(), goal_rm(), lambda s, a, s2: {Flag.GOAL} if s2 == 2 else set(),
                        max_steps=20)
     agent = CounterfactualQLearningAgent(env, seed=0)
-    agent.learn(total_steps=500, progress_bar=False)
+    agent.learn(total_timesteps=500)
     assert agent.q.shape[0] == 3
     assert agent.evaluate(2, seed=0).lengths.tolist() == [2, 2]
     obs, _ = env.reset()
-    assert agent.predict(obs) == 1
+    assert agent.predict(obs, deterministic=True) == (1, None)
 
 
 def test_history_is_a_plain_record():
@@ -320,7 +345,7 @@ def test_machine_without_counterfactual_bound_is_reported():
     env = CrossProduct(LetterWorld(), Unbounded(), LetterLF(), max_steps=50)
     agent = CounterfactualQLearningAgent(env, seed=0)
     with pytest.raises(ValueError, match="counter_bound"):
-        agent.learn(total_steps=10, progress_bar=False)
+        agent.learn(total_timesteps=10)
 
 
 # ----------------------------------------------------------------------------- hardening
@@ -369,7 +394,7 @@ def test_no_configuration_bootstraps_past_a_ground_termination_that_ends_the_mac
     # state 0 (which stays in 0) must not bootstrap either
     env = CrossProduct(Line(), StartsInOne(), line_lf, max_steps=50)
     agent = CounterfactualQLearningAgent(env, learning_rate=1.0, initial_q=2.0, seed=0)
-    agent.learn(total_episodes=20, progress_bar=False)
+    agent.learn(total_episodes=20)
     state0 = agent.configurations.index((0, ()))
     state1 = agent.configurations.index((1, ()))
     assert agent.q[3, state1, 1] == 1.0
@@ -385,7 +410,7 @@ def test_the_counterfactual_learner_needs_the_ground_termination_in_the_info():
 
     agent = CounterfactualQLearningAgent(Forgetful(Line(), StartsInOne(), line_lf), seed=0)
     with pytest.raises(CRMError, match="ground_terminated"):
-        agent.learn(total_steps=5, progress_bar=False)
+        agent.learn(total_timesteps=5)
 
 
 REFUSED = {
@@ -408,10 +433,10 @@ def test_the_counterfactual_learner_refuses_wrappers_that_change_rewards_or_obse
     env = REFUSED[name](make_letter_task("bc"))
     with pytest.raises(CRMError, match=f"cannot learn through {name}"):
         CounterfactualQLearningAgent(env, seed=0)
-    QLearningAgent(env, seed=0).learn(total_steps=10, progress_bar=False)  # the plain one can
+    QLearningAgent(env, seed=0).learn(total_timesteps=10)  # the plain one can
 
 
 @pytest.mark.parametrize("name", list(ALLOWED))
 def test_the_counterfactual_learner_accepts_wrappers_that_change_neither(name):
     agent = CounterfactualQLearningAgent(ALLOWED[name](make_letter_task("bc")), seed=0)
-    assert len(agent.learn(total_steps=50, progress_bar=False).rewards) == 50
+    assert len(agent.learn(total_timesteps=50).history.rewards) == 50

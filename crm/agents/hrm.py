@@ -45,7 +45,7 @@ and 0.88 on CraftWorld, where counterfactual Q-learning reaches 1.
 >>> agent = HRMAgent(make_office_task("Coffee"), seed=0)
 >>> [(o.start[0], o.target[0]) for o in agent.options_at(0, ())]   # get coffee
 [(0, 1)]
->>> history = agent.learn(total_steps=2000, progress_bar=False)
+>>> history = agent.learn(total_timesteps=2000).history
 >>> history.rewards.size, agent.num_timesteps
 (2000, 2000)
 """
@@ -118,7 +118,7 @@ class HRMAgent(QLearningAgent):
 
         >>> from gridworlds.office import make_office_task
         >>> agent = HRMAgent(make_office_task("Coffee"), seed=0)
-        >>> _ = agent.learn(total_steps=20_000, progress_bar=False)
+        >>> _ = agent.learn(total_timesteps=20_000)
         >>> agent.evaluate(1, seed=0, max_steps=200).returns.tolist()
         [1.0]
     """
@@ -292,17 +292,17 @@ class HRMAgent(QLearningAgent):
             return int(self.rng.random() * self.n_actions)
         return self._pick(self._policies[option, g], epsilon)
 
-    def predict(self, obs: Any, info: dict | None = None) -> int:
-        """The greedy action: the controller's best option here, then that option's action.
+    def _policy_action(self, obs: Any, info: dict | None, epsilon: float) -> int:
+        """The controller's (epsilon-)best option here, then that option's action.
 
-        Stateless: the option is chosen afresh at every call (an interrupted option);
-        :meth:`evaluate` runs options to their end instead.
+        Stateless (what :meth:`predict` gives): the option is chosen afresh at every call
+        (an interrupted option); :meth:`evaluate` runs options to their end instead.
         """
         _, g, k = self._indices(obs, info)
-        option = self._choose_option(g, self._configuration(k), 0.0)
+        option = self._choose_option(g, self._configuration(k), epsilon)
         if option is None:
             return self._action_start
-        return self._pick(self._policies[option, g], 0.0) + self._action_start
+        return self._pick(self._policies[option, g], epsilon) + self._action_start
 
     # ------------------------------------------------------------------ learning
 

@@ -14,12 +14,13 @@ vectorised numpy update.
 >>> from gridworlds.letter import make_letter_task
 >>> env = make_letter_task("bc")                   # see B, then C
 >>> agent = CounterfactualQLearningAgent(env, seed=0)
->>> history = agent.learn(total_steps=5000, progress_bar=False)
+>>> history = agent.learn(total_timesteps=5000).history     # SB3's learn: returns the agent
 >>> history.rewards.size, len(history.returns) == len(history.lengths)
 (5000, True)
 >>> obs, info = env.reset(seed=0)
->>> agent.predict(obs, info) in range(4)
-True
+>>> action, state = agent.predict(obs, deterministic=True)  # SB3's predict: (action, state)
+>>> action in range(4), state
+(True, None)
 >>> greedy = agent.evaluate(100, seed=0)          # the optimum: 8 steps on average (crm.solve)
 >>> float(greedy.lengths.mean()), float(greedy.returns.mean())
 (8.44, 1.0)
@@ -38,6 +39,7 @@ from gymnasium import spaces
 from tqdm.auto import tqdm
 
 from crm._cache import ByteCache
+from crm._compat import old_predict_info, warn_deprecated
 from crm.crossproduct import CrossProduct
 from crm.errors import CRMError, ObservationError
 from crm.wrappers import counterfactual_wrapper_problem
@@ -56,7 +58,7 @@ class History:
         lengths: number of steps of each finished episode.
         steps: steps taken in this call when each episode finished (cumulative lengths).
         rewards: the reward of every step of this call, in order (an episode cut off by
-            ``total_steps`` contributes steps here but no entry to the per-episode arrays).
+            ``total_timesteps`` contributes steps here but no entry to the per-episode arrays).
 
     >>> h = History(np.array([1.0, 0.0]), np.array([2, 3]), np.array([2, 5]),
     ...             np.array([0.0, 1.0, 0.0, 0.0, 0.0]))
@@ -118,9 +120,13 @@ class QLearningAgent:
         ObservationError: the ground observations cannot be numbered.
         ValueError: a hyper-parameter is out of range.
 
+    Attributes:
+        history: the :class:`History` of the last :meth:`learn` call (``None`` before).
+        num_timesteps: steps learnt from so far, over all :meth:`learn` calls (as SB3's).
+
     >>> from gridworlds.letter import make_letter_task
     >>> agent = QLearningAgent(make_letter_task("count"), seed=1)
-    >>> agent.learn(total_episodes=5, progress_bar=False).lengths.shape
+    >>> agent.learn(total_episodes=5).history.lengths.shape
     (5,)
     """
 
@@ -169,6 +175,7 @@ class QLearningAgent:
         self.initial_q = float(initial_q)
         self.rng = np.random.default_rng(seed)
         self.num_timesteps = 0
+        self.history: History | None = None
         self.n_actions = int(env.action_space.n)
         self._action_start = int(env.action_space.start)
 
@@ -255,16 +262,40 @@ class QLearningAgent:
             return int(self.rng.random() * self.n_actions)
         return self._greedy(g, k)
 
-    def predict(self, obs: Any, info: dict | None = None) -> int:
-        """The greedy action for a cross-product observation (ties broken at random).
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = False,
+        *,
+        info: dict | None = None,
+    ) -> tuple[int, None]:
+        """The action for a cross-product observation, as SB3's ``predict`` gives it.
 
         Args:
-            obs: an observation of the env.
-            info: its info dict; needed when the env uses a custom observation encoding
-                (the machine configuration is read from ``info``), optional otherwise.
+            observation: an observation of the env.
+            state: SB3's recurrent state; unused (the agent is not recurrent).
+            episode_start: SB3's episode starts; unused.
+            deterministic: the greedy action (ties broken at random) if true, else the
+                epsilon-greedy behaviour policy's (as SB3's DQN does).
+            info: the observation's info dict; needed when the env uses a custom observation
+                encoding (the machine configuration is read from it), optional otherwise.
+
+        Returns:
+            ``(action, None)``: the action in the env's action space, and no state. The old
+            call ``predict(obs, info)`` (an info dict in the second place) still returns the
+            greedy action alone, with a ``DeprecationWarning``.
         """
+        old_info = old_predict_info(type(self).__name__, state)
+        if old_info is not None:
+            return self._policy_action(observation, old_info, 0.0)
+        return self._policy_action(observation, info, 0.0 if deterministic else self.epsilon), None
+
+    def _policy_action(self, obs: Any, info: dict | None, epsilon: float) -> int:
+        """The (epsilon-)greedy action for ``obs``, in the env's action space."""
         _, g, k = self._indices(obs, info)
-        return self._greedy(g, k) + self._action_start
+        return self._act(g, k, epsilon) + self._action_start
 
     # ------------------------------------------------------------------ learning
 
@@ -304,12 +335,12 @@ class QLearningAgent:
         return ret, n, False
 
     def _run(self, learn: bool, episodes: int | None, steps: int | None, bar: bool) -> History:
-        for name, value in (("total_episodes", episodes), ("total_steps", steps)):
+        for name, value in (("total_episodes", episodes), ("total_timesteps", steps)):
             if value is not None and (isinstance(value, bool) or not isinstance(
                     value, numbers.Integral) or value < 1):
                 raise ValueError(f"{name} must be a positive integer or None, got {value!r}")
         if episodes is None and steps is None:
-            raise ValueError("give total_episodes, total_steps or both")
+            raise ValueError("give total_timesteps, total_episodes or both")
         returns, lengths, rewards = [], [], []
         t = 0
         with tqdm(total=steps if steps is not None else episodes, disable=not bar,
@@ -331,19 +362,43 @@ class QLearningAgent:
 
     def learn(
         self,
+        total_timesteps: int | None = None,
+        *,
         total_episodes: int | None = None,
+        progress_bar: bool = False,
         total_steps: int | None = None,
-        progress_bar: bool = True,
-    ) -> History:
-        """Train for ``total_episodes`` episodes and/or ``total_steps`` steps (first reached).
+    ) -> QLearningAgent:
+        """Train for ``total_timesteps`` steps and/or ``total_episodes`` episodes (first reached).
 
-        Each call starts a new episode; an episode cut off by ``total_steps`` is not continued
+        SB3's ``learn``: it returns the agent; what the call saw is in :attr:`history`. Each
+        call starts a new episode; an episode cut off by ``total_timesteps`` is not continued
         by the next call.
 
+        Args:
+            total_timesteps: the step budget.
+            total_episodes: the episode budget.
+            progress_bar: show a progress bar (tqdm).
+            total_steps: the old name of ``total_timesteps`` (deprecated): with it, ``learn``
+                returns the :class:`History`, as it used to.
+
         Returns:
-            a :class:`History` of the call.
+            the agent itself.
+
+        Raises:
+            ValueError: neither budget is given, or one is not a positive integer.
         """
-        return self._run(True, total_episodes, total_steps, progress_bar)
+        if total_steps is not None:
+            warn_deprecated(
+                "learn(total_steps=...) returning a History",
+                "learn(total_timesteps=...), which returns the agent (SB3's contract); the "
+                "History is agent.history",
+            )
+            if total_timesteps is not None:
+                raise ValueError("give total_timesteps or the deprecated total_steps, not both")
+            self.learn(total_steps, total_episodes=total_episodes, progress_bar=progress_bar)
+            return self.history  # type: ignore[return-value]
+        self.history = self._run(True, total_episodes, total_timesteps, progress_bar)
+        return self
 
     def evaluate(self, n_episodes: int = 10, seed: int | None = None,
                  max_steps: int | None = None) -> History:
@@ -378,7 +433,7 @@ class CounterfactualQLearningAgent(QLearningAgent):
 
     >>> from gridworlds.letter import make_letter_task
     >>> agent = CounterfactualQLearningAgent(make_letter_task("count"), seed=0)
-    >>> _ = agent.learn(total_steps=2000, progress_bar=False)
+    >>> _ = agent.learn(total_timesteps=2000)
     >>> len(agent.configurations) >= 22            # 2 states x counters 0..10, and more
     True
     """

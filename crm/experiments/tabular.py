@@ -39,7 +39,7 @@ def _train(make_env: Callable, agent: str, seed: int, steps: int, every: int,
 
     env = make_env()
     learner = getattr(tabular, AGENTS[agent])(env, seed=seed)
-    history = learner.learn(total_steps=steps, progress_bar=progress)
+    history = learner.learn(total_timesteps=steps, progress_bar=progress).history
     at, rate = history.curve(every=every)
     greedy = learner.evaluate(10, seed=seed, max_steps=min(steps, 2000)).lengths
     return at, rate, float(greedy.mean()) if len(greedy) else float("inf")

@@ -2,7 +2,7 @@
 
 from stable_baselines3 import DDPG
 
-from crm.agents.sb3._counterfactual import CounterfactualMixin, CounterfactualReplayBuffer
+from crm.agents.sb3._counterfactual import CounterfactualMixin
 
 
 class CounterfactualDDPG(CounterfactualMixin, DDPG):
@@ -36,4 +36,4 @@ class CounterfactualDDPG(CounterfactualMixin, DDPG):
     """
 
 
-__all__ = ["CounterfactualDDPG", "CounterfactualReplayBuffer"]
+__all__ = ["CounterfactualDDPG"]

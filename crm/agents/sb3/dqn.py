@@ -2,7 +2,7 @@
 
 from stable_baselines3 import DQN
 
-from crm.agents.sb3._counterfactual import CounterfactualMixin, CounterfactualReplayBuffer
+from crm.agents.sb3._counterfactual import CounterfactualMixin
 
 
 class CounterfactualDQN(CounterfactualMixin, DQN):
@@ -27,7 +27,7 @@ class CounterfactualDQN(CounterfactualMixin, DQN):
     0 otherwise, 100-step episodes) these settings solved the task in 3 of 3 seeds within
     30 000 steps (greedy success 1.0, about 7 steps an episode), SB3's defaults in none
     (``benchmarks/bench_starter_dqn.py``). The PuckWorld case study's settings are in
-    ``crm.casestudies.HYPERPARAMS``.
+    ``crm.experiments.agents.HYPERPARAMS``.
 
     >>> import gymnasium as gym, gridworlds
     >>> env = gym.make("gridworlds/Letter-Sequence-v0")
@@ -38,4 +38,4 @@ class CounterfactualDQN(CounterfactualMixin, DQN):
     """
 
 
-__all__ = ["CounterfactualDQN", "CounterfactualReplayBuffer"]
+__all__ = ["CounterfactualDQN"]

@@ -2,7 +2,7 @@
 
 from stable_baselines3 import SAC
 
-from crm.agents.sb3._counterfactual import CounterfactualMixin, CounterfactualReplayBuffer
+from crm.agents.sb3._counterfactual import CounterfactualMixin
 
 
 class CounterfactualSAC(CounterfactualMixin, SAC):
@@ -35,4 +35,4 @@ class CounterfactualSAC(CounterfactualMixin, SAC):
     """
 
 
-__all__ = ["CounterfactualSAC", "CounterfactualReplayBuffer"]
+__all__ = ["CounterfactualSAC"]

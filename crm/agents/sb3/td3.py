@@ -2,7 +2,7 @@
 
 from stable_baselines3 import TD3
 
-from crm.agents.sb3._counterfactual import CounterfactualMixin, CounterfactualReplayBuffer
+from crm.agents.sb3._counterfactual import CounterfactualMixin
 
 
 class CounterfactualTD3(CounterfactualMixin, TD3):
@@ -36,4 +36,4 @@ class CounterfactualTD3(CounterfactualMixin, TD3):
     """
 
 
-__all__ = ["CounterfactualTD3", "CounterfactualReplayBuffer"]
+__all__ = ["CounterfactualTD3"]
