@@ -751,3 +751,56 @@ def test_random_machines_build_and_finish_their_configuration_search_or_raise_a_
     for label in range(1 << len(m.events)):
         next_u, next_c, edges = m.step_batch(u_idx, counters, label)
         assert (edges[reachable] >= 0).all() and (next_c >= 0).all()
+
+
+# ---------------------------------------------------------------------------- edge rows
+
+
+def test_from_edges_builds_the_machine_the_dictionaries_build():
+    from crm.automaton import equivalent
+
+    rows = [(0, "A / (-)", 0, 0.0, (1,)), (0, "B / (NZ)", 0, 0.0, (-1,)),
+            (0, "B / (Z)", -1, 1.0, (0,)), (0, "/ (-)", 0, -0.1, (0,))]
+    by_rows = CountingRewardMachine.from_edges(rows, counter_bound=3)
+    by_dicts = CountingRewardMachine(
+        state_transitions={0: {f: t for _, f, t, _, _ in rows}},
+        reward_transitions={0: {f: r for _, f, _, r, _ in rows}},
+        counter_updates={0: {f: c for _, f, _, _, c in rows}},
+        counter_bound=3,
+    )
+    assert [(e.formula, e.target, e.reward, e.update) for e in by_rows.edges[0]] == [
+        (e.formula, e.target, e.reward, e.update) for e in by_dicts.edges[0]]
+    assert equivalent(by_rows, by_dicts, counter_bound=3)
+    again = CountingRewardMachine.from_edges(
+        [e for u in by_rows.nonterminal_states for e in by_rows.edges[u]], counter_bound=3)
+    assert again.to_dict() == by_rows.to_dict()  # Edge objects are rows too
+
+
+def test_a_subclass_can_define_its_edges_as_rows():
+    class Coffee(RewardMachine):
+        def _get_edges(self):
+            return [(0, "C", 1, 0), (0, "NOT C", 0, 0), (1, "O", -1, 1), (1, "NOT O", 1, 0)]
+
+    rm = Coffee()
+    assert rm.transition(1, (), {"O"})[0] == -1 and rm.events == ["C", "O"]
+    with pytest.raises(MachineDefinitionError, match="not both"):
+        Coffee(state_transitions={0: {"TRUE": -1}}, edges=[(0, "TRUE", -1, 0)])
+
+
+@pytest.mark.parametrize("rows, match", [
+    ([(0, "A", 1)], r"edge row 0 is \(0, 'A', 1\); write \(source, formula, target, reward\)"),
+    ([(0, "A", -1, 0), (0, " A ", -1, 1)], "two edges with formula"),
+    ([("0", "A", -1, 0)], "source state is an integer"),
+    ([(0, 3, -1, 0)], "formula is a string"),
+    ([], "empty"),
+    ("A -> B", "list of rows"),
+    ([(0, "TRUE", -1, "x")], "reward"),
+])
+def test_malformed_edge_rows_are_refused(rows, match):
+    with pytest.raises(MachineDefinitionError, match=match):
+        RewardMachine.from_edges(rows)
+
+
+def test_a_counting_row_needs_its_update():
+    with pytest.raises(MachineDefinitionError, match="end with the counter update"):
+        CountingRewardMachine.from_edges([(0, "A / (-)", -1, 1)])

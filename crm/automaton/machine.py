@@ -171,10 +171,21 @@ class Machine:
         c_0: Sequence[int] | None = None,
         counter_bound: int | None = None,
         env_prop_enum: Any = None,
+        edges: Iterable[Any] | None = None,
     ) -> None:
         self._known_events, self._known_enum = vocabulary_of(
             events if events is not None else env_prop_enum
         )
+        dicts = (state_transitions, reward_transitions, counter_updates)
+        if edges is None and all(d is None for d in dicts):
+            hook = getattr(self, "_get_edges", None)
+            edges = hook() if hook is not None else None
+        if edges is not None:
+            if any(d is not None for d in dicts):
+                raise MachineDefinitionError(
+                    f"{type(self).__name__}: give edges= or the transition dictionaries, not both"
+                )
+            state_transitions, reward_transitions, counter_updates = self._dicts_from_edges(edges)
         if u_0 is not None:
             self._set("u_0", u_0, given=True)
         if c_0 is not None:
@@ -185,6 +196,96 @@ class Machine:
         delta_r = self._read("reward_transitions", reward_transitions)
         delta_c = self._read("counter_updates", counter_updates) if self._counting else None
         self._compile(delta_u, delta_r, delta_c)
+
+    def _dicts_from_edges(self, edges: Iterable[Any]) -> tuple[dict, dict, dict | None]:
+        """The three dictionaries of a list of edge rows (see :meth:`from_edges`)."""
+        name = type(self).__name__
+        if isinstance(edges, (str, bytes, Mapping)) or not isinstance(edges, Iterable):
+            raise MachineDefinitionError(
+                f"{name}: edges must be a list of rows (source, formula, target, reward"
+                f"{', update' if self._counting else ''}), got {type(edges).__name__}"
+            )
+        delta_u: dict[int, dict[str, Any]] = {}
+        delta_r: dict[int, dict[str, Any]] = {}
+        delta_c: dict[int, dict[str, Any]] = {}
+        shape = "(source, formula, target, reward, update)" if self._counting else (
+            "(source, formula, target, reward)")
+        for i, row in enumerate(edges):
+            if isinstance(row, Edge):
+                row = (row.source, str(row.formula), row.target, row.reward, row.update)
+                if not self._counting:
+                    row = row[:4]
+            if isinstance(row, (str, bytes)) or not isinstance(row, Sequence) or (
+                    len(row) != (5 if self._counting else 4)):
+                hint = (" (a counting machine's rows end with the counter update)"
+                        if self._counting and isinstance(row, Sequence) and len(row) == 4 else "")
+                raise MachineDefinitionError(
+                    f"{name}: edge row {i} is {row!r}; write {shape}{hint}")
+            source, formula, target = row[0], row[1], row[2]
+            if isinstance(source, bool) or not isinstance(source, numbers.Integral):
+                raise MachineDefinitionError(
+                    f"{name}: edge row {i}: the source state is an integer, got {source!r}")
+            if not isinstance(formula, str):
+                raise MachineDefinitionError(
+                    f"{name}: edge row {i}: the formula is a string such as 'A AND NOT B', got "
+                    f"{formula!r}")
+            u = int(source)
+            state = delta_u.setdefault(u, {})
+            if any(normalise(f) == normalise(formula) for f in state):
+                raise MachineDefinitionError(
+                    f"{name}: state {u} has two edges with formula {formula!r}; keep one")
+            state[formula] = target
+            delta_r.setdefault(u, {})[formula] = row[3]
+            if self._counting:
+                delta_c.setdefault(u, {})[formula] = row[4]
+        if not delta_u:
+            raise MachineDefinitionError(f"{name}: edges is empty; a machine needs one edge")
+        return delta_u, delta_r, delta_c if self._counting else None
+
+    @classmethod
+    def from_edges(cls, edges: Iterable[Any], **kwargs: Any) -> Machine:
+        """Build a machine from edge rows: one row per edge, in definition order.
+
+        A row is ``(source, formula, target, reward)`` for a :class:`RewardMachine` and
+        ``(source, formula, target, reward, update)`` for a :class:`CountingRewardMachine`
+        (an :class:`Edge` is accepted too); within a state the first matching row wins, as
+        with the dictionaries. Each formula is written once, where the three-dictionary form
+        writes it two or three times. A subclass can define ``_get_edges()`` returning the
+        rows instead of the dictionary methods.
+
+        Args:
+            edges: the rows.
+            **kwargs: the constructor's other arguments (``events``, ``u_0``, ``c_0``,
+                ``counter_bound``).
+
+        Returns:
+            a machine of class ``cls`` (:class:`RewardMachine` when called on
+            :class:`Machine`).
+
+        Raises:
+            MachineDefinitionError: a malformed row, a formula twice in one state, or any of
+                the constructor's checks.
+
+        Example:
+            >>> rm = RewardMachine.from_edges([
+            ...     (0, "COFFEE", 1, 0),
+            ...     (0, "NOT COFFEE", 0, 0),
+            ...     (1, "OFFICE", -1, 1),
+            ...     (1, "NOT OFFICE", 1, 0),
+            ... ])
+            >>> rm.transition(1, (), {"OFFICE"})[0], rm.events
+            (-1, ['COFFEE', 'OFFICE'])
+            >>> crm = CountingRewardMachine.from_edges([
+            ...     (0, "A / (-)", 0, 0, (1,)),
+            ...     (0, "B / (NZ)", 0, 0, (-1,)),
+            ...     (0, "B / (Z)", -1, 1, (0,)),
+            ...     (0, "/ (-)", 0, 0, (0,)),
+            ... ])
+            >>> crm.transition(0, (2,), {"B"})[:2]
+            (0, (1,))
+        """
+        target_cls = RewardMachine if cls is Machine else cls
+        return target_cls(edges=edges, **kwargs)
 
     def _set(self, name: str, value: Any, given: bool = False) -> None:
         """Set ``u_0``/``c_0``, which a subclass may have declared as a read-only property."""
