@@ -1,16 +1,20 @@
 """Example worlds for ``crm``: LetterWorld, OfficeWorld and CraftWorld (tabular), PuckWorld
 (continuous).
 
+Each world is a package of two modules: ``world`` (the ground env) and ``tasks`` (its
+events, labelling function, machines and the cross-product factory -- the file to copy for
+a task of your own); the package re-exports both. What the worlds share -- input checks,
+drawing helpers and the one registration table -- is :mod:`gridworlds.core`.
+
 Importing the package registers every world, and every task's cross-product, with Gymnasium
 under the ``gridworlds/`` namespace, e.g. ``gymnasium.make("gridworlds/Office-v0")``.
 """
 
-from gridworlds import craft, letter, office, puck
+from gridworlds import core, craft, letter, office, puck  # noqa: F401  (the world packages)
 
-for _module in (letter, office, craft, puck):
-    _module.register()
+core.register()
 
 #: every id this package registers, for registry-driven tests and docs.
-ENV_IDS: tuple[str, ...] = letter.ENV_IDS + office.ENV_IDS + craft.ENV_IDS + puck.ENV_IDS
+ENV_IDS: tuple[str, ...] = core.ENV_IDS
 
-__all__ = ["ENV_IDS", "craft", "letter", "office", "puck"]
+__all__ = ["ENV_IDS", "core", "craft", "letter", "office", "puck"]

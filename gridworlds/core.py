@@ -1,24 +1,234 @@
-"""Machinery shared by the worlds: ``render_mode`` checks, and a bitmap font for pictures.
+"""Machinery shared by the worlds: input checks, drawing helpers and the registration table.
 
-Every world checks its ``render_mode`` with :func:`check_render_mode` and warns through
-:func:`warn_no_render_mode`, so that the messages read the same in every world and task.
-:func:`draw_text` writes capital letters into ``rgb_array`` pictures (legends, letters).
+One module, in marked sections, so that every world says the same thing about the same
+mistake (rule 9 of the style guide; Minigrid's ``minigrid/core`` is the model):
+
+* **checks** -- :func:`require_reset`, :func:`check_discrete_action`,
+  :func:`check_state_index`, :func:`check_cell`, :func:`check_reset_options` and
+  :func:`check_render_mode` raise one error type per broken contract:
+  :class:`ResetNeeded` (a Gymnasium ``ResetNeeded`` that is also a ``RuntimeError``),
+  :class:`InvalidActionError`, :class:`InvalidStateError` (both ``ValueError`` *and*
+  ``TypeError``, so code written against any world's old errors keeps working);
+* **drawing** -- the 5 x 7 :data:`FONT` with :func:`draw_text`, the 5 x 5
+  :data:`TILE_FONT` of the map letters with :func:`stamp_letter`, and :func:`disc_mask`;
+* **registration** -- :data:`REGISTRATIONS`, one :class:`Registration` row per Gymnasium
+  id of the package, and :func:`register`.
 
 >>> check_render_mode("ansi", {"render_modes": ["ansi", "rgb_array"]}, "MyWorld")
 'ansi'
 >>> text_width("COFFEE", scale=2)
 70
+>>> check_discrete_action(2, 4, "MyWorld", ("up", "right", "down", "left"))
+2
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from typing import Any
+import operator
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, NamedTuple
 
 import gymnasium
 import numpy as np
 
-__all__ = ["FONT", "check_render_mode", "draw_text", "glyph", "text_width", "warn_no_render_mode"]
+__all__ = [
+    "ENV_IDS",
+    "FONT",
+    "REGISTRATIONS",
+    "TILE_FONT",
+    "InvalidActionError",
+    "InvalidStateError",
+    "Registration",
+    "ResetNeeded",
+    "check_cell",
+    "check_discrete_action",
+    "check_render_mode",
+    "check_reset_options",
+    "check_state_index",
+    "disc_mask",
+    "draw_text",
+    "glyph",
+    "ids_of",
+    "register",
+    "require_reset",
+    "stamp_letter",
+    "text_width",
+    "warn_no_render_mode",
+]
+
+
+# ============================================================================= checks
+
+
+class ResetNeeded(gymnasium.error.ResetNeeded, RuntimeError):
+    """A world was stepped or rendered before its first ``reset()``.
+
+    A :class:`gymnasium.error.ResetNeeded` (what Gymnasium's ``OrderEnforcing`` raises) and a
+    ``RuntimeError`` (what some worlds raised before).
+
+    Example:
+        >>> require_reset(None, "OfficeWorld", "render")
+        Traceback (most recent call last):
+            ...
+        gridworlds.core.ResetNeeded: OfficeWorld.render() called before reset(); call reset() first
+    """
+
+
+class InvalidActionError(ValueError, TypeError):
+    """An action the world's action space does not contain (wrong type, shape or value).
+
+    Both a ``ValueError`` and a ``TypeError``: the worlds used to disagree on which.
+
+    Example:
+        >>> check_discrete_action(7, 4, "Letter")
+        Traceback (most recent call last):
+            ...
+        gridworlds.core.InvalidActionError: invalid Letter action 7: expected an integer in 0..3
+    """
+
+
+class InvalidStateError(ValueError, TypeError):
+    """A state index or a cell that is not one of the world's (for the tabular model, ``reset``).
+
+    Example:
+        >>> check_state_index(99, 42, "LetterWorld")
+        Traceback (most recent call last):
+            ...
+        gridworlds.core.InvalidStateError: LetterWorld state index 99 is out of range 0..41
+    """
+
+
+def require_reset(state: Any, owner: str, method: str = "step") -> None:
+    """Raise :class:`ResetNeeded` when ``state`` is ``None`` (the world was never reset)."""
+    if state is None:
+        raise ResetNeeded(f"{owner}.{method}() called before reset(); call reset() first")
+
+
+def check_discrete_action(
+    action: Any, n: int, owner: str, names: Sequence[str] | None = None
+) -> int:
+    """The action as an ``int`` in ``0..n-1``; a bool, a non-integer or a value out of range fails.
+
+    Plain ints take a fast path; numpy integers and one-element integer arrays are accepted.
+
+    Args:
+        action: what the caller passed to ``step``.
+        n: the number of actions.
+        owner: the world's name, for the message.
+        names: the actions' names, in order, for the message.
+
+    Raises:
+        InvalidActionError: the action is not an integer in ``0..n-1``.
+    """
+    if type(action) is int and 0 <= action < n:
+        return action
+    a = None
+    if not isinstance(action, (bool, np.bool_)):
+        try:
+            a = operator.index(action)
+        except TypeError:
+            arr = np.asarray(action) if isinstance(action, np.ndarray) else None
+            if arr is not None and arr.shape == (1,) and np.issubdtype(arr.dtype, np.integer):
+                a = int(arr[0])
+    if a is None or not 0 <= a < n:
+        named = f" ({', '.join(names)})" if names else ""
+        raise InvalidActionError(
+            f"invalid {owner} action {action!r}: expected an integer in 0..{n - 1}{named}"
+        )
+    return a
+
+
+def check_state_index(i: Any, n: int, owner: str) -> int:
+    """A tabular state index as an ``int`` in ``0..n-1``.
+
+    Raises:
+        InvalidStateError: ``i`` is not an integer (bools are not), or out of range.
+    """
+    if isinstance(i, (bool, np.bool_)):
+        raise InvalidStateError(f"a {owner} state index is an integer, got {i!r}")
+    try:
+        idx = operator.index(i)
+    except TypeError:
+        raise InvalidStateError(f"a {owner} state index is an integer, got {i!r}") from None
+    if not 0 <= idx < n:
+        raise InvalidStateError(f"{owner} state index {i!r} is out of range 0..{n - 1}")
+    return idx
+
+
+def check_cell(
+    obs: Any, shape: tuple[int, int], what: str = "observation",
+    axes: tuple[str, str] = ("x", "y"),
+) -> tuple[int, int]:
+    """A grid cell from an observation or a pair: two integer-valued coordinates on the grid.
+
+    Args:
+        obs: the pair (any array-like; floats that are whole numbers are accepted).
+        shape: the number of values each coordinate takes, in the order of ``axes``.
+        what: what ``obs`` is, for the message.
+        axes: the coordinates' names.
+
+    Raises:
+        InvalidStateError: not a pair of whole numbers, or off the grid.
+
+    Example:
+        >>> check_cell([3.0, 1], (12, 9))
+        (3, 1)
+        >>> check_cell((12, 0), (12, 9), "start")
+        Traceback (most recent call last):
+            ...
+        gridworlds.core.InvalidStateError: start (12, 0) is off the grid (x in 0..11, y in 0..8)
+    """
+    pair = f"({axes[0]}, {axes[1]}) pair"
+    try:
+        arr = np.asarray(obs, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidStateError(f"{what} must be an {pair} of numbers, got {obs!r}") from exc
+    if arr.shape != (2,):
+        raise InvalidStateError(
+            f"{what} must have shape (2,) = ({axes[0]}, {axes[1]}), got shape {arr.shape}: "
+            f"{obs!r}"
+        )
+    rounded = np.rint(arr)
+    if not np.all(np.isfinite(arr)) or not np.allclose(arr, rounded, rtol=0.0, atol=1e-6):
+        raise InvalidStateError(f"{what} must hold integer cell coordinates, got {obs!r}")
+    a, b = int(rounded[0]), int(rounded[1])
+    if not (0 <= a < shape[0] and 0 <= b < shape[1]):
+        raise InvalidStateError(
+            f"{what} {(a, b)} is off the grid ({axes[0]} in 0..{shape[0] - 1}, {axes[1]} in "
+            f"0..{shape[1] - 1})"
+        )
+    return a, b
+
+
+def check_reset_options(
+    options: Any, known: Mapping[str, str], owner: str
+) -> Mapping[str, Any]:
+    """``reset``'s ``options``: ``None`` (read as ``{}``) or a dict whose keys are all known.
+
+    Args:
+        options: what the caller passed.
+        known: option name -> what it holds, for the message.
+        owner: the world's name.
+
+    Raises:
+        TypeError: ``options`` is not a dict.
+        ValueError: an unknown option.
+
+    Example:
+        >>> check_reset_options({"begin": (0, 0)}, {"start": "(x, y)"}, "OfficeWorld")
+        Traceback (most recent call last):
+            ...
+        ValueError: unknown OfficeWorld reset option(s) ['begin']; known: 'start': (x, y)
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
+    unknown = sorted(map(str, set(options) - set(known)))
+    if unknown:
+        listed = ", ".join(f"{k!r}: {v}" for k, v in known.items())
+        raise ValueError(f"unknown {owner} reset option(s) {unknown}; known: {listed}")
+    return options
 
 
 def _modes(metadata: Mapping[str, Any]) -> list[str]:
@@ -72,6 +282,8 @@ def warn_no_render_mode(owner: str, metadata: Mapping[str, Any]) -> None:
         f"render_mode={modes}"
     )
 
+
+# ============================================================================= drawing
 
 # 5 x 7 capital letters ("#" is ink), for legends and labels in rgb_array pictures
 _FONT_ROWS: dict[str, tuple[str, ...]] = {
@@ -152,3 +364,139 @@ def draw_text(
             continue
         region = img[max(r0, 0):r1, max(c0, 0):c1]
         region[bitmap[max(0, -r0):r1 - r0, max(0, -c0):c1 - c0]] = ink
+
+
+#: 5 x 5 lower-case map letters (``"#"`` is ink) drawn on object tiles: the letters the
+#: literature's maps use (OfficeWorld ``a``-``g`` and ``n``, CraftWorld ``a``-``h``).
+_TILE_ROWS: dict[str, tuple[str, ...]] = {
+    "a": (".###.", "#...#", "#####", "#...#", "#...#"),
+    "b": ("####.", "#...#", "####.", "#...#", "####."),
+    "c": (".####", "#....", "#....", "#....", ".####"),
+    "d": ("####.", "#...#", "#...#", "#...#", "####."),
+    "e": ("#####", "#....", "####.", "#....", "#####"),
+    "f": ("#####", "#....", "####.", "#....", "#...."),
+    "g": (".####", "#....", "#.###", "#...#", ".###."),
+    "h": ("#...#", "#...#", "#####", "#...#", "#...#"),
+    "n": ("#...#", "##..#", "#.#.#", "#..##", "#...#"),
+}
+#: the tile font: map letter -> boolean array of shape (5, 5).
+TILE_FONT: dict[str, np.ndarray] = {
+    ch: np.array([[c == "#" for c in row] for row in rows], dtype=bool)
+    for ch, rows in _TILE_ROWS.items()
+}
+
+
+def stamp_letter(region: np.ndarray, letter: str, ink: Sequence[int], scale: int) -> None:
+    """Draw a :data:`TILE_FONT` letter, ``scale`` times enlarged, centred in ``region`` (in place).
+
+    Example:
+        >>> tile = np.zeros((14, 14, 3), dtype=np.uint8)
+        >>> stamp_letter(tile, "a", ink=(9, 9, 9), scale=2)
+        >>> int((tile[..., 0] == 9).sum()) == 4 * int(TILE_FONT["a"].sum())
+        True
+    """
+    bitmap = np.kron(TILE_FONT[letter], np.ones((scale, scale), dtype=bool))
+    top = (region.shape[0] - bitmap.shape[0]) // 2
+    left = (region.shape[1] - bitmap.shape[1]) // 2
+    region[top:top + bitmap.shape[0], left:left + bitmap.shape[1]][bitmap] = ink
+
+
+def disc_mask(size: int, outer: float, inner: float = 0.0) -> np.ndarray:
+    """A ``size`` x ``size`` mask of the pixels whose distance from the centre lies in
+    ``[inner * size, outer * size]``: a disc (``inner=0``) or a ring, e.g. the agent's marker.
+
+    Example:
+        >>> disc_mask(5, 0.2).astype(int).tolist()[2]
+        [0, 1, 1, 1, 0]
+    """
+    centre = (size - 1) / 2.0
+    rr, cc = np.mgrid[0:size, 0:size]
+    dist = np.hypot(rr - centre, cc - centre)
+    return (dist >= size * inner) & (dist <= size * outer)
+
+
+# ============================================================================= registration
+
+
+class Registration(NamedTuple):
+    """One Gymnasium id of the package: the arguments of ``gymnasium.register``."""
+
+    id: str
+    entry_point: str
+    kwargs: Mapping[str, Any] = {}
+    max_episode_steps: int | None = None
+    vector_entry_point: str | None = None
+
+
+def _tasks(world: str, names: Iterable[str], entry_point: str, **kwargs: Any) -> tuple:
+    key = "task"
+    return tuple(
+        Registration(f"gridworlds/{world}-{name}-v0", entry_point, {key: task, **kwargs})
+        for name, task in names
+    )
+
+
+_PUCK = "gridworlds.puck:PuckWorld"
+_OFFICE_TASKS = ("Coffee", "Mail", "CoffeeMail", "Patrol")
+_CRAFT_TASKS = ("Plank", "Stick", "Cloth", "Rope", "Bridge", "Bed", "Axe", "Shears", "Gold",
+                "Gem")
+
+#: every id the package registers: the bare worlds (with a ``TimeLimit``) and the task
+#: cross-products, world by world. ``import gridworlds`` registers them all.
+REGISTRATIONS: tuple[Registration, ...] = (
+    Registration("gridworlds/Letter-v0", "gridworlds.letter:LetterWorld", max_episode_steps=100),
+    *_tasks("Letter", (("Count", "count"), ("Sequence", "sequence"), ("BC", "bc")),
+            "gridworlds.letter:make_letter_task", max_steps=100),
+    Registration("gridworlds/Office-v0", "gridworlds.office:OfficeWorld",
+                 max_episode_steps=1000),
+    *_tasks("Office", ((n, n) for n in _OFFICE_TASKS), "gridworlds.office:make_office_task"),
+    Registration("gridworlds/Craft-v0", "gridworlds.craft:CraftWorld", max_episode_steps=1000),
+    *_tasks("Craft", ((n, n) for n in _CRAFT_TASKS), "gridworlds.craft:make_craft_task"),
+    Registration("gridworlds/Craft-MultiTask-v0", "gridworlds.craft:make_craft_multitask"),
+    Registration("gridworlds/PuckWorld-v1", _PUCK,
+                 {"continuous": False, "variant": "published"}, 1000),
+    Registration("gridworlds/PuckWorldContinuous-v1", _PUCK,
+                 {"continuous": True, "variant": "published"}, 100),
+    Registration("gridworlds/PuckWorld-Sequence-v1", "gridworlds.puck:make_sequence_env",
+                 {"variant": "published"}),
+    Registration("gridworlds/PuckWorldContinuous-Count-v1", "gridworlds.puck:make_count_env",
+                 {"variant": "published"}),
+    Registration("gridworlds/PuckWorld-v0", _PUCK, {"continuous": False, "variant": "arena"},
+                 1000),
+    Registration("gridworlds/PuckWorldContinuous-v0", _PUCK,
+                 {"continuous": True, "variant": "arena"}, 1000),
+    Registration("gridworlds/PuckWorld-Sequence-v0", "gridworlds.puck:make_sequence_env",
+                 {"variant": "arena"}),
+    Registration("gridworlds/PuckWorldContinuous-Count-v0", "gridworlds.puck:make_count_env",
+                 {"variant": "arena"}),
+)
+
+#: every id of :data:`REGISTRATIONS`, in order.
+ENV_IDS: tuple[str, ...] = tuple(r.id for r in REGISTRATIONS)
+
+
+def ids_of(world: str) -> tuple[str, ...]:
+    """The registered ids of one world's package (``"letter"``, ``"office"``, ``"puck"`` ...).
+
+    Example:
+        >>> ids_of("letter")[:2]
+        ('gridworlds/Letter-v0', 'gridworlds/Letter-Count-v0')
+    """
+    return tuple(r.id for r in REGISTRATIONS
+                 if r.entry_point.split(":")[0] == f"gridworlds.{world}")
+
+
+def register(world: str | None = None) -> None:
+    """Register :data:`REGISTRATIONS` (or one world's rows) with Gymnasium; idempotent.
+
+    Ids already in Gymnasium's registry are left alone.
+    """
+    for r in REGISTRATIONS:
+        if r.id in gymnasium.registry:
+            continue
+        if world is not None and r.entry_point.split(":")[0] != f"gridworlds.{world}":
+            continue
+        gymnasium.register(
+            id=r.id, entry_point=r.entry_point, kwargs=dict(r.kwargs),
+            max_episode_steps=r.max_episode_steps, vector_entry_point=r.vector_entry_point,
+        )

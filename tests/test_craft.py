@@ -83,7 +83,7 @@ def test_input_errors():
         world.step(1.5)
     with pytest.raises(ValueError, match="is a wall"):
         world.reset(options={"start": (0, 3)})
-    with pytest.raises(ValueError, match="unknown reset option"):
+    with pytest.raises(ValueError, match="unknown .*reset option"):
         world.reset(options={"state": 3})
     with pytest.raises(ValueError, match="render_mode"):
         CraftWorld(render_mode="human")

@@ -219,7 +219,7 @@ def test_reset_to_an_arbitrary_state():
         np.testing.assert_array_equal(obs, env.index_to_obs(i))
         obs2, _ = env.reset(options={"state": env.index_to_obs(i)})
         np.testing.assert_array_equal(obs2, obs)
-    with pytest.raises(ValueError, match="outside"):
+    with pytest.raises(ValueError, match="out of range"):
         env.reset(options={"state": env.n_states})
     with pytest.raises(ValueError, match="outside the grid"):
         env.reset(options={"state": [0, 3, 0]})

@@ -1,109 +1,34 @@
-"""LetterWorld: the small stochastic grid that introduces counting reward machines.
-
-Description
------------
-A 3 x 7 grid (rows 0-2 from the top, columns 0-6 from the left). The agent starts at
-``(1, 3)``. Two cells carry letters: ``(1, 1)`` shows **A** and ``(1, 5)`` shows **C**.
-Each time the agent enters the A cell while it still shows A, the letter turns into **B**
-with probability ``flip_probability`` (0.5 by default); once it shows B it stays B until
-the next reset. The change happens on the step that enters the cell, so that step already
-sees B. This is the introduction world of the published PyCRM project (pyrewardmachines)::
-
-    +-------------+
-    |. . . . . . .|
-    |. A . x . C .|      x = agent, A turns into B on entry with probability 1/2
-    |. . . . . . .|
-    +-------------+
-
-Actions
--------
-``Discrete(4)``: ``0`` right (column + 1), ``1`` left (column - 1), ``2`` up (row - 1),
-``3`` down (row + 1). A move into the outer wall leaves the agent where it is. Any other
-action raises ``ValueError``; stepping before ``reset`` raises
-``gymnasium.error.ResetNeeded``.
-
-Observation
------------
-``Box(low=[0, 0, 0], high=[1, 2, 6], shape=(3,), dtype=int64)`` holding
-``[b_revealed, row, col]``: whether A has turned into B (0/1), then the agent's cell. The
-flag makes the world Markov: the observation is the whole state. ``reset(options=...)``
-accepts ``{"state": s}`` with ``s`` a state index or an observation, to start anywhere.
-
-The world is also exposed as a tabular model for exact solvers: ``n_states`` (42),
-``obs_to_index``, ``index_to_obs``, ``transition_probabilities(i, a)`` and
-``initial_state_distribution()``. Index ``i = b_revealed * 21 + row * 7 + col``.
-
-Events
-------
-:class:`LetterEvent` ``A``, ``B``, ``C``; :class:`LetterLF` labels a step by the cell the
-agent lands on: ``A`` on the letter cell while it shows A, ``B`` on it once it shows B,
-``C`` on ``(1, 5)``. A label fires on every step that ends on the cell.
-
-Tasks
------
-- :class:`LetterCountTask` (counting reward machine, the published one): count the A's
-  seen, then see B, then see C one more time than A was seen. Counter ``+1`` per A in
-  state 0; B moves to state 1; in state 1 each C with a non-zero counter decrements it and
-  the C seen with the counter at zero ends the task. Reward ``-0.1`` per step, ``+1`` on
-  completion. The count is unbounded, so counterfactual configurations stop at
-  ``counter_bound`` (class attribute, 10 by default; set it when constructing).
-- :class:`LetterSequenceTask` (reward machine, the published one): A, then B, then C.
-  ``+0.1`` for each of A and B in turn, ``+1`` for the final C, ``-0.01`` otherwise. If
-  the very first visit already shows B, A can never be seen again and the task cannot be
-  completed: the best possible success probability is 1/2.
-- :class:`LetterBCTask` (reward machine): B, then C; ``+1`` on completion, 0 otherwise.
-
-Termination
------------
-The ground world never terminates on its own (``terminated`` is always False, its reward
-always 0). ``gridworlds/Letter-v0`` is truncated after 100 steps by a ``TimeLimit``; the
-task environments end when their machine reaches its terminal state and are truncated
-after ``max_steps`` (100 by default) steps.
-
-Registered ids
---------------
-``gridworlds/Letter-v0`` (the bare world), ``gridworlds/Letter-Count-v0``,
-``gridworlds/Letter-Sequence-v0`` and ``gridworlds/Letter-BC-v0`` (a
-:class:`crm.crossproduct.CrossProduct` of the world, the task and :class:`LetterLF`).
-All accept ``render_mode`` (``"ansi"`` or ``"rgb_array"``) and ``flip_probability``; the
-task ids also accept ``max_steps``.
-"""
+"""The LetterWorld ground env (the world alone; its events and tasks are in
+:mod:`gridworlds.letter.tasks`, the full description in :mod:`gridworlds.letter`)."""
 
 from __future__ import annotations
 
-import operator
 from collections.abc import Sequence
-from enum import Enum, auto
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from crm.automaton import CountingRewardMachine, RewardMachine
-from crm.crossproduct import CrossProduct
-from crm.label import LabellingFunction, event
-from gridworlds.core import check_render_mode, glyph, warn_no_render_mode
+from gridworlds.core import (
+    InvalidStateError,
+    check_discrete_action,
+    check_render_mode,
+    check_reset_options,
+    check_state_index,
+    glyph,
+    require_reset,
+    warn_no_render_mode,
+)
 
-__all__ = [
-    "ENV_IDS",
-    "TASKS",
-    "LetterBCTask",
-    "LetterCountTask",
-    "LetterEvent",
-    "LetterLF",
-    "LetterSequenceTask",
-    "LetterWorld",
-    "make_letter_task",
-    "register",
-]
+__all__ = ["GLYPHS", "LetterWorld"]
 
 #: 5 x 7 bitmaps of the letters drawn by ``render_mode="rgb_array"`` (the shared font).
 GLYPHS: dict[str, np.ndarray] = {k: glyph(k) for k in "ABC"}
 
 
 class LetterWorld(gym.Env):
-    """The LetterWorld grid; see the module docstring for the full description.
+    """The LetterWorld grid; see :mod:`gridworlds.letter` for the full description.
 
     Args:
         flip_probability: probability that entering the A cell turns it into B.
@@ -166,7 +91,9 @@ class LetterWorld(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        start = None if options is None else options.get("state")
+        options = check_reset_options(
+            options, {"state": "a state index or an observation"}, "LetterWorld")
+        start = options.get("state")
         if start is None:
             self._state = self._index(0, *self.START)
         elif isinstance(start, (int, np.integer)):
@@ -177,8 +104,7 @@ class LetterWorld(gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Move one cell (walls are no-ops); entering A may turn it into B."""
-        if self._state is None:
-            raise gym.error.ResetNeeded("call reset() before step()")
+        require_reset(self._state, "LetterWorld")
         state = self._next[self._state][self._check_action(action)]
         if state == self._flippable and self.np_random.random() < self.flip_probability:
             state += self.N_ROWS * self.N_COLS
@@ -189,8 +115,7 @@ class LetterWorld(gym.Env):
         if self.render_mode is None:
             warn_no_render_mode("LetterWorld", self.metadata)
             return None
-        if self._state is None:
-            raise gym.error.ResetNeeded("call reset() before render()")
+        require_reset(self._state, "LetterWorld", "render")
         if self.render_mode == "ansi":
             return self._render_text()
         return self._render_rgb()
@@ -211,12 +136,12 @@ class LetterWorld(gym.Env):
         """State index of an observation ``[b_revealed, row, col]``."""
         arr = np.asarray(obs)
         if arr.shape != (3,):
-            raise ValueError(f"a LetterWorld observation has shape (3,), got {arr.shape}")
+            raise InvalidStateError(f"a LetterWorld observation has shape (3,), got {arr.shape}")
         if not np.all(np.equal(np.mod(arr, 1), 0)):
-            raise ValueError(f"a LetterWorld observation holds integers, got {obs!r}")
+            raise InvalidStateError(f"a LetterWorld observation holds integers, got {obs!r}")
         flag, row, col = (int(v) for v in arr)
         if flag not in (0, 1) or not (0 <= row < self.N_ROWS and 0 <= col < self.N_COLS):
-            raise ValueError(
+            raise InvalidStateError(
                 f"observation {obs!r} is outside the grid: expected [0..1, 0..{self.N_ROWS - 1},"
                 f" 0..{self.N_COLS - 1}]"
             )
@@ -258,30 +183,10 @@ class LetterWorld(gym.Env):
         return position
 
     def _check_action(self, action: Any) -> int:
-        if type(action) is int and 0 <= action < 4:  # the common case, fast
-            return action
-        try:
-            a = operator.index(action)
-        except TypeError:
-            raise ValueError(
-                f"invalid LetterWorld action {action!r}: expected an integer in 0..3 "
-                f"({', '.join(self.ACTION_NAMES)})"
-            ) from None
-        if not 0 <= a < 4:
-            raise ValueError(
-                f"invalid LetterWorld action {action!r}: expected an integer in 0..3 "
-                f"({', '.join(self.ACTION_NAMES)})"
-            )
-        return a
+        return check_discrete_action(action, 4, "LetterWorld", self.ACTION_NAMES)
 
     def _check_index(self, i: Any) -> int:
-        try:
-            idx = operator.index(i)
-        except TypeError:
-            raise ValueError(f"a state index is an integer, got {i!r}") from None
-        if not 0 <= idx < self.n_states:
-            raise ValueError(f"state index {i!r} is outside 0..{self.n_states - 1}")
-        return idx
+        return check_state_index(i, self.n_states, "LetterWorld")
 
     @classmethod
     def _unpack(cls, i: int) -> tuple[int, int, int]:
@@ -354,160 +259,3 @@ class LetterWorld(gym.Env):
         return img
 
 
-# ---------------------------------------------------------------------- events and labels
-
-
-class LetterEvent(Enum):
-    """What the agent can see in LetterWorld."""
-
-    A = auto()
-    B = auto()
-    C = auto()
-
-
-_A_ROW, _A_COL = LetterWorld.A_POSITION
-_C_ROW, _C_COL = LetterWorld.C_POSITION
-
-
-class LetterLF(LabellingFunction):
-    """Labels a LetterWorld step by the cell the agent lands on (``s_prime``)."""
-
-    event_enum = LetterEvent
-
-    @event
-    def on_a(self, s: np.ndarray, a: Any, s_prime: np.ndarray) -> LetterEvent | None:
-        """``A`` when the agent lands on the letter cell while it still shows A."""
-        if s_prime[2] == _A_COL and s_prime[1] == _A_ROW and s_prime[0] == 0:
-            return LetterEvent.A
-        return None
-
-    @event
-    def on_b(self, s: np.ndarray, a: Any, s_prime: np.ndarray) -> LetterEvent | None:
-        """``B`` when the agent lands on the letter cell once it shows B."""
-        if s_prime[2] == _A_COL and s_prime[1] == _A_ROW and s_prime[0] == 1:
-            return LetterEvent.B
-        return None
-
-    @event
-    def on_c(self, s: np.ndarray, a: Any, s_prime: np.ndarray) -> LetterEvent | None:
-        """``C`` when the agent lands on the C cell, ``(1, 5)``."""
-        if s_prime[2] == _C_COL and s_prime[1] == _C_ROW:
-            return LetterEvent.C
-        return None
-
-
-# ---------------------------------------------------------------------- tasks
-
-
-class LetterCountTask(CountingRewardMachine):
-    """Count the A's, then see B, then see C one more time than A was seen.
-
-    One counter. State 0 counts A's (``+1`` each) until B moves the machine to state 1;
-    there each C with a non-zero counter decrements it, and the C seen with the counter at
-    zero is the terminal transition (``+1``). Every other step costs ``-0.1``. With ``n``
-    A's before B the accepted event sequence is ``A^n B C^(n+1)`` (other events may come
-    in between). Counterfactual configurations: the states crossed with counter values
-    ``0..counter_bound``.
-    """
-
-    c_0 = (0,)
-    counter_bound = 10
-
-    def _get_state_transitions(self) -> dict:
-        return {
-            0: {"A / (-)": 0, "B / (-)": 1, "C / (-)": 0, "/ (-)": 0},
-            1: {"A / (-)": 1, "B / (-)": 1, "C / (NZ)": 1, "C / (Z)": -1, "/ (-)": 1},
-        }
-
-    def _get_counter_updates(self) -> dict:
-        return {
-            0: {"A / (-)": (1,), "B / (-)": (0,), "C / (-)": (0,), "/ (-)": (0,)},
-            1: {
-                "A / (-)": (0,),
-                "B / (-)": (0,),
-                "C / (NZ)": (-1,),
-                "C / (Z)": (0,),
-                "/ (-)": (0,),
-            },
-        }
-
-    def _get_reward_transitions(self) -> dict:
-        step = -0.1
-        return {
-            0: {"A / (-)": step, "B / (-)": step, "C / (-)": step, "/ (-)": step},
-            1: {"A / (-)": step, "B / (-)": step, "C / (NZ)": step, "C / (Z)": 1.0, "/ (-)": step},
-        }
-
-
-class LetterSequenceTask(RewardMachine):
-    """See A, then B, then C (the published LetterWorld reward machine).
-
-    ``+0.1`` for A in state 0 and for B in state 1, ``+1`` for C in state 2 (terminal),
-    ``-0.01`` for every other step. If B shows on the first visit the task is lost.
-    """
-
-    def _get_state_transitions(self) -> dict:
-        return {0: {"A": 1, "TRUE": 0}, 1: {"B": 2, "TRUE": 1}, 2: {"C": -1, "TRUE": 2}}
-
-    def _get_reward_transitions(self) -> dict:
-        return {
-            0: {"A": 0.1, "TRUE": -0.01},
-            1: {"B": 0.1, "TRUE": -0.01},
-            2: {"C": 1.0, "TRUE": -0.01},
-        }
-
-
-class LetterBCTask(RewardMachine):
-    """See B, then C: ``+1`` on completion, 0 for every other step."""
-
-    def _get_state_transitions(self) -> dict:
-        return {0: {"B": 1, "TRUE": 0}, 1: {"C": -1, "TRUE": 1}}
-
-    def _get_reward_transitions(self) -> dict:
-        return {0: {"B": 0.0, "TRUE": 0.0}, 1: {"C": 1.0, "TRUE": 0.0}}
-
-
-#: task name -> machine class, as accepted by :func:`make_letter_task`.
-TASKS: dict[str, type[RewardMachine] | type[CountingRewardMachine]] = {
-    "count": LetterCountTask,
-    "sequence": LetterSequenceTask,
-    "bc": LetterBCTask,
-}
-
-
-def make_letter_task(
-    task: str = "count",
-    max_steps: int = 100,
-    flip_probability: float = 0.5,
-    render_mode: str | None = None,
-) -> CrossProduct:
-    """Cross-product of LetterWorld, the named task (a key of :data:`TASKS`) and LetterLF."""
-    try:
-        machine_cls = TASKS[task]
-    except KeyError:
-        raise ValueError(f"unknown LetterWorld task {task!r}; known: {sorted(TASKS)}") from None
-    ground = LetterWorld(flip_probability=flip_probability, render_mode=render_mode)
-    return CrossProduct(ground, machine_cls(), LetterLF(), max_steps=max_steps)
-
-
-BARE_ID = "gridworlds/Letter-v0"
-_TASK_IDS = {
-    "gridworlds/Letter-Count-v0": "count",
-    "gridworlds/Letter-Sequence-v0": "sequence",
-    "gridworlds/Letter-BC-v0": "bc",
-}
-#: every id :func:`register` registers.
-ENV_IDS: tuple[str, ...] = (BARE_ID, *_TASK_IDS)
-
-
-def register() -> None:
-    """Register the LetterWorld ids with Gymnasium; calling it again does nothing."""
-    if BARE_ID not in gym.registry:
-        gym.register(id=BARE_ID, entry_point="gridworlds.letter:LetterWorld", max_episode_steps=100)
-    for env_id, task in _TASK_IDS.items():
-        if env_id not in gym.registry:
-            gym.register(
-                id=env_id,
-                entry_point="gridworlds.letter:make_letter_task",
-                kwargs={"task": task, "max_steps": 100},
-            )

@@ -1,110 +1,8 @@
-"""OfficeWorld: the classic office domain of the reward-machine literature (Toro Icarte et al.).
+"""The OfficeWorld ground env: the map, its objects and the world (its labelling function and
+tasks are in :mod:`gridworlds.office.tasks`, the full description in
+:mod:`gridworlds.office`)."""
 
-Description
------------
-A deterministic 12 x 9 grid (x = 0..11 to the right, y = 0..8 upward, origin bottom-left)
-made of twelve 3 x 3 rooms in four columns (x 0-2, 3-5, 6-8, 9-11) and three rows
-(y 0-2, 3-5, 6-8). Every room border and the outer boundary is a wall, pierced by openings:
-
-* east-west between neighbouring rooms only in the bottom and top room rows, at y = 1 and
-  y = 7 (between x 2|3, 5|6 and 8|9); the middle room row has no east-west openings;
-* between the middle and top room rows (y 5|6) at x = 1, 4, 7 and 10;
-* between the bottom and middle room rows (y 2|3) only at x = 1 and x = 10.
-
-The agent starts at (2, 1). ``OfficeWorld().render()`` with ``render_mode="ansi"`` draws the
-map below (``@`` is the agent, ``|`` and ``-`` are walls, a blank between cells an opening),
-then the agent's cell and a legend from the letters to the event names that formulas use
-(``a=A ... f=COFFEE g=OFFICE n=DECORATION``); ``render_mode="rgb_array"`` draws the same map
-with a coloured tile per object and the same legend under it::
-
-    +-+-+-+-+-+-+-+-+-+-+-+-+   y=8
-    |. . .|. . .|. . .|. . .|
-    + + + + + + + + + + + + +
-    |. b . . n . . n . . c .|   y=7
-    + + + + + + + + + + + + +
-    |. . .|f . .|. . .|. . .|   y=6
-    +-+ +-+-+ +-+-+ +-+-+ +-+
-    |. . .|. . .|. . .|. . .|   y=5
-    + + + + + + + + + + + + +
-    |. n .|. g .|. e .|. n .|   y=4
-    + + + + + + + + + + + + +
-    |. . .|. . .|. . .|. . .|   y=3
-    +-+ +-+-+-+-+-+-+-+-+ +-+
-    |. . .|. . .|. . f|. . .|   y=2
-    + + + + + + + + + + + + +
-    |. a @ . n . . n . . d .|   y=1
-    + + + + + + + + + + + + +
-    |. . .|. . .|. . .|. . .|   y=0
-    +-+-+-+-+-+-+-+-+-+-+-+-+
-
-Actions
--------
-``Discrete(4)``, see :class:`OfficeAction`: 0 = up (y + 1), 1 = right (x + 1),
-2 = down (y - 1), 3 = left (x - 1). Moves are deterministic; a move into a wall leaves the
-agent where it is.
-
-Observation
------------
-The agent's cell as an integer vector ``(x, y)``: ``Box(low=(0, 0), high=(11, 8),
-dtype=int64)``. For exact (tabular) solvers the world also exposes its model: ``n_states``
-(108), ``n_actions`` (4), ``obs_to_index`` / ``index_to_obs`` (index = ``y * 12 + x``),
-``transition_probabilities(i, a)`` and ``initial_state_distribution()``.
-
-``reset(seed=..., options=...)`` accepts the usual Gymnasium arguments. The dynamics use no
-randomness; the only option is ``{"start": (x, y)}`` to start from another cell (default
-(2, 1); ``initial_state_distribution`` always describes the default).
-
-Events
-------
-The label of a step is the object on the agent's cell *after* the move (no event on an
-empty cell). A label holds while the agent stays on an object: bumping a wall while standing
-on one fires it again. :class:`OfficeEvent` names the objects readably; the literature's
-letters are kept as glyphs in the drawings:
-
-============== ====== =================================================
-event          letter cells
-============== ====== =================================================
-``A``          a      (1, 1): corner mark, bottom left
-``B``          b      (1, 7): corner mark, top left
-``C``          c      (10, 7): corner mark, top right
-``D``          d      (10, 1): corner mark, bottom right
-``MAIL``       e      (7, 4)
-``COFFEE``     f      (8, 2) and (3, 6)
-``OFFICE``     g      (4, 4)
-``DECORATION`` n      (4, 1), (7, 1), (4, 7), (7, 7), (1, 4), (10, 4)
-============== ====== =================================================
-
-:class:`OfficeLF` is the labelling function that emits them.
-
-Tasks
------
-Four reward machines over these events. Every edge also requires ``NOT DECORATION``; touching
-a decoration moves the machine to an explicit failure terminal (id :data:`FAILURE`, distinct
-from the success terminal :data:`SUCCESS`) with reward 0 -- failing is never paid. The last
-edge of each task pays +1, every other edge 0.
-
-* :class:`CoffeeTask` -- deliver coffee: ``COFFEE``, then ``OFFICE``.
-* :class:`MailTask` -- deliver mail: ``MAIL``, then ``OFFICE``.
-* :class:`CoffeeMailTask` -- ``COFFEE`` and ``MAIL`` in either order, then ``OFFICE``.
-* :class:`PatrolTask` -- visit ``A``, ``B``, ``C``, ``D`` in that order.
-
-Termination
------------
-The ground world never terminates on its own (``terminated`` is always False, its reward
-always 0); the literature's time limit of 1000 steps is applied by the registered ids. The
-cross-product ids terminate when the task machine reaches success or failure and truncate
-after 1000 steps.
-
-Registered ids
---------------
-:func:`register` (called by ``import gridworlds``) registers :data:`ENV_IDS`:
-
-* ``gridworlds/Office-v0`` -- the bare world, ``TimeLimit`` of 1000 steps;
-* ``gridworlds/Office-Coffee-v0``, ``gridworlds/Office-Mail-v0``,
-  ``gridworlds/Office-CoffeeMail-v0``, ``gridworlds/Office-Patrol-v0`` -- the cross-product
-  of the world with each task (``CrossProduct(OfficeWorld(), Task(), OfficeLF(),
-  max_steps=1000)``), built by :func:`make_office_task`.
-"""
+from __future__ import annotations
 
 from enum import Enum, IntEnum
 from typing import Any, ClassVar
@@ -113,29 +11,35 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from crm.automaton import RewardMachine
-from crm.crossproduct import CrossProduct
-from crm.label import LabellingFunction, event
-from gridworlds.core import check_render_mode, draw_text, text_width, warn_no_render_mode
+from gridworlds.core import (
+    check_cell,
+    check_discrete_action,
+    check_render_mode,
+    check_reset_options,
+    check_state_index,
+    disc_mask,
+    draw_text,
+    require_reset,
+    stamp_letter,
+    text_width,
+    warn_no_render_mode,
+)
 
 __all__ = [
-    "ENV_IDS",
-    "FAILURE",
-    "SUCCESS",
-    "TASKS",
-    "CoffeeMailTask",
-    "CoffeeTask",
-    "MailTask",
+    "BLOCKED",
+    "CELL_PIXELS",
+    "COLOURS",
+    "HEIGHT",
+    "LEGEND",
+    "OBJECTS",
+    "START",
+    "TIME_LIMIT",
+    "WIDTH",
     "OfficeAction",
     "OfficeEvent",
-    "OfficeLF",
-    "OfficeTask",
     "OfficeWorld",
-    "PatrolTask",
     "ascii_map",
-    "make_office_task",
     "object_at",
-    "register",
 ]
 
 WIDTH = 12
@@ -155,6 +59,7 @@ class OfficeAction(IntEnum):
 
 #: (dx, dy) of each action, indexed by the action.
 _DELTAS = ((0, 1), (1, 0), (0, -1), (-1, 0))
+_ACTION_NAMES = ("up", "right", "down", "left")
 
 
 class OfficeEvent(Enum):
@@ -235,21 +140,7 @@ _NEXT_INDEX = _build_next_index()
 
 def _cell_of(obs: Any, what: str = "observation") -> tuple[int, int]:
     """Validate a ground observation (integer-valued, on the grid) and return its cell."""
-    try:
-        arr = np.asarray(obs, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{what} must be an (x, y) pair of numbers, got {obs!r}") from exc
-    if arr.shape != (2,):
-        raise ValueError(f"{what} must have shape (2,) = (x, y), got shape {arr.shape}: {obs!r}")
-    rounded = np.rint(arr)
-    if not np.all(np.isfinite(arr)) or not np.allclose(arr, rounded, rtol=0.0, atol=1e-6):
-        raise ValueError(f"{what} must hold integer cell coordinates, got {obs!r}")
-    x, y = int(rounded[0]), int(rounded[1])
-    if not (0 <= x < WIDTH and 0 <= y < HEIGHT):
-        raise ValueError(
-            f"{what} {(x, y)} is off the grid (x in 0..{WIDTH - 1}, y in 0..{HEIGHT - 1})"
-        )
-    return x, y
+    return check_cell(obs, (WIDTH, HEIGHT), what)
 
 
 def object_at(cell: Any) -> OfficeEvent | None:
@@ -301,30 +192,14 @@ COLOURS: dict[OfficeEvent, tuple[int, int, int]] = {
     OfficeEvent.OFFICE: (92, 190, 110),
     OfficeEvent.DECORATION: (229, 57, 53),
 }
-# 5x5 capital letters drawn on the object tiles (the literature's letters).
-_FONT = {
-    "a": (".###.", "#...#", "#####", "#...#", "#...#"),
-    "b": ("####.", "#...#", "####.", "#...#", "####."),
-    "c": (".####", "#....", "#....", "#....", ".####"),
-    "d": ("####.", "#...#", "#...#", "#...#", "####."),
-    "e": ("#####", "#....", "####.", "#....", "#####"),
-    "f": ("#####", "#....", "####.", "#....", "#...."),
-    "g": (".####", "#....", "#.###", "#...#", ".###."),
-    "n": ("#...#", "##..#", "#.#.#", "#..##", "#...#"),
-}
 _GLYPH_SCALE = 3
 
 
 def _stamp_glyph(img: np.ndarray, top: int, left: int, tile: int, obj: OfficeEvent) -> None:
     """An object's tile: its colour and its letter, in a ``tile`` x ``tile`` square."""
-    img[top : top + tile, left : left + tile] = COLOURS[obj]
-    off = (tile - 5 * _GLYPH_SCALE) // 2
-    for r, bits in enumerate(_FONT[obj.value]):
-        for c, bit in enumerate(bits):
-            if bit == "#":
-                r0 = top + off + r * _GLYPH_SCALE
-                c0 = left + off + c * _GLYPH_SCALE
-                img[r0 : r0 + _GLYPH_SCALE, c0 : c0 + _GLYPH_SCALE] = _GLYPH_INK
+    region = img[top : top + tile, left : left + tile]
+    region[:] = COLOURS[obj]
+    stamp_letter(region, obj.value, _GLYPH_INK, _GLYPH_SCALE)
 
 
 #: the legend under the map: each object's tile next to the event name formulas use.
@@ -392,22 +267,14 @@ def _background() -> np.ndarray:
     return _BACKGROUND
 
 
-def _agent_ring_mask() -> np.ndarray:
-    cs = CELL_PIXELS
-    centre = (cs - 1) / 2.0
-    rr, cc = np.mgrid[0:cs, 0:cs]
-    dist = np.hypot(rr - centre, cc - centre)
-    return (dist >= cs * 0.36) & (dist <= cs * 0.46)
-
-
-_AGENT_MASK = _agent_ring_mask()
+_AGENT_MASK = disc_mask(CELL_PIXELS, outer=0.46, inner=0.36)  # a ring
 
 
 # ----------------------------------------------------------------------------- the world
 
 
 class OfficeWorld(gymnasium.Env):
-    """The classic office world; see the module docstring for the full description."""
+    """The classic office world; see :mod:`gridworlds.office` for the full description."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
@@ -432,25 +299,16 @@ class OfficeWorld(gymnasium.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
+        options = check_reset_options(options, {"start": "(x, y)"}, "OfficeWorld")
         start = START
-        if options is not None:
-            if not isinstance(options, dict):
-                raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
-            unknown = set(options) - {"start"}
-            if unknown:
-                raise ValueError(
-                    f"unknown reset option(s) {sorted(map(str, unknown))}; OfficeWorld accepts "
-                    "only 'start': (x, y)"
-                )
-            if "start" in options:
-                start = _cell_of(options["start"], "options['start']")
+        if "start" in options:
+            start = _cell_of(options["start"], "options['start']")
         self._pos = start
         return self._obs(), {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Move one cell (a blocked move stays put); the reward is always 0."""
-        if self._pos is None:
-            raise RuntimeError("OfficeWorld.step() called before reset()")
+        require_reset(self._pos, "OfficeWorld")
         a = self._check_action(action)
         x, y = self._pos
         j = int(_NEXT_INDEX[y * WIDTH + x, a])
@@ -461,8 +319,7 @@ class OfficeWorld(gymnasium.Env):
         if self.render_mode is None:
             warn_no_render_mode("OfficeWorld", self.metadata)
             return None
-        if self._pos is None:
-            raise RuntimeError("OfficeWorld.render() called before reset()")
+        require_reset(self._pos, "OfficeWorld", "render")
         if self.render_mode == "ansi":
             x, y = self._pos
             obj = OBJECTS.get(self._pos)
@@ -483,20 +340,7 @@ class OfficeWorld(gymnasium.Env):
         return np.array(self._pos, dtype=np.int64)
 
     def _check_action(self, action: Any) -> int:
-        if isinstance(action, (bool, np.bool_)):
-            raise TypeError(f"action must be an integer in 0..3, got the boolean {action!r}")
-        try:
-            arr = np.asarray(action)
-        except Exception as exc:  # pragma: no cover - exotic objects
-            raise TypeError(f"action must be an integer in 0..3, got {action!r}") from exc
-        if arr.shape not in ((), (1,)) or not np.issubdtype(arr.dtype, np.integer):
-            raise TypeError(
-                f"action must be an integer in 0..3 (up, right, down, left), got {action!r}"
-            )
-        a = int(arr.reshape(()))
-        if not 0 <= a < 4:
-            raise ValueError(f"action must be in 0..3 (up, right, down, left), got {a}")
-        return a
+        return check_discrete_action(action, 4, "OfficeWorld", _ACTION_NAMES)
 
     def _rgb(self) -> np.ndarray:
         assert self._pos is not None
@@ -529,209 +373,4 @@ class OfficeWorld(gymnasium.Env):
         return [(1.0, START[1] * WIDTH + START[0])]
 
     def _check_index(self, i: Any) -> int:
-        if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)):
-            raise TypeError(f"state index must be an integer, got {i!r}")
-        if not 0 <= int(i) < self.n_states:
-            raise ValueError(f"state index {i} out of range 0..{self.n_states - 1}")
-        return int(i)
-
-
-# ----------------------------------------------------------------------------- labelling
-
-
-class OfficeLF(LabellingFunction):
-    """Labels a step with the object on the agent's cell after the move (if any)."""
-
-    event_enum = OfficeEvent
-
-    @event
-    def object_reached(self, s: Any, a: Any, s_prime: Any) -> OfficeEvent | None:
-        return OBJECTS.get(_cell_of(s_prime, "s_prime"))
-
-
-# ----------------------------------------------------------------------------- tasks
-
-#: terminal machine state reached when a task is completed.
-SUCCESS = -1
-#: terminal machine state reached on touching a decoration (reward 0).
-FAILURE = -2
-
-
-class OfficeTask(RewardMachine):
-    """Base of the office tasks: names the two terminals in drawings."""
-
-    state_names = {SUCCESS: "done", FAILURE: "fail"}
-
-
-class CoffeeTask(OfficeTask):
-    """Deliver coffee: ``COFFEE``, then ``OFFICE``; never touch a decoration."""
-
-    def _get_state_transitions(self) -> dict:
-        return {
-            0: {
-                "COFFEE AND NOT DECORATION": 1,
-                "DECORATION": FAILURE,
-                "NOT COFFEE AND NOT DECORATION": 0,
-            },
-            1: {
-                "OFFICE AND NOT DECORATION": SUCCESS,
-                "DECORATION": FAILURE,
-                "NOT OFFICE AND NOT DECORATION": 1,
-            },
-        }
-
-    def _get_reward_transitions(self) -> dict:
-        return {
-            0: {
-                "COFFEE AND NOT DECORATION": 0,
-                "DECORATION": 0,
-                "NOT COFFEE AND NOT DECORATION": 0,
-            },
-            1: {
-                "OFFICE AND NOT DECORATION": 1,
-                "DECORATION": 0,
-                "NOT OFFICE AND NOT DECORATION": 0,
-            },
-        }
-
-
-class MailTask(OfficeTask):
-    """Deliver mail: ``MAIL``, then ``OFFICE``; never touch a decoration."""
-
-    def _get_state_transitions(self) -> dict:
-        return {
-            0: {
-                "MAIL AND NOT DECORATION": 1,
-                "DECORATION": FAILURE,
-                "NOT MAIL AND NOT DECORATION": 0,
-            },
-            1: {
-                "OFFICE AND NOT DECORATION": SUCCESS,
-                "DECORATION": FAILURE,
-                "NOT OFFICE AND NOT DECORATION": 1,
-            },
-        }
-
-    def _get_reward_transitions(self) -> dict:
-        return {
-            0: {
-                "MAIL AND NOT DECORATION": 0,
-                "DECORATION": 0,
-                "NOT MAIL AND NOT DECORATION": 0,
-            },
-            1: {
-                "OFFICE AND NOT DECORATION": 1,
-                "DECORATION": 0,
-                "NOT OFFICE AND NOT DECORATION": 0,
-            },
-        }
-
-
-class CoffeeMailTask(OfficeTask):
-    """``COFFEE`` and ``MAIL`` in either order, then ``OFFICE``; never touch a decoration.
-
-    States: 0 = carrying nothing, 1 = coffee, 2 = mail, 3 = both.
-    """
-
-    def _get_state_transitions(self) -> dict:
-        return {
-            0: {
-                "COFFEE AND MAIL AND NOT DECORATION": 3,
-                "COFFEE AND NOT MAIL AND NOT DECORATION": 1,
-                "MAIL AND NOT COFFEE AND NOT DECORATION": 2,
-                "DECORATION": FAILURE,
-                "NOT COFFEE AND NOT MAIL AND NOT DECORATION": 0,
-            },
-            1: {
-                "MAIL AND NOT DECORATION": 3,
-                "DECORATION": FAILURE,
-                "NOT MAIL AND NOT DECORATION": 1,
-            },
-            2: {
-                "COFFEE AND NOT DECORATION": 3,
-                "DECORATION": FAILURE,
-                "NOT COFFEE AND NOT DECORATION": 2,
-            },
-            3: {
-                "OFFICE AND NOT DECORATION": SUCCESS,
-                "DECORATION": FAILURE,
-                "NOT OFFICE AND NOT DECORATION": 3,
-            },
-        }
-
-    def _get_reward_transitions(self) -> dict:
-        rewards: dict[int, dict[str, float]] = {
-            u: dict.fromkeys(edges, 0) for u, edges in self._get_state_transitions().items()
-        }
-        rewards[3]["OFFICE AND NOT DECORATION"] = 1
-        return rewards
-
-
-class PatrolTask(OfficeTask):
-    """Patrol the corners: ``A``, ``B``, ``C``, ``D`` in that order; never touch a decoration."""
-
-    _ORDER = ("A", "B", "C", "D")
-
-    def _get_state_transitions(self) -> dict:
-        transitions: dict[int, dict[str, int]] = {}
-        for u, mark in enumerate(self._ORDER):
-            nxt = u + 1 if u + 1 < len(self._ORDER) else SUCCESS
-            transitions[u] = {
-                f"{mark} AND NOT DECORATION": nxt,
-                "DECORATION": FAILURE,
-                f"NOT {mark} AND NOT DECORATION": u,
-            }
-        return transitions
-
-    def _get_reward_transitions(self) -> dict:
-        last = len(self._ORDER) - 1
-        return {
-            u: {
-                f"{mark} AND NOT DECORATION": 1 if u == last else 0,
-                "DECORATION": 0,
-                f"NOT {mark} AND NOT DECORATION": 0,
-            }
-            for u, mark in enumerate(self._ORDER)
-        }
-
-
-#: task name (as used in the registered ids) -> machine class.
-TASKS: dict[str, type[RewardMachine]] = {
-    "Coffee": CoffeeTask,
-    "Mail": MailTask,
-    "CoffeeMail": CoffeeMailTask,
-    "Patrol": PatrolTask,
-}
-
-
-# ----------------------------------------------------------------------------- registry
-
-
-def make_office_task(
-    task: str, render_mode: str | None = None, max_steps: int | None = TIME_LIMIT
-) -> CrossProduct:
-    """Entry point of the task ids: the cross-product of OfficeWorld with ``TASKS[task]``."""
-    if task not in TASKS:
-        raise ValueError(f"unknown office task {task!r}; choose one of {sorted(TASKS)}")
-    return CrossProduct(
-        OfficeWorld(render_mode=render_mode), TASKS[task](), OfficeLF(), max_steps=max_steps
-    )
-
-
-BARE_ID = "gridworlds/Office-v0"
-#: every id registered by this module.
-ENV_IDS: tuple[str, ...] = (BARE_ID,) + tuple(f"gridworlds/Office-{name}-v0" for name in TASKS)
-
-
-def register() -> None:
-    """Register :data:`ENV_IDS` with Gymnasium (idempotent)."""
-    if BARE_ID not in gymnasium.registry:
-        gymnasium.register(
-            id=BARE_ID, entry_point=f"{__name__}:OfficeWorld", max_episode_steps=TIME_LIMIT
-        )
-    for name in TASKS:
-        env_id = f"gridworlds/Office-{name}-v0"
-        if env_id not in gymnasium.registry:
-            gymnasium.register(
-                id=env_id, entry_point=f"{__name__}:make_office_task", kwargs={"task": name}
-            )
+        return check_state_index(i, self.n_states, "OfficeWorld")

@@ -1,196 +1,7 @@
-"""PuckWorld: a continuous-state control world simulated with pymunk, and its two case studies.
+"""The PuckWorld ground env: configuration, physics and drawing (its events, labelling
+function and machines are in :mod:`gridworlds.puck.tasks`, the full description in
+:mod:`gridworlds.puck`)."""
 
-Description
------------
-An agent puck moves in the square ``[-1, 1]^2`` with three targets ``T1, T2, T3`` and an
-adversary that chases it (the PuckWorld of the paper's case studies). Everything is
-simulated by pymunk with a fixed number of physics sub-steps per environment step, so a
-trajectory is a deterministic function of the reset seed and the actions (plus the seeded
-velocity noise, if enabled). All randomness comes from ``self.np_random``.
-
-The world comes in **variants** (``PuckWorld(variant=...)``, ``gymnasium.make(id,
-variant=...)``), each a :class:`PuckConfig` per action type (:data:`VARIANTS`,
-:func:`puck_config`); any field can be overridden by keyword (``PuckWorld(variant=
-"published", velocity_noise=0.0)``):
-
-- ``"published"`` — as close to the published PyCRM examples as the pymunk model allows:
-  a wrap-around square (a puck leaving one side re-enters on the other), 4 thrust actions of
-  0.05 per step, the speed limited to 0.15 per step on each axis, no drag; discrete
-  actions add velocity noise (sd 0.01 per step) and the targets are placed uniformly at
-  random (at least 0.45 apart) and relocate once reached; continuous actions change the
-  velocity by up to 0.1 per step, without noise, and the targets stay at three corners; the
-  adversary starts at ``(0.8, 0.8)`` and steps 0.0005 (discrete) or 0.005 (continuous) along
-  each axis towards the agent, and never ends the episode (the published examples never
-  terminate on it). The case studies run on this variant (the ``-v1`` ids).
-- ``"paper"`` — ``"published"`` plus what the paper's text adds (Fig. 3: "an episode
-  terminates if the agent enters the adversary's proximity zone").
-- ``"arena"`` — this library's first world (the ``-v0`` ids and ``PuckWorld()``'s default):
-  a walled arena (bodies bounce off the sides), 5 actions (one is "no thrust") of 0.03 per
-  step, drag 0.95, the speed limited to 0.1 per step on its norm, targets drifting in
-  straight lines from three jittered corners, a faster adversary (0.01 per step, from near
-  ``(0.75, -0.75)``) that ends the episode; no noise, no relocation by default.
-
-Deviations from the published examples, per variant (``disc.`` / ``cont.``: the discrete
-and continuous worlds; "per step" values are the published ones, ours are per time unit,
-ten times larger, since one step lasts :data:`STEP_DT` = 0.1):
-
-.. list-table::
-   :header-rows: 1
-   :widths: 18 22 22 22 16
-
-   * - parameter
-     - published examples
-     - ``published`` variant
-     - ``arena`` variant
-     - why
-   * - boundary
-     - wrap-around; a crossing coordinate is *set* to the opposite edge
-     - wrap-around, the overshoot kept (a true torus)
-     - walls (elastic bounce)
-     - the published reset loses up to 0.15 of a move; walls keep distances Euclidean
-   * - actions
-     - disc.: 4 (+-0.05 on one axis); cont.: ``Box(-0.1, 0.1, (2,))``
-     - disc.: the same 4 (``thrust`` 0.5); cont.: ``Box(-1, 1, (2,))`` times ``thrust`` 1.0
-     - disc.: 5 (0 = no thrust), 0.03; cont.: ``Box(-1, 1)`` times 0.3
-     - a normalised ``Box`` is what SB3's continuous agents expect; the same velocity changes
-   * - speed limit
-     - 0.15 per axis (clip each component)
-     - the same (``max_speed`` 1.5, ``speed_limit="axis"``)
-     - 0.1 on the norm
-     -
-   * - drag
-     - none
-     - none (1.0)
-     - 0.95 per step
-     -
-   * - velocity noise
-     - disc.: N(0, 0.01) per axis per step; cont.: none
-     - the same (sd 0.1 per time unit)
-     - none
-     -
-   * - targets
-     - disc.: uniform in the square, > 0.45 apart, relocated when reached (before the
-       label is computed, so ~98% of arrivals go unlabelled); cont.: fixed at the corners
-     - disc.: the same, relocated at the start of the *next* step (every arrival is
-       labelled); cont.: fixed at the corners
-     - near the corners (jitter 0.1), drifting at 0.005 per step, bouncing off the walls
-     - relocating before the label is read loses the event it should report
-   * - adversary
-     - from (0.8, 0.8); 0.0005 (disc.) / 0.005 (cont.) per axis per step, towards the
-       agent's *new* position
-     - the same, towards the agent's position at the start of the step
-     - from near (0.75, -0.75), 0.01 per step straight at the agent
-     - pymunk moves all bodies at once; the difference is below 0.0005 per step
-   * - adversary zone (0.1)
-     - labelled (event ``A``), never ends the episode
-     - the same; ``"paper"``: ends the episode (the paper's Fig. 3)
-     - ends the episode
-     -
-   * - observation
-     - 12 numbers: agent position and velocity, the three target positions, the adversary
-       position
-     - 20 numbers: also each target's and the adversary's velocity (always 0 for the
-       targets, ``+-0.005`` / ``+-0.05`` per axis for the adversary); velocities per time unit
-     - the same 20 numbers
-     - one layout for every variant, labelling function and reward; the extra numbers carry
-       no information the 12 do not (the adversary's velocity is a function of positions)
-   * - agent start
-     - (0, 0), at rest
-     - the same
-     - (0, 0) jittered by up to 0.1 per axis
-     -
-   * - episode length
-     - case study 1: 1000 steps; case study 2: 100 steps
-     - the same
-     - the same
-     -
-
-Units: one environment step lasts ``STEP_DT = 0.1`` time units; speeds are in arena units
-per time unit, so an agent at a speed of 1.0 covers 0.1 per step. The number of physics
-steps per environment step is fixed per instance (``physics_substeps``): with walls, enough
-that no puck can tunnel into a wall; with wrap-around nothing collides (pucks pass through
-each other), so one step integrates the constant velocities exactly.
-
-``reset(options=...)`` can place the bodies exactly: keys ``agent_pos``, ``agent_vel``,
-``target_pos`` (3 x 2), ``target_vel`` (3 x 2) and ``adversary_pos``. A new pymunk space is
-built on every reset, so nothing of the previous episode leaks into the next.
-
-With ``respawn_targets=True``, a target that the agent tracks at the end of a step is moved
-to a fresh random place (at least ``target_separation`` from the other targets and
-``respawn_clearance`` from the agent) at the *start of the next step*: the observation that
-reports the arrival (the ``s'`` the labelling function reads) still shows the target where
-the agent reached it, so the ``T_i`` event fires on every arrival. (The published
-implementation relocated first, losing ~98% of the events.)
-
-Actions
--------
-Discrete (``continuous=False``, the default): ``Discrete(5)`` with ``noop_action=True``
-(``"arena"``): 0 = no thrust, 1 = thrust +x (right), 2 = thrust -x (left), 3 = thrust +y
-(up), 4 = thrust -y (down); ``Discrete(4)`` without it (``"published"``, ``"paper"``):
-0 = +x, 1 = -x, 2 = +y, 3 = -y (the published order). A thrust changes the agent's
-velocity by ``thrust`` along that axis.
-Continuous (``continuous=True``): ``Box(-1, 1, (2,), float32)``, a velocity change of
-``action * thrust`` (values outside ``[-1, 1]`` are clipped; a wrong shape or a non-finite
-value raises :class:`InvalidActionError`).
-Each step the agent's velocity is first multiplied by ``drag``, then the thrust (and, if
-``velocity_noise > 0``, seeded Gaussian noise of that standard deviation per axis) is
-added, then the speed is limited to ``max_speed`` (on the norm, or on each component with
-``speed_limit="axis"``).
-
-Observation
------------
-``Box(float32, shape (20,))``: five rows of ``(x, y, vx, vy)``, flattened, for the agent,
-``T1``, ``T2``, ``T3`` and the adversary, in that order (see ``OBS_*`` index constants and
-:func:`unpack_obs`). Bounds: positions in ``[-1, 1]``; velocity components of the agent in
-``[-max_speed, max_speed]``, of the targets in ``[-target_speed, target_speed]``, of the
-adversary in ``[-adversary_speed, adversary_speed]`` (a speed of 0 gets the bound 1).
-Observations are clipped to the bounds, so the space really contains every observation.
-
-Events
-------
-:class:`PuckEvent` has ``T_1, T_2, T_3`` (the agent is within ``tracking_distance``, 0.15,
-of that target in ``s'``) and ``A`` (the agent is within ``adversary_distance``, 0.1, of
-the adversary in ``s'``). :class:`PuckWorldLF` detects them.
-
-Tasks
------
-Case study 1 (:class:`PuckSequenceRM`, a reward machine): track ``T1``, then ``T2``, then
-``T3``; rewards +10, +10, +1000 on the three progress edges and dense navigation rewards on
-the self-loops: ``-|agent - T1| - 10`` in u0, ``-|agent - T2| - 5`` in u1, ``-|agent - T3|``
-in u2 (distances measured in ``s'``).
-Case study 2 (:class:`PuckCountCRM`, a counting reward machine, the paper's Listing 3): two
-counters start at ``(n, n)`` (default ``n = 10``). In u0 each ``T_1`` step while ``c0 > 0``
-decrements ``c0`` (+10); the first ``T_1`` step with ``c0 = 0`` moves to u1 (+10). In u1 the
-same with ``T_2`` and ``c1``; the ``T_2`` step with both counters zero ends the task (+10).
-So the task takes ``n + 1`` steps tracking ``T1`` then ``n + 1`` steps tracking ``T2`` (not
-necessarily consecutive). Other steps earn ``-|agent - T1| - 10`` in u0 and
-``-|agent - T2| - 5`` in u1.
-
-Termination
------------
-With ``adversary_terminates=True`` (``"arena"``, ``"paper"``) the ground episode terminates
-when the agent enters the adversary's proximity zone (distance < ``adversary_distance``);
-the ``"published"`` variant never terminates by itself. The ground reward is always 0 (the
-task rewards come from the machines). The ground env never truncates by itself; the
-registered ids add a time limit. In a cross-product the episode also terminates when the
-machine reaches a terminal state, and truncates after ``max_steps``.
-
-Registered ids
---------------
-- ``gridworlds/PuckWorld-v1``: the ground world, ``"published"`` variant, discrete actions,
-  1000-step time limit; ``gridworlds/PuckWorldContinuous-v1``: continuous actions, 100 steps.
-- ``gridworlds/PuckWorld-Sequence-v1``: case study 1, ``CrossProduct(PuckWorld(variant=
-  "published"), PuckSequenceRM(), PuckWorldLF(), max_steps=1000)``.
-- ``gridworlds/PuckWorldContinuous-Count-v1``: case study 2, ``CrossProduct(PuckWorld(
-  continuous=True, variant="published"), PuckCountCRM(), PuckWorldLF(), max_steps=100)``.
-- ``gridworlds/PuckWorld-v0``, ``gridworlds/PuckWorldContinuous-v0`` (1000 steps each),
-  ``gridworlds/PuckWorld-Sequence-v0``, ``gridworlds/PuckWorldContinuous-Count-v0``: the
-  same on the ``"arena"`` variant.
-
-Keyword arguments of ``gymnasium.make`` go to :class:`PuckWorld` (``variant`` and any
-:class:`PuckConfig` field; plus ``max_steps`` for the cross-product ids, ``n`` for the
-counting task).
-"""
 
 from __future__ import annotations
 
@@ -199,7 +10,6 @@ import math
 import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
-from enum import Enum, auto
 from typing import Any, NamedTuple
 
 import gymnasium as gym
@@ -215,28 +25,37 @@ try:  # pymunk's batch API reads every body in one call (5x faster than property
 except (ImportError, AttributeError):  # older pymunk: fall back to property reads
     _batch = None
 
-from crm.automaton import CountingRewardMachine, RewardMachine
-from crm.crossproduct import CrossProduct
-from crm.label import LabellingFunction, event
-from gridworlds.core import check_render_mode, warn_no_render_mode
+from gridworlds.core import (
+    InvalidActionError,
+    check_render_mode,
+    check_reset_options,
+    require_reset,
+    warn_no_render_mode,
+)
 
 __all__ = [
-    "ENV_IDS",
+    "ADVERSARY_DISTANCE",
+    "ADVERSARY_START",
+    "AGENT_START",
+    "ARENA",
+    "BODY_RADIUS",
+    "N_TARGETS",
+    "OBS_ADVERSARY",
+    "OBS_AGENT",
+    "OBS_DIM",
+    "OBS_ROW",
+    "OBS_TARGETS",
+    "PHYSICS_SUBSTEPS",
+    "STEP_DT",
+    "TARGET_STARTS",
+    "TRACKING_DISTANCE",
     "VARIANTS",
     "InvalidActionError",
     "PuckConfig",
-    "PuckCountCRM",
-    "PuckEvent",
     "PuckObs",
-    "PuckSequenceRM",
     "PuckWorld",
-    "PuckWorldEvent",
-    "PuckWorldLF",
     "animate",
-    "make_count_env",
-    "make_sequence_env",
     "puck_config",
-    "register",
     "unpack_obs",
 ]
 
@@ -266,11 +85,11 @@ OBS_DIM = 20
 
 _WALL_THICKNESS = 0.25  # radius of the wall segments; their inner faces lie on |x|, |y| = ARENA
 _CAT_WALL, _CAT_AGENT, _CAT_TARGET, _CAT_ADV = 0b0001, 0b0010, 0b0100, 0b1000
-_RESET_OPTION_KEYS = ("agent_pos", "agent_vel", "target_pos", "target_vel", "adversary_pos")
-
-
-class InvalidActionError(ValueError):
-    """An action that the PuckWorld action space does not contain (wrong type, shape, value)."""
+_RESET_OPTIONS = {
+    "agent_pos": "(x, y)", "agent_vel": "(vx, vy)", "target_pos": f"{N_TARGETS} x (x, y)",
+    "target_vel": f"{N_TARGETS} x (vx, vy)", "adversary_pos": "(x, y)",
+}
+_RESET_OPTION_KEYS = tuple(_RESET_OPTIONS)
 
 
 class PuckObs(NamedTuple):
@@ -464,7 +283,7 @@ def puck_config(variant: str = "arena", continuous: bool = False, **overrides: A
 
 
 class PuckWorld(gym.Env):
-    """The PuckWorld ground environment (see the module docstring for the full description).
+    """The PuckWorld ground environment (see :mod:`gridworlds.puck` for the full description).
 
     Args:
         continuous: continuous actions (a 2-D velocity change) instead of discrete thrusts.
@@ -668,15 +487,8 @@ class PuckWorld(gym.Env):
             for _ in range(N_TARGETS):
                 placed = np.vstack([placed, self._place_target(placed, None)])
             state["target_pos"] = placed
+        options = check_reset_options(options, _RESET_OPTIONS, "PuckWorld")
         if options:
-            if not isinstance(options, dict):
-                raise TypeError(f"reset options must be a dict, got {type(options).__name__}")
-            unknown = sorted(set(options) - set(_RESET_OPTION_KEYS))
-            if unknown:
-                raise ValueError(
-                    f"unknown PuckWorld reset option(s) {unknown}; "
-                    f"known: {list(_RESET_OPTION_KEYS)}"
-                )
             shapes = {"target_pos": (N_TARGETS, 2), "target_vel": (N_TARGETS, 2)}
             for key in _RESET_OPTION_KEYS:
                 if key in options:
@@ -715,8 +527,7 @@ class PuckWorld(gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply the thrust, advance the physics, and check the adversary's zone."""
-        if self._space is None:
-            raise RuntimeError("PuckWorld.step() called before reset()")
+        require_reset(self._space, "PuckWorld")
         dvx, dvy = self._action_to_dv(action)
         if self._pending_respawn:
             self._respawn(self._pending_respawn)
@@ -872,8 +683,7 @@ class PuckWorld(gym.Env):
         if self.render_mode is None:
             warn_no_render_mode("PuckWorld", self.metadata)
             return None
-        if self._last_obs is None:
-            raise RuntimeError("PuckWorld.render() called before reset()")
+        require_reset(self._last_obs, "PuckWorld", "render")
         if self._renderer is None:
             self._renderer = _Renderer(
                 self.render_size, self.tracking_distance, self.adversary_distance
@@ -995,209 +805,3 @@ def animate(frames: Sequence[np.ndarray], fps: float = 10):
         return (image,)
 
     return FuncAnimation(fig, update, frames=len(frames), interval=1000.0 / fps, blit=True)
-
-
-# ----------------------------------------------------------------------------------------------
-# Events and labelling function
-# ----------------------------------------------------------------------------------------------
-
-
-class PuckEvent(Enum):
-    """High-level PuckWorld events."""
-
-    T_1 = auto()  #: the agent tracks target 1
-    T_2 = auto()  #: the agent tracks target 2
-    T_3 = auto()  #: the agent tracks target 3
-    A = auto()  #: the agent is inside the adversary's proximity zone
-
-
-PuckWorldEvent = PuckEvent  # the paper's name (Listing 1)
-
-
-def _dist(obs: np.ndarray, off: int):
-    """Distance between the agent and the body whose row starts at ``off``; works on one
-    observation ``(20,)`` (returns a float) or a batch ``(N, 20)`` (returns an array)."""
-    if obs.ndim == 1:
-        return math.hypot(float(obs[0]) - float(obs[off]), float(obs[1]) - float(obs[off + 1]))
-    return np.hypot(obs[..., 0] - obs[..., off], obs[..., 1] - obs[..., off + 1])
-
-
-class PuckWorldLF(LabellingFunction):
-    """Labels a PuckWorld transition from ``s'``: ``T_i`` while the agent is within
-    ``tracking_distance`` of target i, ``A`` while it is within ``adversary_distance`` of the
-    adversary. The thresholds default to the world's defaults; pass the world's values if you
-    changed them (the registered ids do)."""
-
-    event_enum = PuckEvent
-    TARGET_THRESHOLD: float = TRACKING_DISTANCE
-    ADVERSARY_THRESHOLD: float = ADVERSARY_DISTANCE
-
-    def __init__(
-        self,
-        tracking_distance: float = TRACKING_DISTANCE,
-        adversary_distance: float = ADVERSARY_DISTANCE,
-    ) -> None:
-        super().__init__()
-        self.TARGET_THRESHOLD = _check_positive("tracking_distance", tracking_distance)
-        self.ADVERSARY_THRESHOLD = _check_positive("adversary_distance", adversary_distance)
-
-    @staticmethod
-    def _unpack_obs(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(agent_pos, t1_pos, t2_pos, t3_pos)`` of an observation (Listing 1's helper)."""
-        o = np.asarray(obs)
-        return o[0:2], o[4:6], o[8:10], o[12:14]
-
-    @event
-    def on_track_t1(self, s, a, s_prime) -> PuckEvent | None:
-        return PuckEvent.T_1 if _dist(s_prime, OBS_TARGETS[0]) < self.TARGET_THRESHOLD else None
-
-    @event
-    def on_track_t2(self, s, a, s_prime) -> PuckEvent | None:
-        return PuckEvent.T_2 if _dist(s_prime, OBS_TARGETS[1]) < self.TARGET_THRESHOLD else None
-
-    @event
-    def on_track_t3(self, s, a, s_prime) -> PuckEvent | None:
-        return PuckEvent.T_3 if _dist(s_prime, OBS_TARGETS[2]) < self.TARGET_THRESHOLD else None
-
-    @event
-    def on_adversary(self, s, a, s_prime) -> PuckEvent | None:
-        return PuckEvent.A if _dist(s_prime, OBS_ADVERSARY) < self.ADVERSARY_THRESHOLD else None
-
-
-# ----------------------------------------------------------------------------------------------
-# Case-study machines
-# ----------------------------------------------------------------------------------------------
-
-
-class PuckSequenceRM(RewardMachine):
-    """Case study 1: track T1, then T2, then T3 (the paper's Listing 1)."""
-
-    def _get_state_transitions(self) -> dict:
-        return {
-            0: {"T_1": 1, "NOT T_1": 0},
-            1: {"T_2": 2, "NOT T_2": 1},
-            2: {"T_3": -1, "NOT T_3": 2},  # -1 is terminal
-        }
-
-    def _get_reward_transitions(self) -> dict:
-        return {
-            0: {"T_1": 10, "NOT T_1": self._nav_to_t1_reward},
-            1: {"T_2": 10, "NOT T_2": self._nav_to_t2_reward},
-            2: {"T_3": 1000, "NOT T_3": self._nav_to_t3_reward},
-        }
-
-    def _nav_to_t1_reward(self, s, a, s_prime):
-        return -_dist(np.asarray(s_prime), OBS_TARGETS[0]) - 10.0
-
-    def _nav_to_t2_reward(self, s, a, s_prime):
-        return -_dist(np.asarray(s_prime), OBS_TARGETS[1]) - 5.0
-
-    def _nav_to_t3_reward(self, s, a, s_prime):
-        return -_dist(np.asarray(s_prime), OBS_TARGETS[2])
-
-
-class PuckCountCRM(CountingRewardMachine):
-    """Case study 2: track T1 n (+1) times, then T2 n (+1) times (the paper's Listing 3)."""
-
-    def __init__(self, n: int = 10, **kwargs: Any) -> None:
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise ValueError(f"n must be an int >= 0, got {n!r}")
-        self.n = int(n)
-        super().__init__(c_0=(self.n, self.n), **kwargs)
-
-    def _get_state_transitions(self) -> dict:
-        return {
-            0: {"T_1 / (Z,-)": 1, "T_1 / (NZ,-)": 0, "NOT T_1 / (-,-)": 0},
-            1: {"T_2 / (Z,Z)": -1, "T_2 / (Z,NZ)": 1, "NOT T_2 / (-,-)": 1},
-        }
-
-    def _get_counter_updates(self) -> dict:
-        return {
-            0: {"T_1 / (Z,-)": (0, 0), "T_1 / (NZ,-)": (-1, 0), "NOT T_1 / (-,-)": (0, 0)},
-            1: {"T_2 / (Z,Z)": (0, 0), "T_2 / (Z,NZ)": (0, -1), "NOT T_2 / (-,-)": (0, 0)},
-        }
-
-    def _get_reward_transitions(self) -> dict:
-        return {
-            0: {"T_1 / (Z,-)": 10, "T_1 / (NZ,-)": 10, "NOT T_1 / (-,-)": self._nav_to_t1_reward},
-            1: {"T_2 / (Z,Z)": 10, "T_2 / (Z,NZ)": 10, "NOT T_2 / (-,-)": self._nav_to_t2_reward},
-        }
-
-    def _nav_to_t1_reward(self, s, a, s_prime):
-        return -_dist(np.asarray(s_prime), OBS_TARGETS[0]) - 10.0
-
-    def _nav_to_t2_reward(self, s, a, s_prime):
-        return -_dist(np.asarray(s_prime), OBS_TARGETS[1]) - 5.0
-
-
-# ----------------------------------------------------------------------------------------------
-# Registration
-# ----------------------------------------------------------------------------------------------
-
-
-def _lf_for(world: PuckWorld) -> PuckWorldLF:
-    return PuckWorldLF(world.tracking_distance, world.adversary_distance)
-
-
-def make_sequence_env(max_steps: int | None = 1000, variant: str = "arena",
-                      **world_kwargs: Any) -> CrossProduct:
-    """Case study 1: discrete PuckWorld (``variant``, see :data:`VARIANTS`) x
-    :class:`PuckSequenceRM`, ``max_steps`` steps per episode.
-
-    Example:
-        >>> env = make_sequence_env(variant="published")
-        >>> env.action_space, env.observation_space.shape, env.ground_env.boundary
-        (Discrete(4), (24,), 'wrap')
-    """
-    world_kwargs.setdefault("continuous", False)
-    world = PuckWorld(variant=variant, **world_kwargs)
-    return CrossProduct(world, PuckSequenceRM(), _lf_for(world), max_steps=max_steps)
-
-
-def make_count_env(max_steps: int | None = 100, n: int = 10, variant: str = "arena",
-                   **world_kwargs: Any) -> CrossProduct:
-    """Case study 2: continuous PuckWorld (``variant``, see :data:`VARIANTS`) x
-    :class:`PuckCountCRM` (``n``), ``max_steps`` steps per episode.
-
-    Example:
-        >>> env = make_count_env(variant="published")
-        >>> env.action_space, env.observation_space.shape, env.ground_env.target_placement
-        (Box(-1.0, 1.0, (2,), float32), (25,), 'corners')
-    """
-    world_kwargs.setdefault("continuous", True)
-    world = PuckWorld(variant=variant, **world_kwargs)
-    return CrossProduct(world, PuckCountCRM(n=n), _lf_for(world), max_steps=max_steps)
-
-
-_WORLD = "gridworlds.puck:PuckWorld"
-_REGISTRATIONS: tuple[tuple[str, str, dict[str, Any], int | None], ...] = (
-    ("gridworlds/PuckWorld-v1", _WORLD, {"continuous": False, "variant": "published"}, 1000),
-    ("gridworlds/PuckWorldContinuous-v1", _WORLD, {"continuous": True, "variant": "published"},
-     100),
-    ("gridworlds/PuckWorld-Sequence-v1", "gridworlds.puck:make_sequence_env",
-     {"variant": "published"}, None),
-    ("gridworlds/PuckWorldContinuous-Count-v1", "gridworlds.puck:make_count_env",
-     {"variant": "published"}, None),
-    ("gridworlds/PuckWorld-v0", _WORLD, {"continuous": False, "variant": "arena"}, 1000),
-    ("gridworlds/PuckWorldContinuous-v0", _WORLD, {"continuous": True, "variant": "arena"}, 1000),
-    ("gridworlds/PuckWorld-Sequence-v0", "gridworlds.puck:make_sequence_env",
-     {"variant": "arena"}, None),
-    ("gridworlds/PuckWorldContinuous-Count-v0", "gridworlds.puck:make_count_env",
-     {"variant": "arena"}, None),
-)
-
-#: the ids :func:`register` adds to Gymnasium's registry.
-ENV_IDS: tuple[str, ...] = tuple(r[0] for r in _REGISTRATIONS)
-
-
-def register() -> None:
-    """Register the PuckWorld ids with Gymnasium (idempotent: known ids are left alone)."""
-    for env_id, entry_point, kwargs, max_episode_steps in _REGISTRATIONS:
-        if env_id in gym.registry:
-            continue
-        gym.register(
-            id=env_id,
-            entry_point=entry_point,
-            kwargs=dict(kwargs),
-            max_episode_steps=max_episode_steps,
-        )
