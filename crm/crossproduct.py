@@ -752,7 +752,8 @@ class CrossProduct(gym.Env):
 
 def _contains(space: spaces.Space, x: Any) -> bool:
     """Whether ``x`` is in ``space``, by value for a ``Box`` (a float64 array of a float32 box
-    counts); false, not an exception, for values of the wrong kind."""
+    counts); false, not an exception, for values of the wrong kind.
+    """
     try:
         if isinstance(space, spaces.Box):
             arr = np.asarray(x)

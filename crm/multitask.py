@@ -178,7 +178,8 @@ class TaskUnion:
 
     def start(self, task: int | str) -> None:
         """Make ``task`` (an index or a name) the current one: ``u_0`` and ``c_0`` become its
-        initial configuration in the union."""
+        initial configuration in the union.
+        """
         i = self._index_of(task)
         m = self.tasks[i]
         self.task = i
@@ -314,7 +315,8 @@ class MultiTaskCrossProduct(CrossProduct):
 
     def step(self, action: Any):
         """:meth:`CrossProduct.step <crm.crossproduct.CrossProduct.step>`, with
-        ``info["task"]``."""
+        ``info["task"]``.
+        """
         obs, reward, terminated, truncated, info = super().step(action)
         info["task"] = self.task
         return obs, reward, terminated, truncated, info

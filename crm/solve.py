@@ -231,7 +231,8 @@ class Solution:
 
     def reward_per_step(self, epsilon: float = 0.1, max_steps: int | None | str = "env") -> float:
         """Long-run reward per step of the epsilon-greedy optimal policy (the published
-        normaliser of learning curves, with ``epsilon=0.1``)."""
+        normaliser of learning curves, with ``epsilon=0.1``).
+        """
         return self.statistics(epsilon, max_steps).reward_per_step
 
     def episode_reward_per_step(self, epsilon: float = 0.1, max_steps: int | None | str = "env",

@@ -127,7 +127,8 @@ class _Line:
 
     def _tokenize(self) -> list[_Token]:
         """The line's tokens; a lexical error becomes an ``error`` token, raised when the
-        parser reaches it (so that the first thing wrong is what is reported)."""
+        parser reaches it (so that the first thing wrong is what is reported).
+        """
         text, tokens, i = self.text, [], 0
         while i < len(text):
             ch = text[i]

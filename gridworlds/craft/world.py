@@ -1,6 +1,7 @@
 """The CraftWorld ground env: the maps, their objects and the world (the labelling function
 and tasks are in :mod:`gridworlds.craft.tasks`, the full description in
-:mod:`gridworlds.craft`)."""
+:mod:`gridworlds.craft`).
+"""
 
 from __future__ import annotations
 

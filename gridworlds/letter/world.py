@@ -1,5 +1,6 @@
 """The LetterWorld ground env (the world alone; its events and tasks are in
-:mod:`gridworlds.letter.tasks`, the full description in :mod:`gridworlds.letter`)."""
+:mod:`gridworlds.letter.tasks`, the full description in :mod:`gridworlds.letter`).
+"""
 
 from __future__ import annotations
 

@@ -1,6 +1,7 @@
 """The OfficeWorld ground env: the map, its objects and the world (its labelling function and
 tasks are in :mod:`gridworlds.office.tasks`, the full description in
-:mod:`gridworlds.office`)."""
+:mod:`gridworlds.office`).
+"""
 
 from __future__ import annotations
 

@@ -55,7 +55,8 @@ PuckWorldEvent = PuckEvent  # the paper's name (Listing 1)
 
 def _dist(obs: np.ndarray, off: int):
     """Distance between the agent and the body whose row starts at ``off``; works on one
-    observation ``(20,)`` (returns a float) or a batch ``(N, 20)`` (returns an array)."""
+    observation ``(20,)`` (returns a float) or a batch ``(N, 20)`` (returns an array).
+    """
     if obs.ndim == 1:
         return math.hypot(float(obs[0]) - float(obs[off]), float(obs[1]) - float(obs[off + 1]))
     return np.hypot(obs[..., 0] - obs[..., off], obs[..., 1] - obs[..., off + 1])
@@ -65,7 +66,8 @@ class PuckWorldLF(LabellingFunction):
     """Labels a PuckWorld transition from ``s'``: ``T_i`` while the agent is within
     ``tracking_distance`` of target i, ``A`` while it is within ``adversary_distance`` of the
     adversary. The thresholds default to the world's defaults; pass the world's values if you
-    changed them (the registered ids do)."""
+    changed them (the registered ids do).
+    """
 
     event_enum = PuckEvent
     TARGET_THRESHOLD: float = TRACKING_DISTANCE

@@ -1,6 +1,7 @@
 """The PuckWorld ground env: configuration, physics and drawing (its events, labelling
 function and machines are in :mod:`gridworlds.puck.tasks`, the full description in
-:mod:`gridworlds.puck`)."""
+:mod:`gridworlds.puck`).
+"""
 
 
 from __future__ import annotations
@@ -460,7 +461,8 @@ class PuckWorld(gym.Env):
     def _place_target(self, others: np.ndarray, agent: np.ndarray | None) -> np.ndarray:
         """A uniform random target position at least ``target_separation`` from ``others``
         (k x 2) and, if ``agent`` is given, ``respawn_clearance`` from it (rejection sampling
-        from ``np_random``; the last draw after 100 tries)."""
+        from ``np_random``; the last draw after 100 tries).
+        """
         rng, lim = self.np_random, self._placement_limit()
         sep, clear = self.target_separation, self.respawn_clearance
         for _ in range(100):
@@ -647,7 +649,8 @@ class PuckWorld(gym.Env):
 
     def _observe(self) -> np.ndarray:
         """Read the simulator into ``self._raw`` (float64 list, unclipped) and return the
-        clipped float32 observation."""
+        clipped float32 observation.
+        """
         if self._gather is not None:
             buf = self._buf
             buf.clear()

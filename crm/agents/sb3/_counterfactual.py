@@ -217,7 +217,8 @@ def _refuse(owner: str, wrapper: str, where: str) -> CRMError:
 class _RowsChangingWrapper:
     """``isinstance(env, _RowsChangingWrapper())`` asks, in the env's own process (SB3's
     ``env_is_wrapped`` runs in a ``SubprocVecEnv`` worker), whether a wrapper of ``env``
-    would corrupt counterfactual rows; an instance pickles by reference to this class."""
+    would corrupt counterfactual rows; an instance pickles by reference to this class.
+    """
 
     def __instancecheck__(self, env: Any) -> bool:
         return counterfactual_wrapper_problem(env) is not None
