@@ -178,7 +178,8 @@ class TaskUnion:
 
     def start(self, task: int | str) -> None:
         """Make ``task`` (an index or a name) the current one: ``u_0`` and ``c_0`` become its
-        initial configuration in the union."""
+        initial configuration in the union.
+        """
         i = self._index_of(task)
         m = self.tasks[i]
         self.task = i
@@ -270,7 +271,7 @@ class MultiTaskCrossProduct(CrossProduct):
         >>> env = MultiTaskCrossProduct(OfficeWorld(), [CoffeeTask(), MailTask()],
         ...                             OfficeLF(), max_steps=1000)
         >>> agent = CounterfactualQLearningAgent(env, seed=0)
-        >>> _ = agent.learn(total_steps=30_000, progress_bar=False)
+        >>> _ = agent.learn(total_timesteps=30_000)
         >>> agent.evaluate(2, seed=0).lengths.tolist()   # coffee, then mail: both optimal
         [15, 29]
     """
@@ -314,7 +315,8 @@ class MultiTaskCrossProduct(CrossProduct):
 
     def step(self, action: Any):
         """:meth:`CrossProduct.step <crm.crossproduct.CrossProduct.step>`, with
-        ``info["task"]``."""
+        ``info["task"]``.
+        """
         obs, reward, terminated, truncated, info = super().step(action)
         info["task"] = self.task
         return obs, reward, terminated, truncated, info

@@ -24,7 +24,7 @@ in one batch.
 >>> history.n_runs, history.rewards.shape
 (8, (8, 5000))
 >>> single = CounterfactualQLearningAgent(make_letter_task("bc"), seed=3)   # run 3, alone
->>> bool((single.learn(total_steps=5000, progress_bar=False).rewards == history.run(3).rewards
+>>> bool((single.learn(total_timesteps=5000).history.rewards == history.run(3).rewards
 ...       ).all())
 True
 >>> greedy = agent.evaluate(100, seed=0)                 # the optimum: 8 steps (crm.solve)

@@ -10,7 +10,6 @@ lookup. Everything that can be wrong with the dictionaries is reported at constr
 
 from __future__ import annotations
 
-import enum
 import itertools
 import json
 import math
@@ -30,13 +29,12 @@ from crm.automaton.checks import (
     vocabulary_of,
 )
 from crm.automaton.formula import Formula, event_positions, normalise, parse_formula
+from crm.automaton.tables import CompiledTables, LabelEncoder
 from crm.errors import (
     CounterError,
-    LabellingError,
     MachineDefinitionError,
     RewardError,
     UnknownEventError,
-    closest,
 )
 
 RewardFn = Callable[[Any, Any, Any], float]
@@ -46,9 +44,6 @@ MAX_TABLE_CELLS = 1 << 24
 #: most configurations the default counterfactual search enumerates (with or without a
 #: counter bound); a machine's ``max_configurations`` attribute overrides it.
 MAX_CONFIGURATIONS = 10_000
-#: tables up to this many cells keep a plain-list mirror for fast single steps; larger ones
-#: are indexed as arrays (a list copy of a 2**24-cell table would cost over a gigabyte).
-SMALL_TABLE_CELLS = 1 << 16
 #: labels compiled at once: bounds the temporary arrays of a machine with many events.
 _LABEL_CHUNK = 1 << 16
 
@@ -131,6 +126,11 @@ class Machine:
         bit_of: ``bit_of[event]`` is the event's bit in a compiled label.
         n_counters: the number of counters (0 for a reward machine).
         edges: ``edges[state]`` lists the state's :class:`Edge` objects in definition order.
+        tables: the compiled lookup tables, a :class:`~crm.automaton.tables.CompiledTables`
+            (``table``, ``edge_target`` ... are also attributes of the machine).
+        label_encoder: the :class:`~crm.automaton.tables.LabelEncoder` from event sets to
+            compiled labels (:meth:`label_bits`); a cross-product derives its strict encoder
+            of labelling-function output from it.
 
     Example:
         A machine defined the paper's way, by overriding the dictionary methods:
@@ -171,10 +171,21 @@ class Machine:
         c_0: Sequence[int] | None = None,
         counter_bound: int | None = None,
         env_prop_enum: Any = None,
+        edges: Iterable[Any] | None = None,
     ) -> None:
         self._known_events, self._known_enum = vocabulary_of(
             events if events is not None else env_prop_enum
         )
+        dicts = (state_transitions, reward_transitions, counter_updates)
+        if edges is None and all(d is None for d in dicts):
+            hook = getattr(self, "_get_edges", None)
+            edges = hook() if hook is not None else None
+        if edges is not None:
+            if any(d is not None for d in dicts):
+                raise MachineDefinitionError(
+                    f"{type(self).__name__}: give edges= or the transition dictionaries, not both"
+                )
+            state_transitions, reward_transitions, counter_updates = self._dicts_from_edges(edges)
         if u_0 is not None:
             self._set("u_0", u_0, given=True)
         if c_0 is not None:
@@ -185,6 +196,96 @@ class Machine:
         delta_r = self._read("reward_transitions", reward_transitions)
         delta_c = self._read("counter_updates", counter_updates) if self._counting else None
         self._compile(delta_u, delta_r, delta_c)
+
+    def _dicts_from_edges(self, edges: Iterable[Any]) -> tuple[dict, dict, dict | None]:
+        """The three dictionaries of a list of edge rows (see :meth:`from_edges`)."""
+        name = type(self).__name__
+        if isinstance(edges, (str, bytes, Mapping)) or not isinstance(edges, Iterable):
+            raise MachineDefinitionError(
+                f"{name}: edges must be a list of rows (source, formula, target, reward"
+                f"{', update' if self._counting else ''}), got {type(edges).__name__}"
+            )
+        delta_u: dict[int, dict[str, Any]] = {}
+        delta_r: dict[int, dict[str, Any]] = {}
+        delta_c: dict[int, dict[str, Any]] = {}
+        shape = "(source, formula, target, reward, update)" if self._counting else (
+            "(source, formula, target, reward)")
+        for i, row in enumerate(edges):
+            if isinstance(row, Edge):
+                row = (row.source, str(row.formula), row.target, row.reward, row.update)
+                if not self._counting:
+                    row = row[:4]
+            if isinstance(row, (str, bytes)) or not isinstance(row, Sequence) or (
+                    len(row) != (5 if self._counting else 4)):
+                hint = (" (a counting machine's rows end with the counter update)"
+                        if self._counting and isinstance(row, Sequence) and len(row) == 4 else "")
+                raise MachineDefinitionError(
+                    f"{name}: edge row {i} is {row!r}; write {shape}{hint}")
+            source, formula, target = row[0], row[1], row[2]
+            if isinstance(source, bool) or not isinstance(source, numbers.Integral):
+                raise MachineDefinitionError(
+                    f"{name}: edge row {i}: the source state is an integer, got {source!r}")
+            if not isinstance(formula, str):
+                raise MachineDefinitionError(
+                    f"{name}: edge row {i}: the formula is a string such as 'A AND NOT B', got "
+                    f"{formula!r}")
+            u = int(source)
+            state = delta_u.setdefault(u, {})
+            if any(normalise(f) == normalise(formula) for f in state):
+                raise MachineDefinitionError(
+                    f"{name}: state {u} has two edges with formula {formula!r}; keep one")
+            state[formula] = target
+            delta_r.setdefault(u, {})[formula] = row[3]
+            if self._counting:
+                delta_c.setdefault(u, {})[formula] = row[4]
+        if not delta_u:
+            raise MachineDefinitionError(f"{name}: edges is empty; a machine needs one edge")
+        return delta_u, delta_r, delta_c if self._counting else None
+
+    @classmethod
+    def from_edges(cls, edges: Iterable[Any], **kwargs: Any) -> Machine:
+        """Build a machine from edge rows: one row per edge, in definition order.
+
+        A row is ``(source, formula, target, reward)`` for a :class:`RewardMachine` and
+        ``(source, formula, target, reward, update)`` for a :class:`CountingRewardMachine`
+        (an :class:`Edge` is accepted too); within a state the first matching row wins, as
+        with the dictionaries. Each formula is written once, where the three-dictionary form
+        writes it two or three times. A subclass can define ``_get_edges()`` returning the
+        rows instead of the dictionary methods.
+
+        Args:
+            edges: the rows.
+            **kwargs: the constructor's other arguments (``events``, ``u_0``, ``c_0``,
+                ``counter_bound``).
+
+        Returns:
+            a machine of class ``cls`` (:class:`RewardMachine` when called on
+            :class:`Machine`).
+
+        Raises:
+            MachineDefinitionError: a malformed row, a formula twice in one state, or any of
+                the constructor's checks.
+
+        Example:
+            >>> rm = RewardMachine.from_edges([
+            ...     (0, "COFFEE", 1, 0),
+            ...     (0, "NOT COFFEE", 0, 0),
+            ...     (1, "OFFICE", -1, 1),
+            ...     (1, "NOT OFFICE", 1, 0),
+            ... ])
+            >>> rm.transition(1, (), {"OFFICE"})[0], rm.events
+            (-1, ['COFFEE', 'OFFICE'])
+            >>> crm = CountingRewardMachine.from_edges([
+            ...     (0, "A / (-)", 0, 0, (1,)),
+            ...     (0, "B / (NZ)", 0, 0, (-1,)),
+            ...     (0, "B / (Z)", -1, 1, (0,)),
+            ...     (0, "/ (-)", 0, 0, (0,)),
+            ... ])
+            >>> crm.transition(0, (2,), {"B"})[:2]
+            (0, (1,))
+        """
+        target_cls = RewardMachine if cls is Machine else cls
+        return target_cls(edges=edges, **kwargs)
 
     def _set(self, name: str, value: Any, given: bool = False) -> None:
         """Set ``u_0``/``c_0``, which a subclass may have declared as a read-only property."""
@@ -476,38 +577,17 @@ class Machine:
                         "never fire; remove it or reorder the formulas"
                     )
             first += len(state_edges)
-        self.table = table
         self._flat_edges = flat
-        self.edge_target = np.array([self.index[e.target] for e in flat], dtype=np.int64)
-        self.edge_update = np.array([e.update for e in flat], dtype=np.int64).reshape(
-            len(flat), self.n_counters
+        self.tables = CompiledTables.build(
+            table,
+            np.array([self.index[e.target] for e in flat], dtype=np.int64),
+            np.array([e.update for e in flat], dtype=np.int64).reshape(len(flat), self.n_counters),
+            [e.reward for e in flat],
+            n_u,
         )
-        self.edge_terminal = self.edge_target >= n_u
-        # rewards: constants in an array, callables deduplicated so each runs once per step
-        self.edge_reward = np.array(
-            [0.0 if callable(e.reward) else e.reward for e in flat], dtype=np.float64
-        )
-        fns: list[RewardFn] = []
-        fn_id = []
-        for e in flat:
-            if callable(e.reward):
-                if e.reward not in fns:
-                    fns.append(e.reward)
-                fn_id.append(fns.index(e.reward))
-            else:
-                fn_id.append(-1)
-        self.reward_fns = fns
-        self.edge_fn = np.array(fn_id, dtype=np.int64)
+        self.label_encoder = LabelEncoder(self.bit_of, self._known_events, self._known_enum)
         self._zero_weights = 1 << np.arange(self.n_counters, dtype=np.int64)
         self._edges_at: dict[tuple[int, int], np.ndarray] = {}
-        # plain-list mirrors of the per-edge arrays: a single step indexes Python lists, much
-        # cheaper than numpy scalars; the table itself only when it is small
-        self._py_table = table.tolist() if table.size <= SMALL_TABLE_CELLS else None
-        self._py_target = self.edge_target.tolist()
-        self._py_terminal = self.edge_terminal.tolist()
-        self._py_update = [tuple(row) for row in self.edge_update.tolist()]
-        self._py_reward = self.edge_reward.tolist()
-        self._py_fn = [fns[k] if k >= 0 else None for k in fn_id]
         self._check_complete()
 
     def _check_complete(self) -> None:
@@ -592,6 +672,43 @@ class Machine:
             found = self._edges_at[(ui, pattern)] = np.flatnonzero(used[1:])
         return found
 
+    # ------------------------------------------------------------------ compiled tables
+
+    @property
+    def table(self) -> np.ndarray:
+        """The edge table ``table[state index, label, zero-pattern]`` (:attr:`tables`)."""
+        return self.tables.table
+
+    @property
+    def edge_target(self) -> np.ndarray:
+        """The state index each edge enters (see :class:`~crm.automaton.tables.CompiledTables`)."""
+        return self.tables.edge_target
+
+    @property
+    def edge_update(self) -> np.ndarray:
+        """Each edge's counter update, shape ``(edges, counters)``."""
+        return self.tables.edge_update
+
+    @property
+    def edge_terminal(self) -> np.ndarray:
+        """Whether each edge enters a terminal state."""
+        return self.tables.edge_terminal
+
+    @property
+    def edge_reward(self) -> np.ndarray:
+        """Each edge's constant reward (0.0 where a callable pays)."""
+        return self.tables.edge_reward
+
+    @property
+    def edge_fn(self) -> np.ndarray:
+        """Position of each edge's reward callable in :attr:`reward_fns` (``-1``: a constant)."""
+        return self.tables.edge_fn
+
+    @property
+    def reward_fns(self) -> list[RewardFn]:
+        """The distinct reward callables, in order of first use."""
+        return list(self.tables.reward_fns)
+
     # ------------------------------------------------------------------ checks against a vocabulary
 
     def check_events(self, known: Collection[str]) -> None:
@@ -627,39 +744,7 @@ class Machine:
             crm.errors.LabellingError: a label is a collection of events, got the string 'AB';
             write {'AB'} for one event
         """
-        if isinstance(events, (str, bytes)) or not isinstance(events, Iterable):
-            hint = f"; write {{{events!r}}} for one event" if isinstance(events, str) else ""
-            raise LabellingError(
-                f"a label is a collection of events, got "
-                f"{'the string ' if isinstance(events, str) else ''}{events!r}{hint}"
-            )
-        bits = 0
-        for ev in events:
-            if isinstance(ev, enum.Enum):
-                if self._known_enum is not None and type(ev) is not self._known_enum:
-                    raise LabellingError(
-                        f"{ev!r} is a member of {type(ev).__name__}, but the machine's events "
-                        f"are {self._known_enum.__name__}"
-                    )
-                name = ev.name
-            elif isinstance(ev, str):
-                name = ev
-            else:
-                raise LabellingError(
-                    f"the label holds {ev!r} ({type(ev).__name__}); events are Enum members "
-                    "or their names"
-                )
-            bit = self.bit_of.get(name)
-            if bit is not None:
-                bits |= 1 << bit
-            elif self._known_events is not None and name not in self._known_events:
-                close = closest(name, self._known_events)
-                raise LabellingError(
-                    f"unknown event {name!r} in the label"
-                    + (f" (did you mean {close!r}?)" if close else "")
-                    + f"; the machine's events are {', '.join(sorted(self._known_events))}"
-                )
-        return bits
+        return self.label_encoder(events)
 
     def edge_index(self, u: int, c: Sequence[int], label: int) -> int:
         """Index of the edge taken from (u, c) on a compiled label."""
@@ -759,13 +844,14 @@ class Machine:
         for i, v in enumerate(c):
             if v:
                 pattern |= 1 << i
-        rows = self._py_table
-        edge = rows[ui][label][pattern] if rows is not None else int(self.table[ui, label, pattern])
+        t = self.tables
+        rows = t.table_list
+        edge = rows[ui][label][pattern] if rows is not None else int(t.table[ui, label, pattern])
         if edge < 0:
             self.edge_index(self.states[ui], c, label)  # raises the descriptive error
         if c:
-            c = tuple(v + d for v, d in zip(c, self._py_update[edge]))
-        return edge, self._py_target[edge], c, self._py_terminal[edge]
+            c = tuple(v + d for v, d in zip(c, t.update_list[edge]))
+        return edge, t.target_list[edge], c, t.terminal_list[edge]
 
     def step_batch(
         self, u_idx: np.ndarray, counters: np.ndarray, label: int
@@ -806,8 +892,9 @@ class Machine:
 
     def reward(self, edge: int, s: Any, a: Any, s_prime: Any) -> float:
         """Reward of one edge on a ground transition (see :meth:`call_reward`)."""
-        fn = self._py_fn[edge]
-        return self._py_reward[edge] if fn is None else self.call_reward(edge, s, a, s_prime)
+        t = self.tables
+        return (t.reward_list[edge] if t.fn_list[edge] is None
+                else self.call_reward(edge, s, a, s_prime))
 
     def call_reward(self, edge: int, s: Any, a: Any, s_prime: Any) -> float:
         """Run edge ``edge``'s reward callable on a ground transition and check its value.
@@ -1151,7 +1238,7 @@ class CountingRewardMachine(Machine):
         start = (self.index[self.u_0], tuple(self.c_0))
         seen = {start}
         queue = deque([start])
-        targets, updates = self._py_target, self._py_update
+        targets, updates = self.tables.target_list, self.tables.update_list
         while queue:
             ui, c = queue.popleft()
             for edge in self._edges_from(ui, self._pattern(c)).tolist():

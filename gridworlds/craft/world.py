@@ -1,0 +1,318 @@
+"""The CraftWorld ground env: the maps, their objects and the world (the labelling function
+and tasks are in :mod:`gridworlds.craft.tasks`, the full description in
+:mod:`gridworlds.craft`).
+"""
+
+from __future__ import annotations
+
+import functools
+from enum import Enum, IntEnum
+from importlib import resources
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from gridworlds.core import (
+    check_cell,
+    check_discrete_action,
+    check_render_mode,
+    check_reset_options,
+    check_state_index,
+    disc_mask,
+    require_reset,
+    stamp_letter,
+    warn_no_render_mode,
+)
+
+__all__ = [
+    "CELL_PIXELS",
+    "COLOURS",
+    "MAP_IDS",
+    "SIZE",
+    "TASKS",
+    "TIME_LIMIT",
+    "CraftAction",
+    "CraftEvent",
+    "CraftWorld",
+    "load_map",
+]
+
+SIZE = 41
+TIME_LIMIT = 1000
+#: the map ids of the paper's code (its experiments use 1..10).
+MAP_IDS: tuple[int, ...] = tuple(range(11))
+#: task name (as in the registered ids) -> number of its task file (``t<n>.txt``).
+TASKS: dict[str, int] = {
+    "Plank": 1, "Stick": 2, "Cloth": 3, "Rope": 4, "Bridge": 5,
+    "Bed": 6, "Axe": 7, "Shears": 8, "Gold": 9, "Gem": 10,
+}
+
+
+class CraftAction(IntEnum):
+    """The four deterministic moves."""
+
+    UP = 0
+    RIGHT = 1
+    DOWN = 2
+    LEFT = 3
+
+
+#: (row delta, column delta) of each action.
+_DELTAS = ((-1, 0), (0, 1), (1, 0), (0, -1))
+
+
+class CraftEvent(Enum):
+    """The objects of CraftWorld; the value is the letter of the maps and task files."""
+
+    WOOD = "a"
+    TOOLSHED = "b"
+    WORKBENCH = "c"
+    GRASS = "d"
+    FACTORY = "e"
+    IRON = "f"
+    GOLD = "g"
+    GEM = "h"
+
+
+_BY_LETTER = {e.value: e for e in CraftEvent}
+
+
+def _data(*parts: str) -> str:
+    return resources.files("gridworlds").joinpath("data", "jair", *parts).read_text("utf-8")
+
+
+def _check_map_id(map_id: Any) -> int:
+    if isinstance(map_id, bool) or not isinstance(map_id, (int, np.integer)) or (
+            int(map_id) not in MAP_IDS):
+        raise ValueError(f"map_id must be an integer in 0..{MAP_IDS[-1]}, got {map_id!r}")
+    return int(map_id)
+
+
+@functools.cache
+def load_map(map_id: int = 0) -> tuple[str, ...]:
+    """The rows of a map file, top to bottom (41 strings of 41 characters).
+
+    Args:
+        map_id: which map, ``0..10``.
+
+    Returns:
+        the rows; ``X`` wall, ``A`` start, a letter of :class:`CraftEvent` an object, a
+        space empty floor.
+
+    Raises:
+        ValueError: an unknown ``map_id``, or a map file that is not a 41 x 41 grid with one
+            start, a wall all around and only known letters.
+
+    Example:
+        >>> rows = load_map(0)
+        >>> len(rows), len(rows[0]), rows[0][:5]
+        (41, 41, 'XXXXX')
+        >>> [(r, row.index("A")) for r, row in enumerate(rows) if "A" in row]
+        [(20, 20)]
+    """
+    map_id = _check_map_id(map_id)
+    rows = tuple(r for r in _data("maps", f"map_{map_id}.txt").split("\n") if r.strip())
+    where = f"map_{map_id}.txt"
+    if len(rows) != SIZE or any(len(r) != SIZE for r in rows):
+        raise ValueError(f"{where} is not a {SIZE} x {SIZE} grid")
+    bad = set("".join(rows)) - set("XA ") - set(_BY_LETTER)
+    if bad:
+        raise ValueError(f"{where} has unknown characters {sorted(bad)}")
+    if sum(r.count("A") for r in rows) != 1:
+        raise ValueError(f"{where} must have exactly one start 'A'")
+    if set(rows[0] + rows[-1] + "".join(r[0] + r[-1] for r in rows)) != {"X"}:
+        raise ValueError(f"{where} must be walled all around")
+    return rows
+
+
+# ----------------------------------------------------------------------------- drawing
+
+CELL_PIXELS = 14
+_FLOOR = (250, 250, 246)
+_GRID = (226, 226, 220)
+_WALL = (60, 60, 68)
+_AGENT = (0, 0, 0)
+#: tile colour of each object.
+COLOURS: dict[CraftEvent, tuple[int, int, int]] = {
+    CraftEvent.WOOD: (160, 110, 60),
+    CraftEvent.TOOLSHED: (186, 146, 255),
+    CraftEvent.WORKBENCH: (255, 183, 77),
+    CraftEvent.GRASS: (110, 200, 90),
+    CraftEvent.FACTORY: (90, 150, 250),
+    CraftEvent.IRON: (150, 150, 160),
+    CraftEvent.GOLD: (245, 205, 40),
+    CraftEvent.GEM: (229, 57, 153),
+}
+
+
+_INK = (25, 25, 25)
+
+
+@functools.cache
+def _background(map_id: int) -> np.ndarray:
+    cs = CELL_PIXELS
+    img = np.empty((SIZE * cs, SIZE * cs, 3), dtype=np.uint8)
+    img[:] = _FLOOR
+    img[::cs, :] = _GRID
+    img[:, ::cs] = _GRID
+    for r, row in enumerate(load_map(map_id)):
+        for c, ch in enumerate(row):
+            cell = img[r * cs:(r + 1) * cs, c * cs:(c + 1) * cs]
+            if ch == "X":
+                cell[:] = _WALL
+            elif ch in _BY_LETTER:
+                cell[1:-1, 1:-1] = COLOURS[_BY_LETTER[ch]]
+                stamp_letter(cell, ch, _INK, scale=2)
+    img.setflags(write=False)
+    return img
+
+
+_AGENT_MASK = disc_mask(CELL_PIXELS, outer=0.32)
+
+
+# ----------------------------------------------------------------------------- the world
+
+
+class CraftWorld(gym.Env):
+    """The CraftWorld grid; see :mod:`gridworlds.craft` for the full description.
+
+    Args:
+        map_id: which of the 11 maps, ``0..10``.
+        render_mode: ``None``, ``"ansi"`` (the map as text) or ``"rgb_array"``.
+
+    Raises:
+        ValueError: an unknown ``map_id`` or ``render_mode``.
+
+    Example:
+        >>> world = CraftWorld(map_id=1)
+        >>> obs, info = world.reset(seed=0)
+        >>> obs, world.object_at(obs)
+        (array([20, 20]), None)
+        >>> obs, reward, terminated, truncated, info = world.step(CraftAction.UP)
+        >>> obs, reward, terminated, truncated
+        (array([19, 20]), 0.0, False, False)
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 8}
+
+    size = SIZE
+    n_states = SIZE * SIZE
+    n_actions = 4
+
+    def __init__(self, map_id: int = 0, render_mode: str | None = None) -> None:
+        self.map_id = _check_map_id(map_id)
+        self.render_mode = check_render_mode(render_mode, self.metadata, "CraftWorld")
+        self.rows = load_map(self.map_id)
+        self.action_space = spaces.Discrete(4)
+        self.observation_space = spaces.Box(
+            low=np.zeros(2, dtype=np.int64), high=np.full(2, SIZE - 1, dtype=np.int64),
+            dtype=np.int64,
+        )
+        self.start = next((r, row.index("A")) for r, row in enumerate(self.rows) if "A" in row)
+        self._next = _successors(self.map_id)
+        self._pos: tuple[int, int] | None = None
+
+    # -- Gymnasium API -------------------------------------------------------------------
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        options = check_reset_options(options, {"start": "(row, column)"}, "CraftWorld")
+        start = self.start
+        if "start" in options:
+            start = self._cell_of(options["start"], "options['start']")
+            if self.rows[start[0]][start[1]] == "X":
+                raise ValueError(f"options['start'] {start} is a wall")
+        self._pos = start
+        return self._obs(), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Move one cell (into a wall: stay); the reward is always 0."""
+        require_reset(self._pos, "CraftWorld")
+        a = self._check_action(action)
+        r, c = self._pos
+        j = self._next[r * SIZE + c][a]
+        self._pos = divmod(j, SIZE)
+        return self._obs(), 0.0, False, False, {}
+
+    def render(self) -> str | np.ndarray | None:
+        if self.render_mode is None:
+            warn_no_render_mode("CraftWorld", self.metadata)
+            return None
+        require_reset(self._pos, "CraftWorld", "render")
+        r, c = self._pos
+        if self.render_mode == "ansi":
+            rows = [row.replace("A", " ") for row in self.rows]
+            rows[r] = rows[r][:c] + "@" + rows[r][c + 1:]
+            obj = self.object_at(self._pos)
+            where = f"agent at ({r}, {c})" + ("" if obj is None else f" on {obj.name}")
+            return "\n".join(rows) + "\n" + where + "\n"
+        img = _background(self.map_id).copy()
+        cs = CELL_PIXELS
+        img[r * cs:(r + 1) * cs, c * cs:(c + 1) * cs][_AGENT_MASK] = _AGENT
+        return img
+
+    # -- helpers ---------------------------------------------------------------------------
+
+    @property
+    def agent_position(self) -> tuple[int, int] | None:
+        """The agent's ``(row, column)`` (None before the first reset)."""
+        return self._pos
+
+    def object_at(self, cell: Any) -> CraftEvent | None:
+        """The object on a cell (a ``(row, column)`` pair or observation), or None."""
+        r, c = self._cell_of(cell, "cell")
+        return _BY_LETTER.get(self.rows[r][c])
+
+    def _obs(self) -> np.ndarray:
+        assert self._pos is not None
+        return np.array(self._pos, dtype=np.int64)
+
+    @staticmethod
+    def _cell_of(obs: Any, what: str) -> tuple[int, int]:
+        return check_cell(obs, (SIZE, SIZE), what, axes=("row", "column"))
+
+    @staticmethod
+    def _check_action(action: Any) -> int:
+        return check_discrete_action(action, 4, "CraftWorld", ("up", "right", "down", "left"))
+
+    # -- tabular model (for exact solvers) -------------------------------------------------
+
+    def obs_to_index(self, obs: Any) -> int:
+        """Index of a ground observation: ``row * 41 + column``."""
+        r, c = self._cell_of(obs, "observation")
+        return r * SIZE + c
+
+    def index_to_obs(self, i: int) -> np.ndarray:
+        """The observation ``(row, column)`` of state index ``i``."""
+        return np.array(divmod(self._check_index(i), SIZE), dtype=np.int64)
+
+    def transition_probabilities(self, i: int, a: int) -> list[tuple[float, int]]:
+        """``[(probability, next index)]`` of action ``a`` from index ``i`` (deterministic)."""
+        return [(1.0, self._next[self._check_index(i)][self._check_action(a)])]
+
+    def initial_state_distribution(self) -> list[tuple[float, int]]:
+        """``[(probability, index)]`` of the map's start."""
+        return [(1.0, self.start[0] * SIZE + self.start[1])]
+
+    def _check_index(self, i: Any) -> int:
+        return check_state_index(i, self.n_states, "CraftWorld")
+
+
+@functools.cache
+def _successors(map_id: int) -> tuple[tuple[int, ...], ...]:
+    """``next[i][a]``: the index reached by action ``a`` from index ``i`` (walls block)."""
+    rows = load_map(map_id)
+    out = []
+    for i in range(SIZE * SIZE):
+        r, c = divmod(i, SIZE)
+        moves = []
+        for dr, dc in _DELTAS:
+            r2, c2 = r + dr, c + dc
+            blocked = not (0 <= r2 < SIZE and 0 <= c2 < SIZE) or rows[r2][c2] == "X"
+            moves.append(i if blocked else r2 * SIZE + c2)
+        out.append(tuple(moves))
+    return tuple(out)
