@@ -226,7 +226,8 @@ def make_craft_multitask_vector(num_envs: int, map_id: int | Sequence[int] = 0,
 @functools.cache
 def _letter_model() -> tuple[np.ndarray, np.ndarray, int, int, int]:
     """LetterWorld's moves before a flip, its observations, the flippable state, the state
-    it flips to, and the start."""
+    it flips to, and the start.
+    """
     world = letter.LetterWorld(flip_probability=0.5)  # both outcomes of a flip are listed
     n = world.n_states
     table = np.empty((n, 4), dtype=np.int64)
@@ -286,7 +287,8 @@ class BatchedLetterWorld(BatchedWorld):
     def reset(self, mask: np.ndarray, seeds: Sequence[int | None] | None = None,
               options: dict | None = None) -> None:
         """Put the copies in ``mask`` on the start (or ``options["state"]``); reseed those
-        with a seed."""
+        with a seed.
+        """
         start = self._start
         if options:
             obs, _ = self._model.reset(options=options)

@@ -95,7 +95,8 @@ class BatchedHistory:
 
     def run(self, r: int) -> History:
         """Run ``r``'s :class:`~crm.agents.tabular.History`, as the single agent's ``learn``
-        returns it (``rewards`` empty when they were not recorded)."""
+        returns it (``rewards`` empty when they were not recorded).
+        """
         mine = self.episode_run == r
         lengths = self.episode_length[mine]
         rewards = self.rewards[r] if self.rewards is not None else np.zeros(0)
@@ -381,7 +382,8 @@ class BatchedQLearningAgent:
                 n_valid: np.ndarray | None = None) -> np.ndarray:
         """Epsilon-greedy indices into each run's ``values`` (ties at random), drawing from
         each run's stream exactly as the single agent does: one uniform for the exploration
-        test (when ``epsilon``), then one for the random choice or for a tie."""
+        test (when ``epsilon``), then one for the random choice or for a tie.
+        """
         width = values.shape[1]
         u = self.streams.peek(2 if epsilon else 1)
         greedy, several = pick_ties(values, row_max(values), u[:, 1] if epsilon else u[:, 0])

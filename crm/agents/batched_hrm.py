@@ -287,7 +287,8 @@ class BatchedHRMAgent(BatchedQLearningAgent):
     def _close(self, closing: np.ndarray, g2: np.ndarray, k2: np.ndarray,
                terminated: np.ndarray) -> None:
         """The controller's SMDP update of the options that end (bootstrap unless
-        terminated)."""
+        terminated).
+        """
         update = closing & (self._option >= 0)
         if update.any() and self._n_o:
             target = self._acc.copy()

@@ -355,7 +355,8 @@ class VectorCrossProduct(VectorEnv):
     def _initial(self, mask: np.ndarray, seeded: np.ndarray,
                  options: dict | None) -> tuple[np.ndarray, np.ndarray, dict | None]:
         """Initial machine state indices and counters of the copies in ``mask``; returns the
-        options left for the world. Multi-task envs override it."""
+        options left for the world. Multi-task envs override it.
+        """
         k = int(mask.sum())
         u0 = np.full(k, self.machine.index[self.machine.u_0], dtype=np.int64)
         c0 = np.tile(np.asarray(self.machine.c_0, dtype=np.int64), (k, 1)).reshape(k, self._nc)

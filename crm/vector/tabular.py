@@ -165,7 +165,8 @@ class TabularWorld(BatchedWorld):
     def reset(self, mask: np.ndarray, seeds: Sequence[int | None] | None = None,
               options: dict | None = None) -> None:
         """Put the copies in ``mask`` on their start (``options`` as the single world's
-        ``reset`` takes them, e.g. ``{"start": ...}``: the single world reads them)."""
+        ``reset`` takes them, e.g. ``{"start": ...}``: the single world reads them).
+        """
         start = self._start
         if options:
             start = start.copy()

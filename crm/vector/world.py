@@ -129,7 +129,8 @@ class BatchedWorld(ABC):
     @abstractmethod
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> GroundStep:
         """Move the copies in ``active`` (all when ``None``) by ``actions``; update
-        :attr:`states` (assign a new array: callers keep the old one)."""
+        :attr:`states` (assign a new array: callers keep the old one).
+        """
 
     @abstractmethod
     def observe(self, states: np.ndarray) -> np.ndarray:
@@ -137,7 +138,8 @@ class BatchedWorld(ABC):
 
     def index(self, states: np.ndarray) -> np.ndarray:
         """Tabular worlds: each state's index in ``0..n_states-1`` (the single world's
-        ``obs_to_index``). The default is the state itself."""
+        ``obs_to_index``). The default is the state itself.
+        """
         return states
 
     def close(self) -> None:  # noqa: B027 - an optional hook
