@@ -77,10 +77,10 @@ def test_a_batched_run_is_the_single_run_with_its_seed(single_cls, batched_cls, 
         if how:
             shape(env1)
         single = single_cls(env1, seed=seed)
-        assert_same_run(single.learn(total_steps=steps, progress_bar=False), history, r)
+        assert_same_run(single.learn(total_timesteps=steps).history, history, r)
         assert_same_run(single.evaluate(2, seed=r, max_steps=150), greedy, r)
     # the comparison can fail: another seed is another run
-    other = single_cls(make_single(), seed=5).learn(total_steps=steps, progress_bar=False)
+    other = single_cls(make_single(), seed=5).learn(total_timesteps=steps).history
     assert not (np.array_equal(other.lengths, history.run(0).lengths)
                 and np.array_equal(other.rewards, history.run(0).rewards)
                 and world != "craft-multitask")  # craft: every episode times out early on
@@ -91,7 +91,7 @@ def test_tables_equal_the_single_agents():
     agent = BatchedCounterfactualQLearningAgent(env, seeds=[7, 8])
     agent.learn(total_steps=3000)
     single = CounterfactualQLearningAgent(make_office_task("Patrol"), seed=8)
-    single.learn(total_steps=3000, progress_bar=False)
+    single.learn(total_timesteps=3000)
     for k, (u, c) in enumerate(single.configurations):
         column = agent.space.id_of(u, c)
         assert np.array_equal(single.q[:108, k], agent.q[1, :, column])
@@ -105,8 +105,8 @@ def test_runs_do_not_depend_on_the_rest_of_the_batch():
     assert np.array_equal(a.policies[2], b.policies[0])
     # and the second learn call goes on from where the first stopped, as the single agent
     single = HRMAgent(make_office_task("CoffeeMail"), seed=2)
-    single.learn(total_steps=2000, progress_bar=False)
-    assert_same_run(single.learn(total_steps=700, progress_bar=False),
+    single.learn(total_timesteps=2000)
+    assert_same_run(single.learn(total_timesteps=700).history,
                     b.learn(total_steps=700), 0)
 
 
@@ -116,7 +116,7 @@ def test_learning_by_episodes_and_histories():
     assert np.bincount(history.episode_run).tolist() == [4, 4, 4]
     for r in range(3):
         single = QLearningAgent(make_letter_task("bc"), seed=r)
-        assert_same_run(single.learn(total_episodes=4, progress_bar=False), history, r)
+        assert_same_run(single.learn(total_episodes=4).history, history, r)
     at, curves = agent.learn(total_steps=600).curves(every=200)
     assert at.tolist() == [200, 400, 600] and curves.shape == (3, 3)
     with pytest.raises(CRMError, match="record_rewards"):
@@ -129,7 +129,7 @@ def test_counters_beyond_the_table_grow_it():
     history = agent.learn(total_steps=3000)
     assert agent.space.max_counter > 1  # it met more A's than the table had room for
     single = QLearningAgent(make_letter_task("count", max_steps=400), seed=1)
-    assert_same_run(single.learn(total_steps=3000, progress_bar=False), history, 1)
+    assert_same_run(single.learn(total_timesteps=3000).history, history, 1)
     assert max(c[0] for _, c in single.configurations) > 1
 
 
@@ -175,7 +175,7 @@ def test_steps_to_09_distributions_agree():
         agent = CounterfactualQLearningAgent(make_office_task(task), seed=seed, **hyper)
         reached, t = np.inf, 0
         while t < budget:
-            h = agent.learn(total_steps=every, progress_bar=False)  # each call: a new episode
+            h = agent.learn(total_timesteps=every).history  # each call: a new episode
             t += every
             if h.rewards.mean() / optimum >= 0.9:
                 reached = t
