@@ -283,6 +283,37 @@ class ObservationError(CRMError):
     """
 
 
+class MissingExtraError(ModuleNotFoundError):
+    """A feature needs an optional part of the install that is not there.
+
+    ``pip install crm-rl`` is the light install (formulas, machines, cross-product, tabular
+    agents, solver, grid worlds); the deep track (Stable-Baselines3 agents, PyTorch, PuckWorld)
+    is the extra ``crm-rl[deep]``. The message names the extra to install. It is a
+    ``ModuleNotFoundError``, so ``except ImportError`` catches it.
+
+    Attributes:
+        extra: the extra that provides the feature, e.g. ``"deep"``.
+        feature: what needs it, e.g. ``"crm.agents.sb3"``.
+        missing: the modules that could not be imported.
+
+    Example:
+        >>> err = MissingExtraError("crm.agents.sb3", "deep", ["torch"])
+        >>> print(err)  # doctest: +NORMALIZE_WHITESPACE
+        crm.agents.sb3 needs torch, which is not installed: pip install "crm-rl[deep]"
+        (or, in a checkout, pip install -e ".[deep]")
+        >>> isinstance(err, ImportError), err.name
+        (True, 'torch')
+    """
+
+    def __init__(self, feature: str, extra: str, missing: Iterable[str]) -> None:
+        self.extra, self.feature, self.missing = extra, feature, list(missing)
+        super().__init__(
+            f"{feature} needs {', '.join(self.missing)}, which "
+            f"{'is' if len(self.missing) == 1 else 'are'} not installed: "
+            f'pip install "crm-rl[{extra}]" (or, in a checkout, pip install -e ".[{extra}]")',
+            name=self.missing[0] if self.missing else None)
+
+
 def closest(name: str, known: Iterable[str]) -> str | None:
     """Return the known name closest to ``name`` (case folded first), or ``None`` if none.
 

@@ -204,8 +204,12 @@ from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
-import pymunk
 from gymnasium import spaces
+
+try:  # the light install (pip install crm-rl) has no pymunk: PuckWorld is in crm-rl[deep]
+    import pymunk
+except ModuleNotFoundError:
+    pymunk = None
 
 try:  # pymunk's batch API reads every body in one call (5x faster than property reads)
     import pymunk.batch as _batch
@@ -217,6 +221,7 @@ except (ImportError, AttributeError):  # older pymunk: fall back to property rea
 
 from crm.automaton import CountingRewardMachine, RewardMachine
 from crm.crossproduct import CrossProduct
+from crm.errors import MissingExtraError
 from crm.label import LabellingFunction, event
 from gridworlds.core import check_render_mode, warn_no_render_mode
 
@@ -498,6 +503,8 @@ class PuckWorld(gym.Env):
         render_size: int = 400,
         **overrides: Any,
     ) -> None:
+        if pymunk is None:
+            raise MissingExtraError("PuckWorld", "deep", ["pymunk"])
         if not isinstance(continuous, bool):
             raise TypeError(f"continuous must be a bool, got {type(continuous).__name__}")
         render_mode = check_render_mode(render_mode, self.metadata, "PuckWorld")

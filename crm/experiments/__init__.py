@@ -13,3 +13,7 @@ Ray), :mod:`~crm.experiments.results` (curves per algorithm, CSV),
 (Optuna), :mod:`~crm.experiments.tabular` (``crm run office`` / ``letter``) and
 :mod:`~crm.experiments.cli`.
 """
+
+from crm._extras import require
+
+require("crm.experiments", "experiments", "torch", "stable_baselines3")

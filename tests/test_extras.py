@@ -1,0 +1,102 @@
+"""The light install (``pip install crm-rl``) and its extras.
+
+Without the deep track (Stable-Baselines3, PyTorch, pymunk) the tabular track still works, and
+a deep feature raises :class:`crm.errors.MissingExtraError` naming the extra. A missing package
+is simulated in a fresh interpreter by ``sys.modules[name] = None``, which makes its import fail
+as if it were not installed.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from crm._extras import require
+from crm.errors import MissingExtraError
+
+ROOT = Path(__file__).resolve().parents[1]
+DEEP = ("torch", "stable_baselines3", "pymunk", "rich")
+
+
+def _run_without(modules: tuple[str, ...], code: str) -> subprocess.CompletedProcess:
+    prelude = "import sys\n" + "".join(f"sys.modules[{m!r}] = None\n" for m in modules)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])), OMP_NUM_THREADS="1")
+    return subprocess.run([sys.executable, "-c", prelude + textwrap.dedent(code)], cwd=ROOT,
+                          env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_require_names_the_missing_modules_and_the_extra():
+    require("numpy things", "light", "numpy")
+    with pytest.raises(MissingExtraError, match=r'no_such_module_xyz.*pip install "crm-rl\[deep\]"'):
+        require("a feature", "deep", "numpy", "no_such_module_xyz")
+
+
+def test_tabular_track_works_without_the_deep_extra():
+    proc = _run_without(DEEP, """
+        import gymnasium as gym
+        import crm, crm.crossproduct, crm.automaton, crm.label, crm.solve, crm.viz, crm.wrappers
+        from crm.agents.tabular import CounterfactualQLearningAgent
+        import gridworlds
+
+        env = gym.make("gridworlds/Office-Coffee-v0")
+        agent = CounterfactualQLearningAgent(env, seed=0)
+        agent.learn(3, progress_bar=False)
+        for name in ("torch", "stable_baselines3", "pymunk"):
+            assert sys.modules[name] is None, name  # still blocked: nothing imported it
+        print("ok", agent.num_timesteps > 0)
+    """)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.split() == ["ok", "True"]
+
+
+@pytest.mark.parametrize("code, extra, missing", [
+    ("import crm.agents.sb3.dqn", "deep", "torch, stable_baselines3"),
+    ("from crm.agents.sb3 import CounterfactualSAC", "deep", "torch, stable_baselines3"),
+    ("import crm.experiments.cli", "experiments", "torch, stable_baselines3"),
+    ("import gridworlds, gymnasium; gymnasium.make(gridworlds.puck.ENV_IDS[0])", "deep",
+     "pymunk"),
+])
+def test_deep_features_name_the_extra(code, extra, missing):
+    proc = _run_without(DEEP, f"""
+        try:
+            {code}
+        except ImportError as err:
+            print(type(err).__name__, "|", err)
+        else:
+            print("imported")
+    """)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    name, _, message = proc.stdout.strip().partition(" | ")
+    assert name == "MissingExtraError", proc.stdout
+    assert f"needs {missing}," in message and f'pip install "crm-rl[{extra}]"' in message
+
+
+def test_extras_in_pyproject():
+    """The base install is light; the README's set-up (``.[dev]``) still installs everything."""
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    base = " ".join(project["dependencies"])
+    extras = project["optional-dependencies"]
+    for heavy in ("torch", "stable-baselines3", "pymunk", "minigrid", "jupyterlab"):
+        assert heavy not in base, f"{heavy} is in the light install"
+    assert {"torch", "stable-baselines3", "pymunk"} <= {d.split(">")[0].split("=")[0]
+                                                        for d in extras["deep"]}
+    dev = " ".join(extras["dev"])
+    assert "jupyterlab" in dev  # `jupyter lab notebooks/`, the notebooks README's command
+    for extra in ("deep", "minigrid", "experiments"):
+        assert extra in dev.split("crm-rl[")[1].split("]")[0].split(","), extra
+
+
+def test_jupyter_lab_is_installed_by_the_dev_setup():
+    """After ``pip install -e ".[dev]"`` the notebooks README's ``jupyter lab`` command exists."""
+    exe = Path(sys.executable).with_name("jupyter-lab")
+    assert exe.is_file(), f'{exe} is missing: pip install -e ".[dev]" must install jupyterlab'
+
+    proc = subprocess.run([str(exe), "--version"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip()[:1].isdigit(), proc.stderr
