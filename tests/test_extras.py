@@ -12,7 +12,6 @@ import os
 import subprocess
 import sys
 import textwrap
-import tomllib
 from pathlib import Path
 
 import pytest
@@ -80,6 +79,7 @@ def test_deep_features_name_the_extra(code, extra, missing):
 
 def test_extras_in_pyproject():
     """The base install is light; the README's set-up (``.[dev]``) still installs everything."""
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     base = " ".join(project["dependencies"])
     extras = project["optional-dependencies"]

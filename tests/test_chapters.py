@@ -1,0 +1,175 @@
+"""The fast chapters (notebooks 01-05), re-run: their outputs are not stale, and their checkers
+reject wrong answers even under ``PYTHONOPTIMIZE=1``.
+
+Each notebook runs once, top to bottom, in a fresh ``python3`` kernel started with
+``PYTHONOPTIMIZE=1`` (``assert`` statements vanish there, so a checker built on them would
+accept anything). Then
+
+* the text of every committed output (at the full budget: ``CRM_FAST=0``) (streams, ``text/plain`` results and error names) must
+  equal the new one, up to timings and memory addresses: an API change that alters what a
+  chapter prints fails here until the chapter is re-executed and committed;
+* cells appended after the last one feed each checker the known wrong answers (and a right
+  answer given as an instance, where the exercise asks for a class): each wrong answer must
+  raise the notebook's ``WrongAnswer``.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+nbformat = pytest.importorskip("nbformat")
+nbclient = pytest.importorskip("nbclient")
+
+NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+FAST = sorted(NOTEBOOKS.glob("0[1-5]_*.ipynb"))
+
+_PROBE = '''
+try:
+    {call}
+except WrongAnswer as err:
+    print("REJECTED:", err)
+else:
+    print("ACCEPTED")
+'''
+
+#: notebook number -> (set-up code, [(what, checker call, should it be accepted?)])
+PROBES: dict[str, tuple[str, list[tuple[str, str, bool]]]] = {
+    "01": ('''
+class _Ev(Enum):
+    FLIP = auto()
+
+
+class _OnA(LabellingFunction):
+    @event
+    def flip(self, s, a, s_prime) -> _Ev | None:
+        return _Ev.FLIP if list(s_prime[1:]) == [1, 1] else None
+''', [
+        ("FLIP on every entry of the A cell", "check_flip_lf(_OnA)", False),
+        ("the solution, as an instance", "check_flip_lf(FlipLFSolution())", True),
+        ("never a room change", "check_room_change(lambda s, a, s_prime: set())", False),
+        ("a list instead of a set",
+         "check_room_change(lambda s, a, s_prime: list(room_change_solution(s, a, s_prime)))",
+         False),
+    ]),
+    "02": ("", [
+        ("A OR B for exactly one", 'check_formula("A OR B", lambda label: len(label & {"A", "B"})'
+         ' == 1, ("A", "B"), "Exercise 1")', False),
+        ("unfixed formulas", 'check_fixes(["COFFEE", "MAIL OR COFFEE", "OFFICE"])', False),
+        ("one formula only", 'check_fixes(["COFFEE AND NOT DECORATION"])', False),
+    ]),
+    "03": ("", [
+        ("the coffee task (mail ignored)", 'check_coffee_then_mail(TASKS["Coffee"])', False),
+        ("the solution, as an instance", "check_coffee_then_mail(CoffeeThenMailSolution())",
+         True),
+        ("a wrong prediction", "check_patrol_prediction((SUCCESS, 1.0))", False),
+    ]),
+    "04": ('''
+class _FiniteTwice(CountingRewardMachine):
+    """Counts A's with its states up to n = 6 and never uses its counter: wrong from n = 7."""
+
+    def _get_state_transitions(self):
+        rows = {}
+        for i in range(7):  # i A's seen
+            rows[i] = {"A / (-)": i + 1 if i < 6 else FAILURE,
+                       "B / (-)": SUCCESS if i == 0 else 10 + 2 * i,
+                       "C / (-)": FAILURE, "/ (-)": i}
+        for k in range(1, 13):  # k C's still to come
+            rows[10 + k] = {"C / (-)": SUCCESS if k == 1 else 10 + k - 1,
+                            "A OR B / (-)": FAILURE, "/ (-)": 10 + k}
+        return rows
+
+    def _get_counter_updates(self):
+        return {u: {f: (0,) for f in row} for u, row in self._get_state_transitions().items()}
+
+    def _get_reward_transitions(self):
+        return {u: {f: 1.0 if t == SUCCESS else 0.0 for f, t in row.items()}
+                for u, row in self._get_state_transitions().items()}
+''', [
+        ("a finite machine right up to n = 6", "check_twice(_FiniteTwice)", False),
+        ("the solution, as an instance", "check_twice(TwiceSolution())", True),
+        ("one configuration too many", "check_n_configurations(lambda b: 2 * (b + 1) + 1)",
+         False),
+    ]),
+    "05": ("", [
+        ("a constant decoder", "check_decode(lambda obs: (0, 0, 0))", False),
+        ("no rows", "check_rows_by_hand(lambda machine, label: [])", False),
+    ]),
+}
+
+_VOLATILE = [
+    (re.compile(r"0x[0-9a-fA-F]{6,}"), "0x…"),  # memory addresses
+    (re.compile(r"\d+(\.\d+)?\s?(s|ms|µs|us|ns|min)\b"), "<time>"),  # timings
+    (re.compile(r"\d+(\.\d+)?\s?(it|steps|episodes)/s\b"), "<rate>"),
+]
+
+
+def _normalise(text: str) -> str:
+    for pattern, repl in _VOLATILE:
+        text = pattern.sub(repl, text)
+    return "\n".join(line.rstrip() for line in text.strip().splitlines())
+
+
+def _text(outputs: list) -> list[str]:
+    """The text of a cell's outputs: streams (merged), text/plain results, error names."""
+    out, stream = [], {"stdout": "", "stderr": ""}
+    for o in outputs:
+        kind = o["output_type"]
+        if kind == "stream":
+            stream[o["name"]] += "".join(o["text"])
+        elif kind in ("execute_result", "display_data"):
+            data = o.get("data", {})
+            if "application/vnd.jupyter.widget-view+json" not in data and "text/plain" in data:
+                out.append(_normalise("".join(data["text/plain"])))
+        elif kind == "error":
+            out.append(f"{o['ename']}: {o['evalue']}")
+    return [_normalise(stream["stdout"])] + out
+
+
+def _execute(path: Path, monkeypatch) -> tuple[dict, dict]:
+    committed = nbformat.read(path, as_version=4)
+    nb = copy.deepcopy(committed)
+    setup, probes = PROBES[path.name[:2]]
+    extra = [setup, "import sys\nprint('optimize', sys.flags.optimize)"]
+    extra += [_PROBE.format(call=call) for _, call, _ in probes]
+    nb.cells += [nbformat.v4.new_code_cell(code) for code in extra if code]
+    monkeypatch.setenv("PYTHONOPTIMIZE", "1")
+    monkeypatch.setenv("CRM_FAST", "0")  # the committed outputs are from the full budget
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
+    nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
+                            resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
+    return committed, nb
+
+
+@pytest.mark.parametrize("path", FAST, ids=lambda p: p.name[:2])
+def test_fast_chapter_outputs_are_current_and_checkers_reject(path, monkeypatch):
+    committed, run = _execute(path, monkeypatch)
+    n = len(committed.cells)
+    stale = []
+    for i, (old, new) in enumerate(zip(committed.cells, run.cells[:n])):
+        if old.cell_type != "code":
+            continue
+        before, after = _text(old.outputs), _text(new.outputs)
+        if before != after:
+            stale.append(f"cell {i} ({old.source.splitlines()[0][:60]!r}):\n"
+                         f"  committed: {json.dumps(before)[:600]}\n"
+                         f"  now:       {json.dumps(after)[:600]}")
+    assert not stale, (
+        f"{path.name}: outputs differ from the committed ones; re-execute it (jupyter nbconvert "
+        "--to notebook --execute --inplace) and commit:\n" + "\n".join(stale))
+
+    extra = [c for c in run.cells[n:]]
+    flags = "".join(o.get("text", "") for c in extra for o in c.outputs)
+    assert "optimize 1" in flags, "the kernel did not run with PYTHONOPTIMIZE=1"
+    _, probes = PROBES[path.name[:2]]
+    results = ["".join(o.get("text", "") for o in c.outputs).strip() for c in extra[-len(probes):]]
+    for (what, call, accept), result in zip(probes, results):
+        if accept:
+            assert "✓" in result and "ACCEPTED" in result, f"{call} ({what}): {result}"
+        else:
+            assert result.startswith("REJECTED:"), f"{call} ({what}) was not rejected: {result}"
