@@ -162,9 +162,29 @@ def to_dot(machine: Machine) -> str:
 
 R = 0.28  # smallest state radius, inches
 PAD = 0.12  # space around label boxes, inches
-#: widest a drawing made without an ``ax`` grows before long machines wrap into bands.
-MAX_WIDTH = 16.0
+#: widest (inches) a drawing made without an ``ax`` grows before a long machine wraps into
+#: bands: about a book or notebook column at 100 dpi, so labels stay readable there.
+MAX_WIDTH = 9.0
 _NAME_WIDTH = 0.9  # state names wider than this (inches) are broken over several lines
+_LABEL_WIDTH = 1.9  # edge-label lines wider than this (inches) break before AND / OR / |
+
+
+def _wrap_label(line: str, fontsize: float) -> str:
+    """Break a long edge label before its ``AND``, ``OR`` and ``|`` (continuations indented)."""
+    import re
+
+    words = re.split(r" (?=(?:AND|OR|\|) )", line)
+    if len(words) == 1 or _measure([line], fontsize)[line][0] <= _LABEL_WIDTH:
+        return line
+    out, current = [], words[0]
+    for word in words[1:]:
+        candidate = f"{current} {word}"
+        if _measure([candidate], fontsize)[candidate][0] > _LABEL_WIDTH:
+            out.append(current)
+            current = word
+        else:
+            current = candidate
+    return "\n".join(out + [current])
 
 
 def _measure(texts, fontsize):
@@ -217,6 +237,12 @@ def _depths(machine):
             if (u, v) not in back:
                 depth[v] = max(depth[v], depth[u] + 1)
     return depth
+
+
+def _overlap(a, b, margin: float) -> bool:
+    """Whether boxes ``(x0, y0, x1, y1)`` overlap, or come closer than ``margin``."""
+    return not (a[2] + margin < b[0] or b[2] + margin < a[0] or a[3] + margin < b[1]
+                or b[3] + margin < a[1])
 
 
 def _bezier(p0, c, p2, t):
@@ -280,9 +306,10 @@ def _layout(machine, groups, texts, size, names, name_size, bands):
 
     # loop label sizes per state
     loop = {u: size[texts[(u, u)]] if (u, u) in texts else (0.0, 0.0) for u in machine.states}
-    # row height: the tallest loop label of the column above a state, plus the state
+    # row height: two states of a column, the lower one's loop label above it, and an edge
+    # label passing between them at mid-height, all apart
     edge_h = max([size[t][1] for (u, v), t in texts.items() if u != v] + [0.0])
-    row_h = (max([2 * radius + 0.35 + h for (w, h) in loop.values()] + [1.2]) + edge_h + 0.3)
+    row_h = max([2 * radius + 0.64 + 2 * h + 2 * PAD for (w, h) in loop.values()] + [1.2]) + edge_h
 
     # column gaps from the labels that must fit in them
     gaps = []
@@ -302,6 +329,8 @@ def _layout(machine, groups, texts, size, names, name_size, bands):
         for k, members in columns.items():
             for i, u in enumerate(members):
                 pos[u] = np.array([xs[k], -row_h * (i - (len(members) - 1) / 2)])
+                if i > (len(members) - 1) / 2:  # the lower half of a column: loops below
+                    side[u] = -1
     else:  # a snake: band b runs left to right when b is even, right to left when odd
         per_band = -(-n_cols // bands)
         gap = max(gaps)
@@ -383,15 +412,17 @@ def _layout(machine, groups, texts, size, names, name_size, bands):
             p0, p2 = pos[u], pos[v]
             c = _control(p0, p2, rad)
             best = None
-            for t in (0.5, 0.4, 0.6, 0.3, 0.7, 0.25, 0.75, 0.2, 0.8):
+            for t in (0.5, 0.45, 0.55, 0.4, 0.6, 0.35, 0.65, 0.3, 0.7, 0.25, 0.75, 0.2, 0.8):
                 q = _bezier(p0, c, p2, t)
                 box = (q[0] - w / 2, q[1] - h / 2, q[0] + w / 2, q[1] + h / 2)
+                # an overlap costs 10; a label within PAD of another (touching) costs 1
                 hits = sum(
-                    not (box[2] < b[0] or b[2] < box[0] or box[3] < b[1] or b[3] < box[1])
+                    10 * _overlap(box, b, 0.0) + (_overlap(box, b, PAD) and not
+                                                  _overlap(box, b, 0.0))
                     for b in placed
                 )
-                hits += sum(np.hypot(*(np.clip(p, box[:2], box[2:]) - p)) < radius
-                            for p in circles)
+                hits += 10 * sum(np.hypot(*(np.clip(p, box[:2], box[2:]) - p)) < radius
+                                 for p in circles)
                 if best is None or hits < best[0]:
                     best = (hits, q, box)
                 if hits == 0:
@@ -437,7 +468,9 @@ def draw(
     grow to fit them). Drawn into a given ``ax`` that is smaller than the layout, the whole
     picture -- fonts and lines included -- is scaled down to fit, so it stays free of
     overlaps; a long machine is then wrapped into bands (a snake) when that fits the
-    ``ax`` better. Without an ``ax``, machines wider than :data:`MAX_WIDTH` inches wrap.
+    ``ax`` better. Without an ``ax``, long edge labels break before ``AND``/``OR``/``|`` and
+    machines of five or more columns wider than :data:`MAX_WIDTH` inches wrap, so that the
+    picture fits a notebook or book column at a readable size.
 
     Args:
         machine: the machine to draw.
@@ -472,7 +505,9 @@ def draw(
     from matplotlib.patches import Circle, FancyArrowPatch
 
     groups = _grouped(machine)
-    texts = {k: "\n".join(edge_label(e) for e in es) for k, es in groups.items()}
+    # on its own figure a drawing must fit a page's width: long labels break over lines
+    wrap = (lambda s: _wrap_label(s, fontsize)) if ax is None else (lambda s: s)
+    texts = {k: "\n".join(wrap(edge_label(e)) for e in es) for k, es in groups.items()}
     size = _measure(set(texts.values()), fontsize)
     raw = {}
     for u in machine.states:
@@ -493,7 +528,7 @@ def draw(
     layouts = {}
     best = None
     target = None if ax is None else _axes_inches(ax)
-    most = max(1, n_cols // 2) if n_cols >= 6 else 1  # only long machines wrap
+    most = max(1, n_cols // 2) if n_cols >= 5 else 1  # only long machines wrap
     for bands in range(1, most + 1):
         layout = layouts[bands] = _layout(machine, groups, texts, size, names, name_size, bands)
         x0, x1, y0, y1 = layout["bounds"]

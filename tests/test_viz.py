@@ -14,7 +14,7 @@ import pytest  # noqa: E402
 from helpers import BounceCount, LeftThenRight  # noqa: E402
 
 from crm.automaton import RewardMachine  # noqa: E402
-from crm.viz import dot_quote, draw, to_dot  # noqa: E402
+from crm.viz import MAX_WIDTH, dot_quote, draw, to_dot  # noqa: E402
 from gridworlds.letter import LetterCountTask  # noqa: E402
 from gridworlds.office import TASKS  # noqa: E402
 
@@ -135,7 +135,22 @@ def test_drawings_on_their_own_figure_are_legible(name):
 def test_long_machines_wrap_into_rows():
     ax = draw(chain(12))
     width, height = ax.figure.get_size_inches()
-    assert width <= 16.5 and width / height < 6
+    assert width <= MAX_WIDTH + 0.5 and width / height < 6
     ys = {round(p.center[1], 3) for p in ax.patches if type(p).__name__ == "Circle"}
     assert len(ys) >= 2  # states on more than one row
+    plt.close(ax.figure)
+
+
+@pytest.mark.parametrize("name", list(TASKS))
+def test_office_tasks_fit_a_book_column(name):
+    """At 100 dpi a book column is about 7-9 inches: the tasks are drawn near that, not 14+."""
+    ax = draw(TASKS[name]())
+    width, _ = ax.figure.get_size_inches()
+    assert width <= 11.5, f"{name} is {width:.1f} inches wide"
+    assert all("\n" in t.get_text() or len(t.get_text()) <= 40
+               for t in ax.texts if t.get_zorder() == 7), "a long edge label is not broken"
+    if name == "Patrol":  # five columns: two rows
+        ys = {round(p.center[1], 3) for p in ax.patches if type(p).__name__ == "Circle"
+              and p.get_zorder() == 8}
+        assert len(ys) >= 3
     plt.close(ax.figure)
