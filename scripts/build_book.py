@@ -10,8 +10,10 @@ Steps:
 2. generate the pages that come from the code: one API page per public module of ``crm`` and
    ``gridworlds`` (Sphinx autodoc + napoleon, Google style), one page per example world from
    its module docstring (with a picture and the table of its registered ids), the chapters
-   (a copy of ``notebooks/``, committed outputs and all: nothing is executed) and ``_toc.yml``,
-   which lists every ``notebooks/NN_*.ipynb`` found, in order;
+   (a copy of ``notebooks/``, committed outputs and all: nothing is executed; each gets a
+   "run this chapter yourself" note under its title) and ``_toc.yml``, which lists the
+   hand-written pages (``intro.md``, the learner's aids ``AIDS``, the primers ``PRIMERS``
+   before their chapter, ``migration.md``) and every ``notebooks/NN_*.ipynb`` found, in order;
 3. ``jupyter-book build <stage> -W --keep-going``;
 4. check the result: every page of the table of contents was written, and no page loads
    anything from the internet (scripts, style sheets, fonts, images).
@@ -45,8 +47,18 @@ NOTEBOOKS = ROOT / "notebooks"
 PACKAGES = ("crm", "gridworlds")
 #: the chapters the book is planned to have: notebooks/01_*.ipynb .. notebooks/08_*.ipynb
 EXPECTED_CHAPTERS = range(1, 9)
+#: hand-written pages: the learner's aids, listed before the chapters in the table of contents
+AIDS = ("run", "glossary", "troubleshooting")
+#: hand-written pages placed in the chapters, before the chapter of that number
+PRIMERS = {7: "deep_rl_primer"}
 #: hand-written sources copied from book/ when staging elsewhere
-SOURCES = ("_config.yml", "intro.md", "migration.md", "_ext", "_static")
+SOURCES = ("_config.yml", "intro.md", "migration.md", "_ext", "_static",
+           *(f"{p}.md" for p in (*AIDS, *PRIMERS.values())))
+#: what every staged chapter shows under its title (the committed notebook is not changed)
+CHAPTER_BANNER = (":::{admonition} Run this chapter yourself\n:class: tip\n"
+                  "Download it (button at the top) or clone the repository, then follow "
+                  "{doc}`/run`. New words are in the {doc}`/glossary`; what an error means and "
+                  "what to do is in {doc}`/troubleshooting`.\n:::")
 #: generated inside the stage (ignored by git when the stage is book/)
 GENERATED = ("api", "worlds", "notebooks", "_toc.yml")
 CHAPTER_RE = re.compile(r"^(\d\d)_[A-Za-z0-9_\-]+\.ipynb$")
@@ -165,6 +177,15 @@ def _is_progress_bar(output: dict, states: dict) -> bool:
     return any(states.get(c, {}).get("model_name", "").endswith("ProgressModel") for c in children)
 
 
+def add_banner(path: Path) -> None:
+    """Insert :data:`CHAPTER_BANNER` after a staged chapter's first (title) cell."""
+    nb = json.loads(path.read_text(encoding="utf-8"))
+    cell = {"cell_type": "markdown", "id": "crm-run-yourself", "metadata": {},
+            "source": CHAPTER_BANNER}
+    nb["cells"].insert(1, cell)
+    path.write_text(json.dumps(nb, indent=1, ensure_ascii=False), encoding="utf-8")
+
+
 def make_static(path: Path) -> int:
     """Make a staged notebook's outputs renderable offline; returns how many were changed.
 
@@ -209,6 +230,7 @@ def stage_notebooks(chapters: list[Path], stage: Path, problems: Problems,
         ".ipynb_checkpoints", "__pycache__", "*.pyc", ".*"))
     for path in chapters:
         make_static(dest / path.name)
+        add_banner(dest / path.name)
         if notebook_title(path) is None:
             problems.warn(f"notebooks/{path.name} has no Markdown heading to be its title")
         code, never = unexecuted_code_cells(path)
@@ -511,6 +533,38 @@ def world_page(name: str, stage: Path, problems: Problems) -> str:
     return "\n".join(lines)
 
 
+def write_overview(stage: Path) -> None:
+    """The landing page's picture: OfficeWorld with a route, and the coffee task's machine."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from crm.viz import draw
+    from gridworlds.office import CELL_PIXELS, HEIGHT, CoffeeTask, OfficeAction, OfficeWorld
+
+    world = OfficeWorld(render_mode="rgb_array")
+    s, _ = world.reset(seed=0)
+    cells = [tuple(s)]
+    for ch in "LUURUULURURDRDD":  # notebook 01's route: corner A, coffee, office
+        s, *_ = world.step(getattr(OfficeAction, {"U": "UP", "R": "RIGHT", "D": "DOWN",
+                                                  "L": "LEFT"}[ch]))
+        cells.append(tuple(s))
+    fig = plt.figure(figsize=(8, 7.4))
+    ax = fig.add_axes([0.15, 0.43, 0.7, 0.53])
+    ax.imshow(world.render())
+    ax.plot([x * CELL_PIXELS + CELL_PIXELS / 2 for x, _ in cells],
+            [(HEIGHT - 1 - y) * CELL_PIXELS + CELL_PIXELS / 2 for _, y in cells],
+            "-o", color="black", ms=3, lw=1.5)
+    ax.set_title("the ground env (OfficeWorld) and a route: coffee (F), then the office (G)",
+                 fontsize=10)
+    ax.axis("off")
+    draw(CoffeeTask(), ax=fig.add_axes([0.0, 0.0, 1.0, 0.4]), fontsize=9,
+         title="the machine: the coffee task, read from the route's labels")
+    fig.savefig(stage / "worlds" / "crm-overview.png", dpi=100)
+    plt.close(fig)
+
+
 def write_worlds(stage: Path, worlds: list[str], problems: Problems) -> list[str]:
     out = stage / "worlds"
     out.mkdir()
@@ -538,9 +592,16 @@ def write_worlds(stage: Path, worlds: list[str], problems: Problems) -> list[str
 def write_toc(stage: Path, chapters: list[Path], worlds: list[str], api: list[str]) -> None:
     lines = ["# Generated by scripts/build_book.py: do not edit (notebooks/NN_*.ipynb, in order).",
              "format: jb-book", "root: intro", "parts:"]
-    if chapters:
-        lines += ["  - caption: Chapters", "    chapters:"]
-        lines += [f"      - file: notebooks/{p.stem}" for p in chapters]
+    lines += ["  - caption: Start here", "    chapters:"]
+    lines += [f"      - file: {page}" for page in AIDS]
+    lines += ["  - caption: Chapters", "    chapters:"]
+    numbers = {int(p.name[:2]) for p in chapters}
+    for p in chapters:
+        if int(p.name[:2]) in PRIMERS:
+            lines.append(f"      - file: {PRIMERS[int(p.name[:2])]}")
+        lines.append(f"      - file: notebooks/{p.stem}")
+    # a primer whose chapter is missing still needs a place (else Sphinx warns: orphan page)
+    lines += [f"      - file: {page}" for n, page in PRIMERS.items() if n not in numbers]
     lines += ["  - caption: Reference", "    chapters:", "      - file: worlds/index"]
     if worlds:
         lines += ["        sections:"] + [f"          - file: {w}" for w in worlds]
@@ -639,6 +700,7 @@ def main(argv: list[str] | None = None) -> int:
     modules = public_modules(problems)
     worlds = world_modules(modules)
     world_pages = write_worlds(stage, worlds, problems)
+    write_overview(stage)
     api_pages = write_api(stage, modules, worlds)
     write_toc(stage, chapters, world_pages, api_pages)
     generated = time.perf_counter() - start
@@ -648,7 +710,8 @@ def main(argv: list[str] | None = None) -> int:
         return 1 if problems.items else 0
 
     rc = run_build(stage, problems)
-    pages = (["intro"] + [f"notebooks/{p.stem}" for p in chapters] + ["worlds/index"]
+    pages = (["intro", *AIDS, *PRIMERS.values()] + [f"notebooks/{p.stem}" for p in chapters]
+             + ["worlds/index"]
              + world_pages + ["api/index"] + api_pages + ["migration"])
     if (stage / "_build" / "html").is_dir():
         check_output(stage, pages, problems)

@@ -9,6 +9,8 @@
   the build, instead of silently rendering as plain text.
 * A method of ours without a docstring of its own would show the docstring it inherits from
   Gymnasium or Stable-Baselines3 (in their own markup); it gets a one-line pointer instead.
+* Makes every picture a link to its full-size image (wide figures are shown at the text
+  width).
 * Switches off ``sphinx_thebe`` (which Jupyter Book always loads): the site has no live code
   cells, and with Sphinx 7.4 it writes its inline ``const THEBE_JS_URL`` script twice into every
   page, a console error ("Identifier 'THEBE_JS_URL' has already been declared").
@@ -19,6 +21,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -164,8 +167,32 @@ def drop_thebe(app):
                 app.disconnect(listener.id)
 
 
+_IMG_RE = re.compile(r'(<a\b[^>]*>\s*)?(<img\b[^>]*\bsrc="([^"]+\.(?:png|jpe?g|svg))"[^>]*>)',
+                     re.I)
+
+
+def link_images(app, pagename, templatename, context, doctree) -> None:
+    """Make every picture of a page a link to its full-size file.
+
+    Wide figures are shown at the text width; a click opens them at full size. Images already
+    inside a link (Sphinx's own scaled-image links) are left as they are.
+    """
+    body = context.get("body")
+    if not body:
+        return
+
+    def wrap(match):
+        if match.group(1):
+            return match.group(0)
+        return (f'<a class="crm-zoom reference internal image-reference" '
+                f'href="{match.group(3)}" title="open the full-size image">{match.group(2)}</a>')
+
+    context["body"] = _IMG_RE.sub(wrap, body)
+
+
 def setup(app):
     app.connect("builder-inited", drop_thebe)
+    app.connect("html-page-context", link_images)
     app.connect("missing-reference", resolve_ours, priority=900)
     app.connect("autodoc-process-docstring", drop_foreign_docstrings)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
