@@ -166,7 +166,7 @@ PAD = 0.12  # space around label boxes, inches
 #: bands: about a book or notebook column at 100 dpi, so labels stay readable there.
 MAX_WIDTH = 9.0
 _NAME_WIDTH = 0.9  # state names wider than this (inches) are broken over several lines
-_LABEL_WIDTH = 1.9  # edge-label lines wider than this (inches) break before AND / OR / |
+_LABEL_WIDTH = 1.5  # edge-label lines wider than this (inches) break before AND / OR / |
 
 
 def _wrap_label(line: str, fontsize: float) -> str:

@@ -60,6 +60,16 @@ def test_book_builds_every_page(built_book: Path) -> None:
                        ("crm.agents.sb3", "DispatchSubprocVecEnv")]:
         text = (html / "api" / f"{page}.html").read_text(encoding="utf-8")
         assert f'id="{page}.{name}"' in text, f"{page}.{name} is not documented"
+    # the learner's pages are in the book, and every chapter links to them from under its title
+    for page in ("run", "glossary", "troubleshooting", "deep_rl_primer"):
+        assert page in manifest["pages"], page
+    for chapter in manifest["chapters"]:
+        text = (html / f"{chapter}.html").read_text(encoding="utf-8")
+        assert 'href="../run.html"' in text, f"{chapter} does not link to the run-it page"
+        # every picture opens at full size
+        images = re.findall(r"<img\b[^>]*>", text)
+        linked = re.findall(r'<a class="crm-zoom[^>]*>\s*<img\b', text)
+        assert len(linked) == len(images), f"{chapter}: {len(images) - len(linked)} unlinked"
     # math is rendered by a local MathJax
     assert (html / "_static" / "mathjax" / "tex-chtml.js").is_file()
     assert "mathjax/tex-chtml.js" in (html / "intro.html").read_text(encoding="utf-8")
@@ -74,7 +84,8 @@ def test_book_pages_in_chromium(built_book: Path, tmp_path: Path) -> None:
     if find_chromium() is None:
         pytest.skip("Chromium is not installed (apt-get install chromium)")
     manifest = json.loads((built_book / "crm-book.json").read_text())
-    pages = ["intro", *manifest["chapters"], "worlds/index", "worlds/office", "api/index",
+    pages = ["intro", "run", "glossary", "troubleshooting", "deep_rl_primer",
+             *manifest["chapters"], "worlds/index", "worlds/office", "api/index",
              "api/crm.crossproduct", "migration"]
     proc = _run([str(CHECK), "--build", str(built_book), "--screenshots", str(tmp_path), *pages],
                 timeout=600)
