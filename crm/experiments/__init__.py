@@ -14,3 +14,7 @@ Ray), :mod:`~crm.experiments.results` (curves per algorithm, CSV),
 :mod:`~crm.experiments.jair` (the JAIR protocol: ``crm run office-jair`` / ``craft-jair``) and
 :mod:`~crm.experiments.cli`.
 """
+
+from crm._extras import require
+
+require("crm.experiments", "experiments", "torch", "stable_baselines3")

@@ -15,8 +15,12 @@ from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
-import pymunk
 from gymnasium import spaces
+
+try:  # the light install (pip install crm-rl) has no pymunk: PuckWorld is in crm-rl[deep]
+    import pymunk
+except ModuleNotFoundError:
+    pymunk = None
 
 try:  # pymunk's batch API reads every body in one call (5x faster than property reads)
     import pymunk.batch as _batch
@@ -26,6 +30,7 @@ try:  # pymunk's batch API reads every body in one call (5x faster than property
 except (ImportError, AttributeError):  # older pymunk: fall back to property reads
     _batch = None
 
+from crm.errors import MissingExtraError
 from gridworlds.core import (
     InvalidActionError,
     check_render_mode,
@@ -318,6 +323,8 @@ class PuckWorld(gym.Env):
         render_size: int = 400,
         **overrides: Any,
     ) -> None:
+        if pymunk is None:
+            raise MissingExtraError("PuckWorld", "deep", ["pymunk"])
         if not isinstance(continuous, bool):
             raise TypeError(f"continuous must be a bool, got {type(continuous).__name__}")
         render_mode = check_render_mode(render_mode, self.metadata, "PuckWorld")
