@@ -85,9 +85,11 @@ def test_unknown_algorithm_is_refused_with_the_known_ones():
 
 
 def test_agent_config_overrides_are_copies():
+    before = agents.agent_config(2, "TD3").to_dict()
     cfg = agents.agent_config(2, "TD3", {"net_arch": [32, 32], "n_envs": 2, "tau": 0.02})
     assert cfg.sb3["policy_kwargs"]["net_arch"] == [32, 32] and cfg.n_envs == 2
-    assert agents.agent_config(2, "TD3").sb3["policy_kwargs"]["net_arch"] == [64, 64]
+    assert before["sb3"]["policy_kwargs"]["net_arch"] != [32, 32]
+    assert agents.agent_config(2, "TD3").to_dict() == before  # the table is left as it was
     assert agents.AgentConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
 
 
@@ -356,7 +358,9 @@ def test_two_processes_share_one_sqlite_study(tmp_path):
     assert len(finished) >= 4 and len({t.number for t in finished}) == len(finished)
     assert len({t.user_attrs["pid"] for t in finished}) == 2  # both processes took trials
     first = study.trials[0].params
-    assert first["learning_rate"] == 1e-3 and first["net_width"] == 64  # the defaults first
+    current = tune.agent_config("puck-crm", "CounterfactualTD3")  # the current settings first
+    assert first["learning_rate"] == current.sb3["learning_rate"]
+    assert first["net_width"] == current.sb3["policy_kwargs"]["net_arch"][0]
     again = tune.tune("puck-crm", "CounterfactualTD3", trials=5, steps=32, evaluation=TINY,
                       storage=url)  # a later call continues the same study
     assert sum(t.state.is_finished() for t in again.trials) >= 5

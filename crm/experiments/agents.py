@@ -113,12 +113,27 @@ HYPERPARAMS: dict[int, dict[str, AgentConfig]] = {
                                               policy_kwargs=dict(net_arch=[128, 128]))),
     },
     2: {
-        "DDPG": _continuous(256, 0.3),
-        "CounterfactualDDPG": _continuous(256, 0.3),
-        "TD3": _continuous(64, 0.3),
-        "CounterfactualTD3": _continuous(64, 0.3),
-        "SAC": _continuous(64, None),
-        "CounterfactualSAC": _continuous(64, None),
+        # Optuna, tuning/puck-crm-DDPG.json: trial 0 (trial 0 is the previous settings)
+        "DDPG": _continuous(
+            256, 0.3, learning_rate=0.001, batch_size=256, tau=0.005, gamma=0.99),
+        # Optuna, tuning/puck-crm-CounterfactualDDPG.json: trial 8
+        "CounterfactualDDPG": _continuous(
+            256, 0.13228636688960618, learning_rate=0.0014710889638559412, batch_size=256,
+            tau=0.005, gamma=0.99),
+        # Optuna, tuning/puck-crm-TD3.json: trial 12
+        "TD3": _continuous(
+            256, 0.1881115776853397, learning_rate=0.0006471751990822734, batch_size=128, tau=0.02,
+            gamma=0.99),
+        # Optuna, tuning/puck-crm-CounterfactualTD3.json: trial 11
+        "CounterfactualTD3": _continuous(
+            256, 0.4282913037961155, learning_rate=0.00039990979352918485, batch_size=256,
+            tau=0.005, gamma=0.99),
+        # Optuna, tuning/puck-crm-SAC.json: trial 12
+        "SAC": _continuous(
+            256, None, learning_rate=0.0026502176910748166, batch_size=128, tau=0.001, gamma=0.98),
+        # Optuna, tuning/puck-crm-CounterfactualSAC.json: trial 10
+        "CounterfactualSAC": _continuous(
+            128, None, learning_rate=0.001937140073654502, batch_size=256, tau=0.02, gamma=0.95),
         "A2C": AgentConfig(n_envs=4, reward_scale=0.1,
                            sb3=dict(learning_rate=7e-4, n_steps=8, gamma=0.99,
                                     policy_kwargs=dict(net_arch=[64, 64]))),
