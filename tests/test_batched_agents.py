@@ -164,11 +164,12 @@ def test_helpers_and_errors():
 def test_steps_to_09_distributions_agree():
     """30 single runs (seeds 0..29) against 30 batched runs of other seeds (1000..1029) on the
     office coffee task: independent samples of one distribution if the engine is right.
-    Runs stop once they reached 0.9. A learning rate of 1 (the world is deterministic) halves
-    the steps; benchmarks/bench_batched.py --agreement runs every office task, both learners,
-    at the published settings."""
-    task, every, budget, n = "Coffee", 250, 12_000, 30
-    hyper = {"learning_rate": 1.0}
+    Runs stop once they reached 0.9. A learning rate of 1 (the world is deterministic) and a
+    milder optimism (initial Q 0.5) make that about 4k steps instead of 14k;
+    benchmarks/bench_batched.py --agreement runs every office task, both learners, at the
+    published settings."""
+    task, every, budget, n = "Coffee", 250, 8_000, 30
+    hyper = {"learning_rate": 1.0, "initial_q": 0.5}
     optimum = solve(make_office_task(task)).reward_per_step(0.1)
     single = []
     for seed in range(n):

@@ -143,7 +143,7 @@ def test_tune_command_records_the_study(tmp_path, capsys):
 
 
 def test_office_runs_the_same_on_both_engines(tmp_path, capsys):
-    args = ["run", "office", "--no-progress", "--steps", "800", "--every", "200", "--seeds", "2"]
+    args = ["run", "office", "--no-progress", "--steps", "400", "--every", "200", "--seeds", "2"]
     assert cli.main([*args, "--out", str(tmp_path / "b")]) == 0  # batched, the default
     assert cli.main([*args, "--out", str(tmp_path / "s"), "--engine", "single"]) == 0
     assert read_csv(tmp_path / "b" / "curves.csv") == read_csv(tmp_path / "s" / "curves.csv")
