@@ -161,6 +161,7 @@ def test_run_office_jair_writes_curves_table_and_plot(tmp_path, capsys):
     crm_row = next(line for line in text.splitlines() if line.startswith("| crm |"))
     hrm_row = next(line for line in text.splitlines() if line.startswith("| hrm-rs |"))
     assert "/ 0.95" in crm_row and crm_row.endswith("/ 2k |")  # beside the published curve
+    assert crm_row.split("|")[2].strip() == "- / 0.95"  # 10k: past our 2k budget, no value
     assert "/" not in hrm_row.split("|")[2]  # no published curve for it here
     lines = (out / "office-single-crm.txt").read_text().splitlines()
     assert len(lines) == 2 and lines[-1].split("\t")[0] == "2"  # 2000 steps: points at 1k, 2k

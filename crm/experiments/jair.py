@@ -923,7 +923,8 @@ class JairExperiment:
                     theirs = read_published_curve(path)
                 cells = []
                 for c in cols:
-                    cell = f"{_at(curves.steps, ours, c):.2f}"
+                    # past this run's budget: no value (the last one would be repeated)
+                    cell = f"{_at(curves.steps, ours, c):.2f}" if c <= curves.steps[-1] else "-"
                     if theirs is not None:
                         cell += f" / {_at(theirs[0], theirs[1][1], c):.2f}"
                     cells.append(cell)
