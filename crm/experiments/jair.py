@@ -960,6 +960,8 @@ class JairExperiment:
                     steps, bands = read_published_curve(path)
                     ax.plot(steps, bands[1], color=c, ls="--", lw=1,
                             label=f"{method} (published)")
+            ours_end = max(int(c.steps[-1]) for (n, _), c in results.items() if n == name)
+            ax.set_xlim(0, ours_end * 1.02)  # a shorter run than theirs: their start only
             ax.axhline(1.0, color="k", lw=0.6, ls=":")
             ax.set(title=f"{name}: median and IQR over runs (dashed: JAIR 2022)",
                    xlabel="training steps", ylabel="normalised reward", ylim=(-0.05, 1.15))
