@@ -929,7 +929,9 @@ class JairExperiment:
                         cell += f" / {_at(theirs[0], theirs[1][1], c):.2f}"
                     cells.append(cell)
                 first = _first(curves.steps, ours)
-                reach = "never" if first is None else f"{first / 1000:g}k"
+                end = int(curves.steps[-1])
+                never = "never" if end >= setting.steps else f"not by {end / 1000:g}k"
+                reach = never if first is None else f"{first / 1000:g}k"
                 if theirs is not None:
                     f2 = _first(theirs[0], theirs[1][1])
                     reach += " / " + ("never" if f2 is None else f"{f2 / 1000:g}k")
