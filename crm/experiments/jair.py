@@ -923,12 +923,15 @@ class JairExperiment:
                     theirs = read_published_curve(path)
                 cells = []
                 for c in cols:
-                    cell = f"{_at(curves.steps, ours, c):.2f}"
+                    # past this run's budget: no value (the last one would be repeated)
+                    cell = f"{_at(curves.steps, ours, c):.2f}" if c <= curves.steps[-1] else "-"
                     if theirs is not None:
                         cell += f" / {_at(theirs[0], theirs[1][1], c):.2f}"
                     cells.append(cell)
                 first = _first(curves.steps, ours)
-                reach = "never" if first is None else f"{first / 1000:g}k"
+                end = int(curves.steps[-1])
+                never = "never" if end >= setting.steps else f"not by {end / 1000:g}k"
+                reach = never if first is None else f"{first / 1000:g}k"
                 if theirs is not None:
                     f2 = _first(theirs[0], theirs[1][1])
                     reach += " / " + ("never" if f2 is None else f"{f2 / 1000:g}k")
@@ -959,6 +962,8 @@ class JairExperiment:
                     steps, bands = read_published_curve(path)
                     ax.plot(steps, bands[1], color=c, ls="--", lw=1,
                             label=f"{method} (published)")
+            ours_end = max(int(c.steps[-1]) for (n, _), c in results.items() if n == name)
+            ax.set_xlim(0, ours_end * 1.02)  # a shorter run than theirs: their start only
             ax.axhline(1.0, color="k", lw=0.6, ls=":")
             ax.set(title=f"{name}: median and IQR over runs (dashed: JAIR 2022)",
                    xlabel="training steps", ylabel="normalised reward", ylim=(-0.05, 1.15))
