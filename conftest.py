@@ -20,6 +20,8 @@ SLOW_PATHS = (
     "tests/test_sb3_agents.py",
     "tests/test_experiments.py",
     "tests/test_cli.py",
+    "tests/test_chapters.py",
+    "tests/test_experiments_jair.py",
     "crm/agents/sb3/",
     "crm/experiments/",
 )

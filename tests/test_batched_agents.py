@@ -161,6 +161,7 @@ def test_helpers_and_errors():
         BatchedQLearningAgent(env)
 
 
+@pytest.mark.slow  # 30 single-run learners: minutes on a loaded 2-core machine
 def test_steps_to_09_distributions_agree():
     """30 single runs (seeds 0..29) against 30 batched runs of other seeds (1000..1029) on the
     office coffee task: independent samples of one distribution if the engine is right.
