@@ -804,3 +804,24 @@ def test_malformed_edge_rows_are_refused(rows, match):
 def test_a_counting_row_needs_its_update():
     with pytest.raises(MachineDefinitionError, match="end with the counter update"):
         CountingRewardMachine.from_edges([(0, "A / (-)", -1, 1)])
+
+
+def test_a_subclass_of_a_row_defined_task_overrides_one_dictionary():
+    """Shipped tasks are rows (``_get_edges``); the paper's style still works on them: a
+    subclass overrides one dictionary and calls ``super()`` (notebook 03 does this)."""
+    from gridworlds.office import CoffeeTask
+
+    def closer(s, a, s_prime):
+        return 0.5
+
+    class Shaped(CoffeeTask):
+        def _get_reward_transitions(self):
+            rewards = super()._get_reward_transitions()
+            rewards[1]["NOT OFFICE AND NOT DECORATION"] = closer
+            return rewards
+
+    base, shaped = CoffeeTask(), Shaped()
+    assert base._get_state_transitions() == shaped._get_state_transitions()
+    assert shaped.transition(1, (), set())[2] is closer
+    assert base.transition(1, (), set())[2] is not closer  # the parent is left as it was
+    assert shaped.transition(0, (), {"COFFEE"})[0] == base.transition(0, (), {"COFFEE"})[0]

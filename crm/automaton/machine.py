@@ -177,9 +177,6 @@ class Machine:
             events if events is not None else env_prop_enum
         )
         dicts = (state_transitions, reward_transitions, counter_updates)
-        if edges is None and all(d is None for d in dicts):
-            hook = getattr(self, "_get_edges", None)
-            edges = hook() if hook is not None else None
         if edges is not None:
             if any(d is not None for d in dicts):
                 raise MachineDefinitionError(
@@ -307,13 +304,35 @@ class Machine:
         "counter_updates": ("_get_counter_updates", "_get_counter_transition_function"),
     }
 
+    # A machine defined by ``_get_edges()`` rows still has the three dictionaries, so that a
+    # subclass of a shipped task can override one of them and call ``super()`` (the paper's
+    # listing style; notebook 03 does it). A subclass's own dictionary method wins.
+    def _get_state_transitions(self) -> dict:
+        return self._dicts_from_edge_hook()[0]
+
+    def _get_reward_transitions(self) -> dict:
+        return self._dicts_from_edge_hook()[1]
+
+    def _get_counter_updates(self) -> dict:
+        return self._dicts_from_edge_hook()[2]
+
+    def _dicts_from_edge_hook(self) -> tuple[dict, dict, dict | None]:
+        hook = getattr(self, "_get_edges", None)
+        if hook is None:
+            raise MachineDefinitionError(
+                f"{type(self).__name__} has no transitions: define _get_edges() returning rows "
+                "(source, formula, target, reward[, update]), or _get_state_transitions() and "
+                "_get_reward_transitions() returning {state: {formula: value}}")
+        return self._dicts_from_edges(hook())
+
     def _read(self, what: str, given: Mapping | None) -> dict:
         if given is None:
-            for name in self._SOURCES[what]:
-                method = getattr(self, name, None)
-                if method is not None:
-                    given = method()
-                    break
+            own = [name for name in self._SOURCES[what]
+                   if getattr(type(self), name, None) not in (None, getattr(Machine, name, None))]
+            if own:
+                given = getattr(self, own[0])()
+            elif getattr(self, "_get_edges", None) is not None:
+                given = getattr(self, self._SOURCES[what][0])()  # the rows' dictionary
             else:
                 raise MachineDefinitionError(
                     f"{type(self).__name__} has no {what.replace('_', ' ')}: define "

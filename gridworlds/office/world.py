@@ -121,6 +121,7 @@ def _build_blocked() -> np.ndarray:
     return blocked
 
 
+#: ``BLOCKED[x, y, a]`` is True when action ``a`` from cell (x, y) hits a wall (read-only).
 BLOCKED = _build_blocked()
 
 
