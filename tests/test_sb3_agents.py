@@ -314,7 +314,12 @@ def test_the_packages_a_progress_bar_needs_are_declared():
     from pathlib import Path
 
     text = (Path(__file__).parents[1] / "pyproject.toml").read_text()
-    block = re.search(r"^dependencies = \[(.*?)^\]", text, re.S | re.M).group(1)
-    declared = {re.match(r"[A-Za-z0-9_.-]+", d).group(0).lower()
+
+    def declared(pattern):
+        block = re.search(pattern, text, re.S | re.M).group(1)
+        return {re.match(r"[A-Za-z0-9_.-]+", d).group(0).lower()
                 for d in re.findall(r'"([^"]+)"', block)}
-    assert {"tqdm", "rich"} <= declared
+
+    # the SB3 agents live in the deep extra: what it installs (with the base) must suffice
+    have = declared(r"^dependencies = \[(.*?)^\]") | declared(r"^deep = \[(.*?)^\]")
+    assert {"tqdm", "rich", "stable-baselines3"} <= have
