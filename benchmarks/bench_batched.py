@@ -144,12 +144,12 @@ def single_steps(env, steps: int, seed: int, published: bool = False) -> float:
         env.reset()
     else:
         env.reset(seed=seed)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for a in actions.tolist():
         _, _, terminated, truncated, _ = env.step(a)
         if terminated or truncated:
             env.reset()
-    return steps / (time.perf_counter() - t0)
+    return steps / (time.process_time() - t0)
 
 
 def batched_steps(env, steps: int, seed: int, how: str) -> float:
@@ -159,7 +159,7 @@ def batched_steps(env, steps: int, seed: int, how: str) -> float:
     actions = rng.integers(0, 4, size=(steps, n))
     env.reset(seed=seed)
     world, lf = env.world, env.lf
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     if how == "world":
         for a in actions:
             before = world.states
@@ -171,7 +171,7 @@ def batched_steps(env, steps: int, seed: int, how: str) -> float:
     else:
         for a in actions:
             env.step(a)
-    return n * steps / (time.perf_counter() - t0)
+    return n * steps / (time.process_time() - t0)
 
 
 def single_learner(world: str, steps: int, seed: int, published: bool) -> float:
@@ -188,24 +188,24 @@ def single_learner(world: str, steps: int, seed: int, published: bool) -> float:
             return step(a)
 
         env.ground_env.step = counted
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         while counter["n"] < steps:
             agent.learn(total_episodes=1)
-        return counter["n"] / (time.perf_counter() - t0)
+        return counter["n"] / (time.process_time() - t0)
     agent = CounterfactualQLearningAgent(WORLDS[world]["single"](), seed=seed)
-    t0 = time.perf_counter()
-    agent.learn(total_steps=steps, progress_bar=False)
-    return steps / (time.perf_counter() - t0)
+    t0 = time.process_time()
+    agent.learn(total_timesteps=steps, progress_bar=False)
+    return steps / (time.process_time() - t0)
 
 
 def batched_learner(world: str, n: int, steps: int, seed: int) -> tuple[float, int]:
     dtype = np.float32 if world == "craft" and n > 1024 else np.float64
     agent = BatchedCounterfactualQLearningAgent(WORLDS[world]["vector"](n),
                                                 seeds=range(seed, seed + n), dtype=dtype)
-    agent.learn(total_steps=min(50, steps), record_rewards=False)  # warm the caches
-    t0 = time.perf_counter()
-    agent.learn(total_steps=steps, record_rewards=False)
-    return n * steps / (time.perf_counter() - t0), agent.memory_per_run()
+    agent.learn(total_timesteps=min(50, steps), record_rewards=False)  # warm the caches
+    t0 = time.process_time()
+    agent.learn(total_timesteps=steps, record_rewards=False)
+    return n * steps / (time.process_time() - t0), agent.memory_per_run()
 
 
 def summary(values: list[float]) -> tuple[float, float, float]:
@@ -283,12 +283,12 @@ def agreement(args) -> None:
             single = []
             for seed in range(n):
                 h = single_cls(office.make_office_task(task), seed=seed).learn(
-                    total_steps=budget, progress_bar=False)
+                    total_timesteps=budget, progress_bar=False).history
                 at, rate = h.curve(every=every)
                 hit = np.flatnonzero(rate / optimum >= 0.9)
                 single.append(at[hit[0]] if len(hit) else 2 * budget)
             agent = batched_cls(make_office_vector(n, task), seeds=range(1000, 1000 + n))
-            at, rates = agent.learn(total_steps=budget).curves(every=every)
+            at, rates = agent.learn(total_timesteps=budget).history.curves(every=every)
             mine = []
             for rate in rates:
                 hit = np.flatnonzero(rate / optimum >= 0.9)

@@ -54,6 +54,8 @@ def assert_same_run(single, batched_history, r):
     assert np.array_equal(single.rewards, mine.rewards)
     assert np.array_equal(single.lengths, mine.lengths)
     assert np.array_equal(single.returns, mine.returns)
+    assert np.array_equal(single.task_rewards, mine.task_rewards)
+    assert np.array_equal(single.task_returns, mine.task_returns)
 
 
 @pytest.mark.parametrize("world", list(WORLDS))
@@ -70,7 +72,7 @@ def test_a_batched_run_is_the_single_run_with_its_seed(single_cls, batched_cls, 
     env = make_vec(len(seeds))
     potential = PotentialShaping.from_machine(env.machine)
     agent = batched_cls(env, seeds=seeds, shaping=[potential if s else None for s in shaped])
-    history = agent.learn(total_steps=steps)
+    history = agent.learn(total_timesteps=steps).history
     greedy = agent.evaluate(2, seed=[0, 1, 2], max_steps=150)
     for r, (seed, how) in enumerate(zip(seeds, shaped)):
         env1 = make_single()
@@ -89,7 +91,7 @@ def test_a_batched_run_is_the_single_run_with_its_seed(single_cls, batched_cls, 
 def test_tables_equal_the_single_agents():
     env = make_office_vector(2, "Patrol")
     agent = BatchedCounterfactualQLearningAgent(env, seeds=[7, 8])
-    agent.learn(total_steps=3000)
+    agent.learn(total_timesteps=3000)
     single = CounterfactualQLearningAgent(make_office_task("Patrol"), seed=8)
     single.learn(total_timesteps=3000)
     for k, (u, c) in enumerate(single.configurations):
@@ -100,37 +102,84 @@ def test_tables_equal_the_single_agents():
 def test_runs_do_not_depend_on_the_rest_of_the_batch():
     a = BatchedHRMAgent(make_office_vector(4, "CoffeeMail"), seeds=[0, 1, 2, 3])
     b = BatchedHRMAgent(make_office_vector(1, "CoffeeMail"), seeds=[2])
-    ha, hb = a.learn(total_steps=2000), b.learn(total_steps=2000)
+    ha, hb = a.learn(total_timesteps=2000).history, b.learn(total_timesteps=2000).history
     assert np.array_equal(ha.run(2).rewards, hb.run(0).rewards)
     assert np.array_equal(a.policies[2], b.policies[0])
     # and the second learn call goes on from where the first stopped, as the single agent
     single = HRMAgent(make_office_task("CoffeeMail"), seed=2)
     single.learn(total_timesteps=2000)
     assert_same_run(single.learn(total_timesteps=700).history,
-                    b.learn(total_steps=700), 0)
+                    b.learn(total_timesteps=700).history, 0)
 
 
 def test_learning_by_episodes_and_histories():
     agent = BatchedQLearningAgent(make_letter_vector(3, "bc"), seeds=0)
-    history = agent.learn(total_episodes=4)
+    history = agent.learn(total_episodes=4).history
     assert np.bincount(history.episode_run).tolist() == [4, 4, 4]
     for r in range(3):
         single = QLearningAgent(make_letter_task("bc"), seed=r)
         assert_same_run(single.learn(total_episodes=4).history, history, r)
-    at, curves = agent.learn(total_steps=600).curves(every=200)
+    at, curves = agent.learn(total_timesteps=600).history.curves(every=200)
     assert at.tolist() == [200, 400, 600] and curves.shape == (3, 3)
     with pytest.raises(CRMError, match="record_rewards"):
-        agent.learn(total_steps=10, record_rewards=False).curves()
+        agent.learn(total_timesteps=10, record_rewards=False).history.curves()
 
 
 def test_counters_beyond_the_table_grow_it():
     env = make_letter_vector(2, "count", max_steps=400)
     agent = BatchedQLearningAgent(env, seeds=[0, 1], max_counter=1)
-    history = agent.learn(total_steps=3000)
+    history = agent.learn(total_timesteps=3000).history
     assert agent.space.max_counter > 1  # it met more A's than the table had room for
     single = QLearningAgent(make_letter_task("count", max_steps=400), seed=1)
     assert_same_run(single.learn(total_timesteps=3000).history, history, 1)
     assert max(c[0] for _, c in single.configurations) > 1
+
+
+def test_task_rewards_and_returns_are_the_single_runs():
+    """Multi-task, shaped and unshaped runs in one batch: ``task_rewards`` / ``task_returns``
+    are the task's own rewards, as the single agent's History defines them."""
+    seeds, shaped = [2, 5], [False, True]
+    env = make_craft_multitask_vector(2, map_id=1, tasks=CRAFT, max_steps=40)
+    potential = PotentialShaping.from_machine(env.machine)
+    agent = BatchedCounterfactualQLearningAgent(
+        env, seeds=seeds, shaping=[potential if s else None for s in shaped])
+    history = agent.learn(total_timesteps=1500).history
+    assert history.task_rewards.shape == history.rewards.shape == (2, 1500)
+    assert history.task_returns is history.episode_unshaped_return
+    assert len(set(history.episode_task.tolist())) == len(CRAFT)  # every task met
+    for r, (seed, how) in enumerate(zip(seeds, shaped)):
+        env1 = make_craft_multitask(map_id=1, tasks=CRAFT, max_steps=40)
+        if how:
+            shape(env1)
+        single = CounterfactualQLearningAgent(env1, seed=seed).learn(
+            total_timesteps=1500).history
+        mine = history.run(r)
+        assert np.array_equal(single.task_rewards, mine.task_rewards)
+        assert np.array_equal(single.task_returns, mine.task_returns)
+        assert np.array_equal(single.rewards, mine.rewards)
+        # shaping changes what the run learns from, not the task's rewards
+        assert how == (not np.array_equal(mine.rewards, mine.task_rewards))
+    at, task_curve = history.curves(every=500, task=True)
+    assert np.allclose(task_curve * 500, history.task_rewards.reshape(2, 3, 500).sum(axis=2))
+    # no shaping: the task's rewards are the rewards
+    plain = BatchedQLearningAgent(make_office_vector(2, "Coffee")).learn(total_timesteps=50)
+    assert plain.history.task_rewards is plain.history.rewards
+
+
+def test_learn_returns_the_agent_and_the_old_spelling_warns():
+    agent = BatchedQLearningAgent(make_office_vector(2, "Coffee"), seeds=[0, 1])
+    assert agent.learn(total_timesteps=100) is agent and agent.history.total_steps == 100
+    with pytest.warns(DeprecationWarning, match="total_timesteps"):
+        history = agent.learn(total_steps=100)
+    assert history is agent.history and history.run_steps.tolist() == [100, 100]
+    with pytest.warns(DeprecationWarning), pytest.raises(ValueError, match="not both"):
+        agent.learn(100, total_steps=100)
+    with pytest.warns(DeprecationWarning):  # the old spelling runs the same steps
+        old = BatchedQLearningAgent(make_office_vector(2, "Coffee"), seeds=[0, 1]).learn(
+            total_steps=300)
+    new = BatchedQLearningAgent(make_office_vector(2, "Coffee"), seeds=[0, 1]).learn(
+        total_timesteps=300).history
+    assert np.array_equal(old.rewards, new.rewards)
 
 
 def test_helpers_and_errors():
@@ -152,8 +201,8 @@ def test_helpers_and_errors():
         BatchedQLearningAgent(env, shaping=[None, None])
     with pytest.raises(ValueError, match="r_max"):
         BatchedHRMAgent(make_office_vector(1, "Coffee"), r_max=-1.0)
-    with pytest.raises(ValueError, match="total_steps"):
-        BatchedQLearningAgent(make_office_vector(1, "Coffee")).learn(total_steps=0)
+    with pytest.raises(ValueError, match="total_timesteps"):
+        BatchedQLearningAgent(make_office_vector(1, "Coffee")).learn(total_timesteps=0)
 
     env = make_office_vector(1, "Coffee")
     env.world.n_states = None
@@ -188,7 +237,7 @@ def test_steps_to_09_distributions_agree():
     mine = np.full(n, np.inf)
     t = 0
     while t < budget and np.isinf(mine).any():
-        rate = batched.learn(total_steps=every, record_rewards=True).rewards.mean(axis=1)
+        rate = batched.learn(total_timesteps=every).history.rewards.mean(axis=1)
         t += every
         mine = np.where(np.isinf(mine) & (rate / optimum >= 0.9), t, mine)
     single = np.array(single)

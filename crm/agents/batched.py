@@ -20,7 +20,7 @@ in one batch.
 >>> from gridworlds.letter import make_letter_task
 >>> env = make_letter_vector(8, "bc")                       # 8 copies: 8 runs
 >>> agent = BatchedCounterfactualQLearningAgent(env, seeds=range(8))
->>> history = agent.learn(total_steps=5000)
+>>> history = agent.learn(total_timesteps=5000).history
 >>> history.n_runs, history.rewards.shape
 (8, (8, 5000))
 >>> single = CounterfactualQLearningAgent(make_letter_task("bc"), seed=3)   # run 3, alone
@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from crm._compat import warn_deprecated
 from crm.agents.tabular import History
 from crm.errors import CRMError, ObservationError
 from crm.vector.configurations import ConfigurationSpace
@@ -71,7 +72,13 @@ class BatchedHistory:
         episode_length: its number of steps.
         episode_task: its task index (multi-task envs), else ``None``.
         rewards: ``(n_runs, total_steps)``, every step's reward, or ``None`` if not recorded.
+            These are the rewards the runs learnt from: shaped ones for the shaped runs.
         run_steps: the steps each run took (runs that finished their episodes wait).
+        task_rewards: every step's reward in the task's own rewards (the machine's, unshaped),
+            as :attr:`rewards`; the same object as ``rewards`` when no run is shaped.
+        task_returns: (a property) each finished episode's return in the task's own rewards:
+            ``episode_unshaped_return``. Run ``r``'s are :meth:`run`'s ``task_returns``, with the
+            single agent's :attr:`History.task_returns <crm.agents.tabular.History>` meaning.
 
     Example:
         >>> h = BatchedHistory(2, 4, np.array([0, 1]), np.array([2, 4]), np.array([1., 0.]),
@@ -92,34 +99,56 @@ class BatchedHistory:
     episode_task: np.ndarray | None
     rewards: np.ndarray | None
     run_steps: np.ndarray | None = None
+    task_rewards: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.task_rewards is None:
+            object.__setattr__(self, "task_rewards", self.rewards)
+
+    @property
+    def task_returns(self) -> np.ndarray:
+        """Each finished episode's return in the task's own (unshaped) rewards."""
+        return self.episode_unshaped_return
 
     def run(self, r: int) -> History:
         """Run ``r``'s :class:`~crm.agents.tabular.History`, as the single agent's ``learn``
-        returns it (``rewards`` empty when they were not recorded).
+        returns it (``rewards`` empty when they were not recorded), with its
+        ``task_returns`` and ``task_rewards``.
         """
         mine = self.episode_run == r
         lengths = self.episode_length[mine]
         rewards = self.rewards[r] if self.rewards is not None else np.zeros(0)
+        task_rewards = (self.task_rewards[r] if self.task_rewards is not None
+                        else np.zeros(0))
         if self.run_steps is not None:
             rewards = rewards[:int(self.run_steps[r])]
-        return History(self.episode_return[mine], lengths, np.cumsum(lengths), rewards)
+            task_rewards = task_rewards[:int(self.run_steps[r])]
+        return History(self.episode_return[mine], lengths, np.cumsum(lengths), rewards,
+                       self.episode_unshaped_return[mine], task_rewards)
 
-    def curves(self, every: int = 1000, window: int | None = None
+    def curves(self, every: int = 1000, window: int | None = None, *, task: bool = False
                ) -> tuple[np.ndarray, np.ndarray]:
         """Every run's :meth:`History.curve <crm.agents.tabular.History.curve>`:
         ``(steps, reward per step of shape (n_runs, points))``.
 
+        Args:
+            every: the spacing of the points, in steps.
+            window: the number of steps each point averages over (default ``every``).
+            task: average the task's own rewards (:attr:`task_rewards`) instead of the
+                rewards the runs learnt from (they differ under reward shaping).
+
         Raises:
             CRMError: the rewards were not recorded.
         """
-        if self.rewards is None:
+        rewards = self.task_rewards if task else self.rewards
+        if rewards is None:
             raise CRMError("the per-step rewards were not recorded: learn(..., "
                            "record_rewards=True)")
         window = every if window is None else window
         if every < 1 or window < 1:
             raise ValueError(f"every and window must be positive, got {every} and {window}")
-        total = np.concatenate([np.zeros((self.n_runs, 1)), np.cumsum(self.rewards, 1)], 1)
-        at = np.arange(every, self.rewards.shape[1] + 1, every)
+        total = np.concatenate([np.zeros((self.n_runs, 1)), np.cumsum(rewards, 1)], 1)
+        at = np.arange(every, rewards.shape[1] + 1, every)
         start = np.maximum(at - window, 0)
         return at, (total[:, at] - total[:, start]) / (at - start)
 
@@ -133,8 +162,7 @@ class _EpisodeLog:
 
     def add(self, runs: np.ndarray, t: int, returns: np.ndarray, unshaped: np.ndarray,
             lengths: np.ndarray, tasks: np.ndarray | None) -> None:
-        self.chunks.append((runs, np.full(len(runs), t, dtype=np.int64), returns, unshaped,
-                            lengths, tasks))
+        self.chunks.append((runs, t, returns, unshaped, lengths, tasks))
 
     def arrays(self) -> tuple:
         if not self.chunks:
@@ -142,7 +170,9 @@ class _EpisodeLog:
             return (empty_i, empty_i, empty_f, empty_f, empty_i,
                     empty_i if self.multitask else None)
         cols = list(zip(*self.chunks))
-        out = [np.concatenate(c) for c in cols[:5]]
+        out = [np.concatenate(c) for c in (cols[0], cols[2], cols[3], cols[4])]
+        ends = np.repeat(np.array(cols[1], dtype=np.int64), [len(r) for r in cols[0]])
+        out.insert(1, ends)
         out.append(np.concatenate(cols[5]) if self.multitask else None)
         return tuple(out)
 
@@ -204,25 +234,13 @@ def pick_ties(values: np.ndarray, best: np.ndarray, u: np.ndarray,
         >>> choice.tolist(), several.tolist()
         ([2, 0], [True, False])
     """
-    n, cols = values.shape
-    ties = [values[:, i] == best for i in range(cols)]
-    count = ties[0].astype(np.int64)
-    for i in range(1, cols):
-        count += ties[i]
-    choice = np.full(n, cols - 1, dtype=np.int64)
-    for i in range(cols - 2, -1, -1):  # the first maximiser
-        choice[ties[i]] = i
+    running = np.cumsum(values == best[:, None], axis=1)  # ties so far, per column
+    count = running[:, -1]
     several = count > 1
-    idx = np.flatnonzero(several)
-    if len(idx):
-        j = (u[idx] * count[idx]).astype(np.int64)
-        seen = np.zeros(len(idx), dtype=np.int64)
-        pick = np.full(len(idx), -1, dtype=np.int64)
-        for i in range(cols):
-            tie = ties[i][idx]
-            pick = np.where(tie & (seen == j) & (pick < 0), i, pick)
-            seen += tie
-        choice[idx] = pick
+    # the j-th maximiser (0-based) is the first column where the running count of ties
+    # exceeds j; without ties j is 0 and this is the first maximiser
+    j = (u * count).astype(np.int64)
+    choice = (running > j[:, None]).argmax(axis=1)
     return choice, several
 
 
@@ -259,7 +277,7 @@ class BatchedQLearningAgent:
         >>> agent = BatchedQLearningAgent(make_letter_vector(4, "bc"), seeds=[3, 1, 4, 1])
         >>> agent.q.shape                    # runs x ground states x configurations x actions
         (4, 42, 3, 4)
-        >>> agent.learn(total_steps=500).episode_length.sum() <= 4 * 500
+        >>> agent.learn(total_timesteps=500).history.episode_length.sum() <= 4 * 500
         np.True_
     """
 
@@ -338,6 +356,8 @@ class BatchedQLearningAgent:
                 phi[r, mapped[mapped >= 0]] = table[:-1][mapped >= 0]
                 gamma[r] = s.discount_factor
         self._phi, self._phi_space, self._phi_gamma = phi, space, gamma
+        self._phi_flat = phi.reshape(-1)
+        self._phi_rows = self._runs * phi.shape[1]
 
     def _build(self) -> None:
         """Tables that depend on the configuration space (rebuilt when it grows)."""
@@ -411,10 +431,15 @@ class BatchedQLearningAgent:
         """The rewards the runs learn from: the machine's, shaped per run."""
         if self._phi is None:
             return t.unshaped_rewards
-        space, phi = self._phi_space, self._phi
-        now = phi[self._runs, _safe(space, t.u, t.counters)]
-        after = np.where(t.ground_terminated, 0.0,
-                         phi[self._runs, _safe(space, t.next_u, t.next_counters)])
+        if self.machine.n_counters == 0:  # a configuration is its state: one take each
+            flat, rows = self._phi_flat, self._phi_rows
+            now = flat.take(rows + t.u)
+            after = np.where(t.ground_terminated, 0.0, flat.take(rows + t.next_u))
+        else:
+            space, phi = self._phi_space, self._phi
+            now = phi[self._runs, _safe(space, t.u, t.counters)]
+            after = np.where(t.ground_terminated, 0.0,
+                             phi[self._runs, _safe(space, t.next_u, t.next_counters)])
         return t.unshaped_rewards + (self._phi_gamma * after - now)
 
     def _update(self, g, k, a, r, g2, k2, t: VectorTransition, active) -> None:
@@ -422,9 +447,9 @@ class BatchedQLearningAgent:
         cells = self._flat(g, k) * n_a + a
         bootstrap = row_max(rows_of(self._qv, self._flat(g2, k2), n_a, self.dtype)) * (
             1 - t.terminated)
-        old = self._qf[cells]
+        old = self._qf.take(cells)
         new = old + self.learning_rate * (r + self.discount_factor * bootstrap - old)
-        self._qf[cells] = new if active is None else np.where(active, new, old)
+        self._qf.put(cells, new if active is None else np.where(active, new, old))
 
     def _episode_start(self, mask: np.ndarray) -> None:
         """A hook: the runs in ``mask`` start an episode."""
@@ -436,12 +461,12 @@ class BatchedQLearningAgent:
     def _run(self, learn: bool, episodes: int | None, steps: int | None,
              record_rewards: bool, reset_seeds: list[int | None],
              progress: bool = False) -> BatchedHistory:
-        for name, value in (("total_episodes", episodes), ("total_steps", steps)):
+        for name, value in (("total_episodes", episodes), ("total_timesteps", steps)):
             if value is not None and (isinstance(value, bool) or not isinstance(
                     value, numbers.Integral) or value < 1):
                 raise ValueError(f"{name} must be a positive integer or None, got {value!r}")
         if episodes is None and steps is None:
-            raise ValueError("give total_episodes, total_steps or both")
+            raise ValueError("give total_timesteps, total_episodes or both")
         env, world, n = self.env, self.world, self.n_runs
         env.reset(seed=reset_seeds)
         epsilon = self.epsilon if learn else 0.0
@@ -455,6 +480,11 @@ class BatchedQLearningAgent:
         rewards = np.zeros((n, steps), dtype=np.float64) if (
             record_rewards and steps is not None) else None
         reward_list: list[np.ndarray] = []
+        # the task's own rewards are kept apart only when some run is shaped
+        shaped = record_rewards and (self._phi is not None or env.reward_shaping is not None)
+        task_rewards = np.zeros((n, steps), dtype=np.float64) if (
+            shaped and steps is not None) else None
+        task_list: list[np.ndarray] = []
         active = None
         taken = np.zeros(n, dtype=np.int64)
         t_step = 0
@@ -489,13 +519,18 @@ class BatchedQLearningAgent:
                 taken += active
             else:
                 taken += 1
+            task_r = tr.unshaped_rewards if active is None else np.where(
+                active, tr.unshaped_rewards, 0.0)
             if rewards is not None:
                 rewards[:, t_step - 1] = r
             elif record_rewards:
                 reward_list.append(r)
+            if task_rewards is not None:
+                task_rewards[:, t_step - 1] = task_r
+            elif shaped:
+                task_list.append(task_r)
             ret += r
-            unshaped += tr.unshaped_rewards if active is None else np.where(
-                active, tr.unshaped_rewards, 0.0)
+            unshaped += task_r
             length += 1 if active is None else active
             done = tr.terminated | tr.truncated
             if done.any():
@@ -504,11 +539,13 @@ class BatchedQLearningAgent:
                 log.add(ended, t_step, ret[ended], unshaped[ended], length[ended], tasks)
                 ret[ended] = unshaped[ended] = 0.0
                 length[ended] = 0
-                finished[ended] += 1
+                if episodes is not None:
+                    finished[ended] += 1
                 if learn:
                     self._episode_end(tr, done, g2, k2)
                 g = np.where(done, world.index(world.states), g2)
-                k = np.where(done, self._config_ids(env.machine_index, env.counters), k2)
+                # the env's own arrays, read only (machine_index / counters would copy them)
+                k = np.where(done, self._config_ids(env._u, env._c), k2)
                 self._episode_start(done)
             else:
                 g, k = g2, k2
@@ -521,7 +558,9 @@ class BatchedQLearningAgent:
             self.num_timesteps += int(taken.max()) if len(taken) else 0
         if rewards is None and record_rewards:
             rewards = np.array(reward_list).T if reward_list else np.zeros((n, 0))
-        return BatchedHistory(n, t_step, *log.arrays(), rewards, taken)
+            if shaped:
+                task_rewards = np.array(task_list).T if task_list else np.zeros((n, 0))
+        return BatchedHistory(n, t_step, *log.arrays(), rewards, taken, task_rewards)
 
     def _episode_cut(self, cut: np.ndarray) -> None:
         """A hook: the runs in ``cut`` were interrupted by the budget."""
@@ -529,25 +568,46 @@ class BatchedQLearningAgent:
     def _learn(self, g, k, a, r, g2, k2, t: VectorTransition, active) -> None:
         self._update(g, k, a, r, g2, k2, t, active)
 
-    def learn(self, total_steps: int | None = None, total_episodes: int | None = None,
-              record_rewards: bool = True, progress_bar: bool = False) -> BatchedHistory:
-        """Train every run for ``total_steps`` steps (or ``total_episodes`` episodes each).
+    def learn(self, total_timesteps: int | None = None, total_episodes: int | None = None,
+              record_rewards: bool = True, progress_bar: bool = False, *,
+              total_steps: int | None = None) -> BatchedQLearningAgent:
+        """Train every run for ``total_timesteps`` steps (or ``total_episodes`` episodes each).
 
-        As the single agent's ``learn``, each call starts new episodes (the first call
-        resets each copy with its run's seed); an episode cut off by the budget is not
-        continued.
+        SB3's ``learn``, as the single agents': it returns the agent; what the call saw is in
+        :attr:`history` (a :class:`BatchedHistory`). As the single agent's ``learn``, each
+        call starts new episodes (the first call resets each copy with its run's seed); an
+        episode cut off by the budget is not continued.
 
         Args:
-            total_steps: the steps of each run.
+            total_timesteps: the steps of each run.
             total_episodes: the episodes of each run (runs that are done wait).
-            record_rewards: keep every step's reward (``(R, steps)`` floats).
-            progress_bar: show a progress bar (with ``total_steps``).
+            record_rewards: keep every step's reward (``(R, steps)`` floats; twice that when
+                some run is shaped: the task's own rewards as well).
+            progress_bar: show a progress bar (with ``total_timesteps``).
+            total_steps: the old name of ``total_timesteps`` (deprecated): with it, ``learn``
+                returns the :class:`BatchedHistory`, as it used to.
 
         Returns:
-            the :class:`BatchedHistory`.
+            the agent itself.
+
+        Raises:
+            ValueError: neither budget is given, or one is not a positive integer.
         """
+        if total_steps is not None:
+            warn_deprecated(
+                "learn(total_steps=...) returning a BatchedHistory",
+                "learn(total_timesteps=...), which returns the agent (SB3's contract); the "
+                "BatchedHistory is agent.history",
+            )
+            if total_timesteps is not None:
+                raise ValueError("give total_timesteps or the deprecated total_steps, not both")
+            self.learn(total_steps, total_episodes, record_rewards, progress_bar)
+            return self.history  # type: ignore[return-value]
         seeds, self._reset_seeds = self._reset_seeds or [None] * self.n_runs, None
-        return self._run(True, total_episodes, total_steps, record_rewards, seeds, progress_bar)
+        #: what the last :meth:`learn` call saw (a :class:`BatchedHistory`).
+        self.history = self._run(True, total_episodes, total_timesteps, record_rewards, seeds,
+                                 progress_bar)
+        return self
 
     def evaluate(self, n_episodes: int = 10, seed: int | Sequence[int] | None = None,
                  max_steps: int | None = None) -> BatchedHistory:
@@ -601,7 +661,7 @@ class BatchedCounterfactualQLearningAgent(BatchedQLearningAgent):
     Example:
         >>> from gridworlds.batched import make_office_vector
         >>> agent = BatchedCounterfactualQLearningAgent(make_office_vector(2, "Mail"), seeds=5)
-        >>> _ = agent.learn(total_steps=200, record_rewards=False)
+        >>> _ = agent.learn(total_timesteps=200, record_rewards=False)
         >>> agent.seeds, bool((agent.q != 2.0).any())
         ((5, 6), True)
     """
@@ -625,22 +685,40 @@ class BatchedCounterfactualQLearningAgent(BatchedQLearningAgent):
             nxt = np.where(self._cf.next_ids >= 0, self._cf.next_ids, 0)
             nu, nc = self.space.decode(nxt.reshape(-1))
             self._cf_next_phi_ids = _safe(self._phi_space, nu, nc).reshape(nxt.shape)
+            # the shaped rewards of every label and row, per kind of run (runs with the same
+            # potential and discount share one): the step's arithmetic, done once here
+            kinds, kind_of = np.unique(np.column_stack([self._phi, self._phi_gamma]), axis=0,
+                                       return_inverse=True)
+            phi_k, gamma_k = kinds[:, :-1], kinds[:, -1]
+            now_k = phi_k[:, _safe(self._phi_space, u, c)]
+            after_k = phi_k[:, self._cf_next_phi_ids]  # (kinds, labels, rows)
+            shaped = self._cf.rewards[None] + (gamma_k[:, None, None] * after_k
+                                               - now_k[:, None, :])
+            self._cf_shaped = row_view(np.ascontiguousarray(shaped, dtype=np.float64))
+            self._cf_kind_rows = kind_of.reshape(-1).astype(np.int64) * len(self._cf.rewards)
+        self._cf_next_view = row_view(np.ascontiguousarray(self._cf.next_ids))
+        self._cf_live_view = row_view(self._cf_live)
+        self._cf_rewards_view = row_view(np.ascontiguousarray(self._cf.rewards, dtype=np.float64))
 
     def _update(self, g, k, a, r, g2, k2, t: VectorTransition, active) -> None:
         cf = self._cf
         labels = t.labels
-        k2s = cf.next_ids[labels]
-        rewards = cf.rewards[labels]
-        if self._cf_callables:
-            rewards = self._callable_rows(rewards, labels, t)
+        m = cf.next_ids.shape[1]
+        k2s = rows_of(self._cf_next_view, labels, m, np.int64)
         g_term = t.ground_terminated
         any_g_term = bool(g_term.any())
-        if self._phi is not None:
-            after = self._phi[self._runs[:, None], self._cf_next_phi_ids[labels]]
-            if any_g_term:
-                after = np.where(g_term[:, None], 0.0, after)
-            rewards = rewards + (self._phi_gamma[:, None] * after - self._cf_phi_now)
-        live = self._cf_live[labels]  # 1 - done
+        if self._phi is not None and not (self._cf_callables or any_g_term):
+            rewards = rows_of(self._cf_shaped, self._cf_kind_rows + labels, m)
+        else:
+            rewards = rows_of(self._cf_rewards_view, labels, m)
+            if self._cf_callables:
+                rewards = self._callable_rows(rewards, labels, t)
+            if self._phi is not None:
+                after = self._phi[self._runs[:, None], self._cf_next_phi_ids[labels]]
+                if any_g_term:
+                    after = np.where(g_term[:, None], 0.0, after)
+                rewards = rewards + (self._phi_gamma[:, None] * after - self._cf_phi_now)
+        live = rows_of(self._cf_live_view, labels, m, np.int64)  # 1 - done
         if any_g_term:
             live = np.where(g_term[:, None], 0, live)
         ks = self._cf_rows[None, :]
@@ -658,7 +736,7 @@ class BatchedCounterfactualQLearningAgent(BatchedQLearningAgent):
             k2s = np.where(k2s >= 0, k2s, 0)
         bootstrap = row_max(rows_of(self._qv, base2[:, None] + k2s, n_a, self.dtype)) * live
         cells = (base[:, None] + ks) * n_a + a[:, None]
-        old = qf[cells]
+        old = qf.take(cells)
         new = old + self.learning_rate * (rewards + self.discount_factor * bootstrap - old)
         if not self._cf_all_valid:
             valid = cf.valid[labels]
@@ -667,7 +745,7 @@ class BatchedCounterfactualQLearningAgent(BatchedQLearningAgent):
             new = np.where(valid, new, old)
         if active is not None:
             new = np.where(active[:, None], new, old)
-        qf[cells] = new
+        qf.put(cells, new)
 
     def _callable_rows(self, rewards: np.ndarray, labels: np.ndarray,
                        t: VectorTransition) -> np.ndarray:

@@ -16,7 +16,7 @@ the configurations a run meets).
 >>> agent = BatchedHRMAgent(make_office_vector(4, "Coffee"), seeds=range(4))
 >>> [(o.start[0], o.target[0]) for o in agent.options]       # get coffee, go to the office
 [(0, 1), (1, -1)]
->>> history = agent.learn(total_steps=2000)
+>>> history = agent.learn(total_timesteps=2000).history
 >>> history.rewards.shape, agent.num_timesteps
 ((4, 2000), 2000)
 """
@@ -160,6 +160,15 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         self._pv = row_view(self.policies) if n_o else None
         self._cf_flat = self.controller.reshape(-1)
         self._n_o = n_o
+        # per label and option (the start state's columns picked once): whether the option
+        # may update, whether it ended, and its reward plus bonus when the ground world did
+        # not end the episode
+        so = self._start_of
+        self._ok_o = np.ascontiguousarray(ok[:, so])
+        self._left_o = np.ascontiguousarray(self._left[:, so])
+        self._gain_o = np.ascontiguousarray(self._reward[:, so] + np.where(
+            self._reached, self.r_max, np.where(self._left_o, self.r_min, 0.0)))
+        self._run_o_g = ((self._runs * n_o)[:, None] + np.arange(n_o)[None, :]) * g
         self._option = np.full(n, -1, dtype=np.int64)
         self._running = np.zeros(n, dtype=bool)
         self._start_k = np.zeros(n, dtype=np.int64)
@@ -246,31 +255,34 @@ class BatchedHRMAgent(BatchedQLearningAgent):
     def _learn_options(self, g, a, g2, t: VectorTransition, live) -> None:
         labels = t.labels
         start_of = self._start_of
-        ok = self._ok[labels]
-        rewards = self._reward[labels]
-        if self._has_fn:
-            rewards = self._callable_rewards(rewards, labels, t)
         machine_end = self.machine.edge_terminal[t.edges]
         ground_ended = t.terminated & ~machine_end
-        ended = self._left[labels] | ground_ended[:, None]
-        reached = self._reached[labels]
-        ended_o = ended[:, start_of]
-        bonus = np.where(reached, self.r_max, np.where(ended_o, self.r_min, 0.0))
-        update = (ok & self._possible)[:, start_of] & live[:, None]
+        if self._has_fn or ground_ended.any():
+            rewards = self._reward[labels]
+            if self._has_fn:
+                rewards = self._callable_rewards(rewards, labels, t)
+            ended = self._left[labels] | ground_ended[:, None]
+            reached = self._reached[labels]
+            ended_o = ended[:, start_of]
+            bonus = np.where(reached, self.r_max, np.where(ended_o, self.r_min, 0.0))
+            gain = rewards[:, start_of] + bonus
+        else:  # the common case: both read from the per-label tables
+            ended_o = self._left_o[labels]
+            gain = self._gain_o[labels]
+        update = self._ok_o[labels] & self._possible[:, start_of] & live[:, None]
         real = t.next_u
         self._possible = np.where(
             live[:, None], self._possible_after[labels]
             | (real[:, None] == self._start_state[None, :]), self._possible)
-        n_o, n_g, n_a = self._n_o, self.n_ground, self.n_actions
-        run_o = (self._runs * n_o)[:, None] + np.arange(n_o)[None, :]
-        rows2 = run_o * n_g + g2[:, None]
-        best = row_max(rows_of(self._pv, rows2, n_a, self.dtype))
+        n_a = self.n_actions
+        run_o_g = self._run_o_g
+        best = row_max(rows_of(self._pv, run_o_g + g2[:, None], n_a, self.dtype))
         bootstrap = np.where(ended_o, 0.0, best)
-        target = rewards[:, start_of] + bonus + self.discount_factor * bootstrap
-        cells = (run_o * n_g + g[:, None]) * n_a + a[:, None]
-        old = self._pf[cells]
+        target = gain + self.discount_factor * bootstrap
+        cells = (run_o_g + g[:, None]) * n_a + a[:, None]
+        old = self._pf.take(cells)
         new = old + self.learning_rate * (target - old)
-        self._pf[cells] = np.where(update, new, old)
+        self._pf.put(cells, np.where(update, new, old))
 
     def _callable_rewards(self, rewards: np.ndarray, labels: np.ndarray,
                           t: VectorTransition) -> np.ndarray:

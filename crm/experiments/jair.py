@@ -572,8 +572,8 @@ def run_batched(
     agent = getattr(module, _AGENT_OF[family_name])(
         env, discount_factor=discount_factor, seeds=[seed for _, _, seed in runs],
         shaping=shaping, **dict(agent_kwargs or {}))
-    history = agent.learn(total_steps=int(total_steps), record_rewards=False,
-                          progress_bar=progress)
+    history = agent.learn(total_timesteps=int(total_steps), record_rewards=False,
+                          progress_bar=progress).history
     order = np.argsort(history.episode_run, kind="stable")
     run_of = history.episode_run[order]
     bounds = np.searchsorted(run_of, np.arange(len(runs) + 1))

@@ -39,7 +39,7 @@ def _train_batched(make_vector: Callable, agent: str, seeds: list[int], steps: i
 
     env = make_vector(len(seeds))
     learner = getattr(batched, "Batched" + AGENTS[agent])(env, seeds=seeds)
-    history = learner.learn(total_steps=steps, progress_bar=progress)
+    history = learner.learn(total_timesteps=steps, progress_bar=progress).history
     at, rates = history.curves(every=every)
     greedy = learner.evaluate(10, seed=seeds, max_steps=min(steps, 2000))
     out = []

@@ -318,11 +318,14 @@ class VectorCrossProduct(VectorEnv):
         self._n_actions = int(self.single_action_space.n)
         self._action_start = int(self.single_action_space.start)
 
-        self._u = np.full(n, machine.index[machine.u_0], dtype=np.int64)
-        self._c = np.tile(np.asarray(machine.c_0, dtype=np.int64), (n, 1)).reshape(n, self._nc)
+        self._u0 = np.int64(machine.index[machine.u_0])
+        self._c0 = np.asarray(machine.c_0, dtype=np.int64).reshape(self._nc)
+        self._u = np.full(n, self._u0, dtype=np.int64)
+        self._c = np.zeros((n, self._nc), dtype=np.int64) + self._c0
         self._steps = np.zeros(n, dtype=np.int64)
         self._pending = np.zeros(n, dtype=bool)  # NEXT_STEP: reset on the next step
         self._finished = np.zeros(n, dtype=bool)  # DISABLED: stepped past the end
+        self._waiting = False  # whether any copy is pending or finished
         self._started = False
         #: the installed potential-based shaping (see :meth:`set_reward_shaping`), or None.
         self.reward_shaping: Any = None
@@ -352,30 +355,33 @@ class VectorCrossProduct(VectorEnv):
         """The steps each copy has taken in its episode (a copy)."""
         return self._steps.copy()
 
-    def _initial(self, mask: np.ndarray, seeded: np.ndarray,
-                 options: dict | None) -> tuple[np.ndarray, np.ndarray, dict | None]:
-        """Initial machine state indices and counters of the copies in ``mask``; returns the
-        options left for the world. Multi-task envs override it.
+    def _initial(self, mask: np.ndarray, seeded: np.ndarray | None,
+                 options: dict | None) -> tuple[Any, Any, dict | None]:
+        """Initial machine state indices and counters of the copies in ``mask``, as arrays
+        that broadcast against ``(N,)`` and ``(N, n_counters)`` (only their entries in
+        ``mask`` are read); returns the options left for the world. ``seeded`` marks the
+        copies (of all ``N``) reset with a seed, ``None`` for none. Multi-task envs override it.
         """
-        k = int(mask.sum())
-        u0 = np.full(k, self.machine.index[self.machine.u_0], dtype=np.int64)
-        c0 = np.tile(np.asarray(self.machine.c_0, dtype=np.int64), (k, 1)).reshape(k, self._nc)
-        return u0, c0, options
+        return self._u0, self._c0, options
 
     def _start(self, mask: np.ndarray, seeds: list[int | None] | None = None,
                options: dict | None = None) -> None:
         if seeds is None:
-            seeded = np.zeros(int(mask.sum()), dtype=bool)
+            seeded = None
         else:
-            seeded = np.array([s is not None for s in seeds], dtype=bool)[mask]
+            seeded = np.array([s is not None for s in seeds], dtype=bool) & mask
         u0, c0, world_options = self._initial(mask, seeded, options)
         self.world.reset(mask, seeds, world_options)
-        # new arrays, never in place: a VectorTransition holds the old ones
-        u, c, steps = self._u.copy(), self._c.copy(), self._steps.copy()
-        u[mask], c[mask], steps[mask] = u0, c0, 0
-        self._u, self._c, self._steps = u, c, steps
-        self._pending = self._pending & ~mask
-        self._finished = self._finished & ~mask
+        # one new array each (np.where), never in place: a VectorTransition handed out holds
+        # the old ones (its next_u / next_counters are this env's current arrays)
+        self._u = np.where(mask, u0, self._u)
+        if self._nc:
+            self._c = np.where(mask[:, None], c0, self._c)
+        self._steps = np.where(mask, 0, self._steps)
+        if self._waiting:
+            self._pending = self._pending & ~mask
+            self._finished = self._finished & ~mask
+            self._waiting = bool(self._pending.any() or self._finished.any())
 
     # ------------------------------------------------------------------ Gymnasium API
 
@@ -456,6 +462,7 @@ class VectorCrossProduct(VectorEnv):
             info["_final_obs"] = done.copy()
             info["final_info"] = final_info
             info["_final_info"] = done.copy()
+        self._waiting = bool(self._pending.any() or self._finished.any())
         obs = self._get_obs(self.world.observe(self.world.states), self._u, self._c)
         return obs, rewards, terminated, truncated, info
 
@@ -489,9 +496,8 @@ class VectorCrossProduct(VectorEnv):
         """
         if not self._started:
             raise gym.error.ResetNeeded("call reset() before advance()")
-        waiting = self._pending | self._finished
-        if waiting.any():
-            self._start(waiting)
+        if self._waiting:
+            self._start(self._pending | self._finished)
         t = self._transition(actions, active)
         done = t.terminated | t.truncated
         if done.any():
@@ -842,15 +848,18 @@ class VectorMultiTaskCrossProduct(VectorCrossProduct):
         self._task_u0 = np.array([u for u, _ in starts], dtype=np.int64)
         self._task_c0 = np.array([c for _, c in starts], dtype=np.int64).reshape(
             len(starts), self._nc)
+        self._task_next_of = (np.arange(len(starts), dtype=np.int64) + 1) % len(starts)
         self._task = np.zeros(self.num_envs, dtype=np.int64)
         self._next_task = np.zeros(self.num_envs, dtype=np.int64)
 
     def _tasks(self) -> np.ndarray:
         return self._task
 
-    def _initial(self, mask: np.ndarray, seeded: np.ndarray,
-                 options: dict | None) -> tuple[np.ndarray, np.ndarray, dict | None]:
-        task = np.where(seeded, 0, self._next_task[mask])
+    def _initial(self, mask: np.ndarray, seeded: np.ndarray | None,
+                 options: dict | None) -> tuple[Any, Any, dict | None]:
+        task = np.where(mask, self._next_task, self._task)
+        if seeded is not None:
+            task = np.where(seeded, 0, task)
         if options is not None and "task" in options:
             options = dict(options)
             chosen = options.pop("task")
@@ -862,12 +871,11 @@ class VectorMultiTaskCrossProduct(VectorCrossProduct):
                     0 <= chosen < len(self.task_names)):
                 raise ValueError(f"task must be a name or an index in "
                                  f"0..{len(self.task_names) - 1}, got {chosen!r}")
-            task = np.full(int(mask.sum()), int(chosen), dtype=np.int64)
+            task = np.where(mask, int(chosen), task)
             options = options or None
-        task = np.asarray(task, dtype=np.int64)
-        self._task = self._task.copy()
-        self._task[mask] = task
-        self._next_task[mask] = (task + 1) % len(self.task_names)
+        # a new array (a VectorTransition handed out holds the old one)
+        self._task = task
+        self._next_task = np.where(mask, self._task_next_of[task], self._next_task)
         return self._task_u0[task], self._task_c0[task], options
 
 

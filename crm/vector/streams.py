@@ -53,6 +53,8 @@ class CopyStreams:
             self._buf[i] = g.random(self.size)
         self._pos = np.zeros(n, dtype=np.int64)
         self._rows = np.arange(n)
+        self._row_starts = self._rows * self.size
+        self._ahead = np.arange(self.size)[:, None]  # offsets of the values peeked
 
     @classmethod
     def from_seeds(cls, seeds: Sequence[int | None], buffer: int = 256,
@@ -107,12 +109,8 @@ class CopyStreams:
             raise ValueError(f"cannot peek {k} values with a buffer of {self.size}")
         if self._pos.max(initial=0) > self.size - k:
             self._refill(np.flatnonzero(self._pos > self.size - k))
-        flat = self._buf.reshape(-1)
-        start = self._rows * self.size + self._pos
-        out = np.empty((len(start), k))
-        for i in range(k):
-            out[:, i] = flat.take(start + i)
-        return out
+        # one take of (k, n) values; its transpose is the (n, k) answer, each column contiguous
+        return self._buf.reshape(-1).take(self._ahead[:k] + (self._row_starts + self._pos)).T
 
     def advance(self, used: np.ndarray) -> None:
         """Consume ``used[i]`` uniforms of copy ``i`` (after :meth:`peek`)."""
