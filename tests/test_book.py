@@ -16,6 +16,9 @@ from pathlib import Path
 
 import pytest
 
+#: one pytest-xdist worker builds the book once (the module fixture) and runs every check on it
+pytestmark = pytest.mark.xdist_group("book")
+
 ROOT = Path(__file__).resolve().parents[1]
 BUILD = ROOT / "scripts" / "build_book.py"
 CHECK = ROOT / "scripts" / "check_book.py"

@@ -253,6 +253,7 @@ def test_an_interrupted_sweep_resumes_with_every_run_present_exactly_once(tmp_pa
     assert (out / "summary.md").exists() and (out / "curves.png").exists()
 
 
+@pytest.mark.xdist_group("ray")  # one local Ray runtime at a time on a small machine
 def test_ray_backend_runs_a_sweep(tmp_path, capsys):
     pytest.importorskip("ray")
     from crm.experiments.cli import main
@@ -376,6 +377,7 @@ def test_two_processes_share_one_sqlite_study(tmp_path):
     assert resumed.trials[stale.number].state == optuna.trial.TrialState.FAIL
 
 
+@pytest.mark.xdist_group("ray")  # one local Ray runtime at a time on a small machine
 def test_ray_tune_works_on_the_same_sqlite_study(tmp_path):
     pytest.importorskip("ray")
     from crm.experiments import tune
