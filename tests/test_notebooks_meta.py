@@ -80,6 +80,17 @@ def test_executed_in_order_without_errors(path):
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_no_deprecated_spelling_in_the_outputs(path):
+    # a chapter teaches the current API: crm's DeprecationWarnings (crm/_compat.py) must not show
+    for i, cell in enumerate(c for c in _load(path)["cells"] if c["cell_type"] == "code"):
+        for out in cell.get("outputs", []):
+            text = _source({"source": out.get("text", "")})
+            assert "is deprecated and will be removed in crm" not in text, (
+                f"{path.name}, code cell {i + 1} calls a deprecated spelling: {text.strip()[:300]}"
+            )
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_title_first_and_exercises_section(path):
     cells = _load(path)["cells"]
     first = cells[0]
