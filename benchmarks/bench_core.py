@@ -23,7 +23,14 @@ Measurements (medians over ``--repeats``; the two sides alternate within each re
     ground transitions, on the CRM with 2 states x 6 counter values and 2 x 21. Published
     side: ``sample_counter_configurations`` returns 6 / 21 counter tuples (crossed with
     every state); our side: ``counter_bound`` 5 / 20 (reachable configurations), which is
-    the same set.
+    the same set;
+(c) the same step throughput as (a) on OfficeWorld's coffee-and-mail task
+    (:class:`gridworlds.office.CoffeeMailTask`, its dictionaries given to a ``pycrm``
+    machine), against the bare :class:`gridworlds.office.OfficeWorld` as well: the world
+    whose labelling function validates every observation it reads.
+
+Every ratio is the median of the per-repeat ratios (the sides of one repeat run back to
+back), with their interquartile range.
 """
 
 from __future__ import annotations
@@ -48,6 +55,7 @@ except ImportError:  # run from a checkout without `pip install -e .`
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from crm.crossproduct import CrossProduct  # noqa: E402
+from gridworlds import office  # noqa: E402
 from gridworlds.letter import LetterCountTask, LetterEvent, LetterLF, LetterWorld  # noqa: E402
 
 try:
@@ -62,6 +70,15 @@ except ImportError:  # pragma: no cover - depends on the environment
 
 
 # ----------------------------------------------------------------- the published side
+
+
+def machine_dicts(machine) -> tuple[dict, dict, dict]:
+    """Our machine's edges as pycrm's three dictionaries (transitions, rewards, updates)."""
+    states = machine.nonterminal_states
+    return tuple(
+        {u: {e.formula.text: getattr(e, field) for e in machine.edges[u]} for u in states}
+        for field in ("target", "reward", "update")
+    )
 
 
 class PublishedLetterLF(pub_label.LabellingFunction):
@@ -91,6 +108,7 @@ class PublishedCountTask(pub_automaton.CountingRewardMachine):
 
     def __init__(self, n_samples: int) -> None:
         self._samples = [(i,) for i in range(n_samples)]
+        self._dicts = machine_dicts(LetterCountTask())
         super().__init__(env_prop_enum=LetterEvent)
 
     @property
@@ -101,18 +119,51 @@ class PublishedCountTask(pub_automaton.CountingRewardMachine):
     def c_0(self) -> tuple[int, ...]:
         return (0,)
 
-    # the same dictionaries as ours (gridworlds.letter.LetterCountTask): only the library differs
+    # the same edges as ours (gridworlds.letter.LetterCountTask): only the library differs
     def _get_state_transition_function(self) -> dict:
-        return LetterCountTask._get_state_transitions(self)
+        return self._dicts[0]
 
     def _get_counter_transition_function(self) -> dict:
-        return LetterCountTask._get_counter_updates(self)
+        return self._dicts[2]
 
     def _get_reward_transition_function(self) -> dict:
-        return LetterCountTask._get_reward_transitions(self)
+        return self._dicts[1]
 
     def sample_counter_configurations(self) -> list[tuple[int, ...]]:
         return self._samples
+
+
+class PublishedOfficeLF(pub_label.LabellingFunction):
+    """OfficeLF written against pycrm: the object on the cell reached."""
+
+    @pub_label.LabellingFunction.event
+    def object_reached(self, s, a, s_prime):
+        return office.OBJECTS.get((int(s_prime[0]), int(s_prime[1])))
+
+
+class PublishedCoffeeMailTask(pub_automaton.RewardMachine):
+    """CoffeeMailTask written against pycrm: our machine's edges as its two dictionaries."""
+
+    def __init__(self) -> None:
+        ours = office.CoffeeMailTask()
+        self._u_0 = ours.u_0
+        transitions, self._rewards, _ = machine_dicts(ours)
+        # pycrm knows one terminal, -1: our FAILURE (-2) ends the episode there too
+        self._transitions = {
+            u: {f: -1 if v in ours.terminal_states else v for f, v in row.items()}
+            for u, row in transitions.items()
+        }
+        super().__init__(env_prop_enum=office.OfficeEvent)
+
+    @property
+    def u_0(self) -> int:
+        return self._u_0
+
+    def _get_state_transition_function(self) -> dict:
+        return self._transitions
+
+    def _get_reward_transition_function(self) -> dict:
+        return self._rewards
 
 
 # ----------------------------------------------------------------- builders
@@ -127,6 +178,18 @@ def make_published(n_counter_values: int, max_steps: int):
     return pub_crossproduct.CrossProduct(
         LetterWorld(), PublishedCountTask(n_counter_values), PublishedLetterLF(), max_steps
     )
+
+
+def make_office_ours(max_steps: int) -> CrossProduct:
+    return office.make_office_task("CoffeeMail", max_steps=max_steps)
+
+
+def make_office_published(max_steps: int):
+    env = pub_crossproduct.CrossProduct(
+        office.OfficeWorld(), PublishedCoffeeMailTask(), PublishedOfficeLF(), max_steps
+    )
+    env.action_space = env.ground_env.action_space  # pycrm leaves the spaces to a subclass
+    return env
 
 
 def reset(env, seed: int | None, published: bool):
@@ -193,6 +256,11 @@ def check_equivalent(args) -> None:
         )
     if not any(t for _, t, _, _ in ours):
         sys.exit("the equivalence rollout never completed the task; use another --seed")
+    office_actions = rng.integers(0, 4, size=3000)
+    ours = run_steps(make_office_ours(args.max_steps), office_actions, args.seed, False, True)
+    pub = run_steps(make_office_published(args.max_steps), office_actions, args.seed, True, True)
+    if [r[:3] for r in ours] != [r[:3] for r in pub]:
+        sys.exit("the two office sides give different rewards or flags")
     pool = transition_pool(400, args.seed)
     for n_values in (6, 21):
         cp_ours = make_ours(n_values, args.max_steps)
@@ -218,10 +286,24 @@ def timed(fn) -> tuple[float, int]:
     return time.perf_counter() - t0, work
 
 
-def bench_steps(args) -> dict[str, float]:
+def quartiles(values: list[float]) -> tuple[float, float, float]:
+    """(first quartile, median, third quartile) of ``values``."""
+    if len(values) == 1:
+        return values[0], values[0], values[0]
+    q1, q2, q3 = statistics.quantiles(values, n=4, method="inclusive")
+    return q1, q2, q3
+
+
+def bench_steps(args, world: str = "letter") -> dict[str, list[float]]:
+    """Steps/s per repeat of the bare ground env, our cross-product and the published one."""
     rng = np.random.default_rng(args.seed)
     actions = [int(a) for a in rng.integers(0, 4, size=args.steps)]
-    ground = LetterWorld()
+    if world == "letter":
+        ground = LetterWorld()
+        ours, pub = make_ours(6, args.max_steps), make_published(6, args.max_steps)
+    else:
+        ground = office.OfficeWorld()
+        ours, pub = make_office_ours(args.max_steps), make_office_published(args.max_steps)
 
     def ground_only():
         ground.reset(seed=args.seed)
@@ -231,7 +313,6 @@ def bench_steps(args) -> dict[str, float]:
                 ground.reset()
         return len(actions)
 
-    ours, pub = make_ours(6, args.max_steps), make_published(6, args.max_steps)
     rates: dict[str, list[float]] = {"ground": [], "ours": [], "published": []}
     for _ in range(args.repeats):
         for key, fn in (
@@ -241,10 +322,10 @@ def bench_steps(args) -> dict[str, float]:
         ):
             dt, n = timed(fn)
             rates[key].append(n / dt)
-    return {k: statistics.median(v) for k, v in rates.items()}
+    return rates
 
 
-def bench_counterfactuals(args, n_values: int) -> dict[str, float]:
+def bench_counterfactuals(args, n_values: int) -> dict[str, list[float]]:
     pool = transition_pool(500, args.seed)
     ours, pub = make_ours(n_values, args.max_steps), make_published(n_values, args.max_steps)
     reset(ours, args.seed, False)
@@ -254,7 +335,7 @@ def bench_counterfactuals(args, n_values: int) -> dict[str, float]:
         for key, env in (("ours", ours), ("published", pub)):
             dt, rows = timed(lambda env=env: run_counterfactuals(env, pool, args.cf_calls))
             rates[key].append(rows / dt)
-    return {k: statistics.median(v) for k, v in rates.items()}
+    return rates
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -277,29 +358,46 @@ def main(argv: list[str] | None = None) -> int:
     steps = bench_steps(args)
     cf6 = bench_counterfactuals(args, 6)
     cf21 = bench_counterfactuals(args, 21)
+    office_steps = bench_steps(args, "office")
 
     print(
         f"python {platform.python_version()}, numpy {np.__version__}, "
         f"pyrewardmachines {metadata.version('pyrewardmachines')}, {platform.machine()}; "
-        f"medians of {args.repeats} runs; equivalence check passed"
+        f"medians (IQR) of {args.repeats} paired runs; equivalence check passed"
     )
-    print(f"ground LetterWorld alone: {steps['ground']:,.0f} steps/s (floor of both sides)")
+
+    def fmt(values: list[float], unit: str = "") -> str:
+        q1, q2, q3 = quartiles(values)
+        if unit == "x":
+            return f"{q2:.2f}x ({q1:.2f}-{q3:.2f})"
+        return f"{q2:,.0f} ({q1:,.0f}-{q3:,.0f})"
+
+    def paired(r: dict[str, list[float]], a: str, b: str) -> list[float]:
+        return [x / y for x, y in zip(r[a], r[b], strict=True)]
+
+    for name, r in (("LetterWorld", steps), ("OfficeWorld", office_steps)):
+        print(
+            f"ground {name} alone: {fmt(r['ground'])} steps/s (floor of both sides); "
+            f"our cross-product step / ground step: {fmt(paired(r, 'ours', 'ground'), 'x')}"
+        )
     rows = [
         ("(a) cross-product step", "steps/s", steps, 3.0),
         ("(b) counterfactuals, 2 x 6 configs", "rows/s", cf6, 10.0),
         ("(b) counterfactuals, 2 x 21 configs", "rows/s", cf21, 10.0),
+        ("(c) office cross-product step", "steps/s", office_steps, 1.0),
     ]
     header = (
-        f"| {'measurement':<36} | {'unit':<7} | {'ours':>12} | {'published':>12} "
-        "| ratio  | target |"
+        f"| {'measurement':<36} | {'unit':<7} | {'ours':>25} | {'published':>25} "
+        f"| {'ratio (IQR)':<20} | target |"
     )
     print(header)
     print("|" + "|".join("-" * (len(c)) for c in header.split("|")[1:-1]) + "|")
     for name, unit, r, target in rows:
-        ratio = r["ours"] / r["published"]
+        ratios = paired(r, "ours", "published")
+        ratio = statistics.median(ratios)
         print(
-            f"| {name:<36} | {unit:<7} | {r['ours']:>12,.0f} | {r['published']:>12,.0f} "
-            f"| {ratio:5.1f}x | >= {target:.0f}x{'' if ratio >= target else ' MISSED'} |"
+            f"| {name:<36} | {unit:<7} | {fmt(r['ours']):>25} | {fmt(r['published']):>25} "
+            f"| {fmt(ratios, 'x'):<20} | >= {target:.0f}x{'' if ratio >= target else ' MISSED'} |"
         )
     return 0
 
