@@ -178,6 +178,17 @@ def check_cell(
             ...
         gridworlds.core.InvalidStateError: start (12, 0) is off the grid (x in 0..11, y in 0..8)
     """
+    # fast path, once per step in a labelling function: an integer array or a pair of ints
+    if type(obs) is np.ndarray:
+        if obs.shape == (2,) and obs.dtype.kind in "iu":
+            a, b = obs.tolist()
+            if 0 <= a < shape[0] and 0 <= b < shape[1]:
+                return a, b
+    elif type(obs) is tuple and len(obs) == 2:
+        a, b = obs
+        if type(a) is int and type(b) is int and 0 <= a < shape[0] and 0 <= b < shape[1]:
+            return a, b
+    # everything else, and every error: floats that are whole numbers are accepted
     pair = f"({axes[0]}, {axes[1]}) pair"
     try:
         arr = np.asarray(obs, dtype=np.float64)

@@ -10,7 +10,15 @@ import numpy as np
 import pytest
 
 import gridworlds
-from gridworlds.core import FONT, check_render_mode, draw_text, glyph, text_width
+from gridworlds.core import (
+    FONT,
+    InvalidStateError,
+    check_cell,
+    check_render_mode,
+    draw_text,
+    glyph,
+    text_width,
+)
 
 IDS = list(gridworlds.ENV_IDS)
 WORDING = re.compile(
@@ -53,3 +61,29 @@ def test_the_font_is_5_by_7_and_text_is_drawn_letter_by_letter():
     np.testing.assert_array_equal(red[2:16, 14:24], np.kron(glyph("B"), np.ones((2, 2), bool)))
     assert not red[:, 12:14].any()  # one blank column (times the scale) between letters
     draw_text(img, "ZZZZZZ", 15, 20, ink=(0, 255, 0))  # cut off at the edges, no error
+
+
+# ----------------------------------------------------------------- check_cell
+
+@pytest.mark.parametrize("obs", [
+    np.array([3, 1]), np.array([3, 1], dtype=np.int8), np.array([3, 1], dtype=np.uint16),
+    (3, 1), [3, 1], np.array([3.0, 1.0]), (np.int64(3), 1.0),
+])
+def test_check_cell_accepts_every_spelling_of_a_cell(obs):
+    # the fast path (an integer array, a pair of ints) and the general one agree
+    cell = check_cell(obs, (12, 9))
+    assert cell == (3, 1) and all(type(v) is int for v in cell)
+
+
+@pytest.mark.parametrize(("obs", "message"), [
+    (np.array([12, 0]), r"\(12, 0\) is off the grid \(x in 0\.\.11, y in 0\.\.8\)"),
+    (np.array([0, -1]), r"\(0, -1\) is off the grid"),
+    ((0, 9), r"\(0, 9\) is off the grid"),
+    (np.array([0.5, 1.0]), "integer cell coordinates"),
+    (np.array([1, 2, 3]), r"shape \(2,\)"),
+    (np.array([[1, 2]]), r"shape \(2,\)"),
+    ("ab", "numbers"),
+])
+def test_check_cell_refuses_what_is_not_a_cell_on_the_grid(obs, message):
+    with pytest.raises(InvalidStateError, match=message):
+        check_cell(obs, (12, 9), "observation")
