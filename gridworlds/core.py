@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import operator
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeVar
 
 import gymnasium
 import numpy as np
@@ -45,7 +45,10 @@ __all__ = [
     "check_render_mode",
     "check_reset_options",
     "check_state_index",
+    "AGENT_COLOUR",
+    "FLOOR_COLOUR",
     "disc_mask",
+    "grid_canvas",
     "draw_text",
     "glyph",
     "ids_of",
@@ -98,10 +101,14 @@ class InvalidStateError(ValueError, TypeError):
     """
 
 
-def require_reset(state: Any, owner: str, method: str = "step") -> None:
-    """Raise :class:`ResetNeeded` when ``state`` is ``None`` (the world was never reset)."""
+_T = TypeVar("_T")
+
+
+def require_reset(state: _T | None, owner: str, method: str = "step") -> _T:
+    """``state``, or :class:`ResetNeeded` when it is ``None`` (the world was never reset)."""
     if state is None:
         raise ResetNeeded(f"{owner}.{method}() called before reset(); call reset() first")
+    return state
 
 
 def check_discrete_action(
@@ -412,6 +419,26 @@ def stamp_letter(region: np.ndarray, letter: str, ink: Sequence[int], scale: int
     region[top:top + bitmap.shape[0], left:left + bitmap.shape[1]][bitmap] = ink
 
 
+#: the floor every grid world is drawn on, and the agent's marker on it (RGB).
+FLOOR_COLOUR = (250, 250, 246)
+AGENT_COLOUR = (0, 0, 0)
+
+
+def grid_canvas(rows: int, cols: int, cell: int, grid: tuple[int, int, int]) -> np.ndarray:
+    """An RGB image of ``rows`` x ``cols`` cells of ``cell`` pixels: the floor, grid lines.
+
+    Example:
+        >>> img = grid_canvas(2, 3, 4, (0, 0, 0))
+        >>> img.shape, img[0, 0].tolist(), img[1, 1].tolist()
+        ((8, 12, 3), [0, 0, 0], [250, 250, 246])
+    """
+    img = np.empty((rows * cell, cols * cell, 3), dtype=np.uint8)
+    img[:] = FLOOR_COLOUR
+    img[::cell, :] = grid
+    img[:, ::cell] = grid
+    return img
+
+
 def disc_mask(size: int, outer: float, inner: float = 0.0) -> np.ndarray:
     """A ``size`` x ``size`` mask of the pixels whose distance from the centre lies in
     ``[inner * size, outer * size]``: a disc (``inner=0``) or a ring, e.g. the agent's marker.
@@ -439,7 +466,7 @@ class Registration(NamedTuple):
     vector_entry_point: str | None = None
 
 
-def _tasks(world: str, names: Iterable[str], entry_point: str,
+def _tasks(world: str, names: Iterable[tuple[str, str]], entry_point: str,
            vector_entry_point: str | None = None, **kwargs: Any) -> tuple:
     return tuple(
         Registration(f"gridworlds/{world}-{name}-v0", entry_point, {"task": task, **kwargs},

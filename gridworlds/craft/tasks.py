@@ -92,7 +92,9 @@ def task_machine(task: str) -> CraftTask:
     if task not in TASKS:
         raise ValueError(f"unknown CraftWorld task {task!r}; choose one of {list(TASKS)}")
     text = _data("craft", f"t{TASKS[task]}.txt")
-    return CraftTask.from_jair(text, CraftEvent, semantics="explicit")
+    machine = CraftTask.from_jair(text, CraftEvent, semantics="explicit")
+    assert isinstance(machine, CraftTask)  # from_jair builds the class it is called on
+    return machine
 
 
 def make_craft_task(

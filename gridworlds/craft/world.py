@@ -8,19 +8,21 @@ from __future__ import annotations
 import functools
 from enum import Enum, IntEnum
 from importlib import resources
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from gridworlds.core import (
+    AGENT_COLOUR,
     check_cell,
     check_discrete_action,
     check_render_mode,
     check_reset_options,
     check_state_index,
     disc_mask,
+    grid_canvas,
     require_reset,
     stamp_letter,
     warn_no_render_mode,
@@ -130,10 +132,8 @@ def load_map(map_id: int = 0) -> tuple[str, ...]:
 # ----------------------------------------------------------------------------- drawing
 
 CELL_PIXELS = 14
-_FLOOR = (250, 250, 246)
 _GRID = (226, 226, 220)
 _WALL = (60, 60, 68)
-_AGENT = (0, 0, 0)
 #: tile colour of each object.
 COLOURS: dict[CraftEvent, tuple[int, int, int]] = {
     CraftEvent.WOOD: (160, 110, 60),
@@ -153,10 +153,7 @@ _INK = (25, 25, 25)
 @functools.cache
 def _background(map_id: int) -> np.ndarray:
     cs = CELL_PIXELS
-    img = np.empty((SIZE * cs, SIZE * cs, 3), dtype=np.uint8)
-    img[:] = _FLOOR
-    img[::cs, :] = _GRID
-    img[:, ::cs] = _GRID
+    img = grid_canvas(SIZE, SIZE, cs, _GRID)
     for r, row in enumerate(load_map(map_id)):
         for c, ch in enumerate(row):
             cell = img[r * cs:(r + 1) * cs, c * cs:(c + 1) * cs]
@@ -195,7 +192,7 @@ class CraftWorld(gym.Env):
         (array([19, 20]), 0.0, False, False)
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 8}
+    metadata: dict[str, Any] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 8}
 
     size = SIZE
     n_states = SIZE * SIZE
@@ -220,10 +217,10 @@ class CraftWorld(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        options = check_reset_options(options, {"start": "(row, column)"}, "CraftWorld")
+        opts = check_reset_options(options, {"start": "(row, column)"}, "CraftWorld")
         start = self.start
-        if "start" in options:
-            start = self._cell_of(options["start"], "options['start']")
+        if "start" in opts:
+            start = self._cell_of(opts["start"], "options['start']")
             if self.rows[start[0]][start[1]] == "X":
                 raise ValueError(f"options['start'] {start} is a wall")
         self._pos = start
@@ -231,9 +228,8 @@ class CraftWorld(gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Move one cell (into a wall: stay); the reward is always 0."""
-        require_reset(self._pos, "CraftWorld")
+        r, c = require_reset(self._pos, "CraftWorld")
         a = self._check_action(action)
-        r, c = self._pos
         j = self._next[r * SIZE + c][a]
         self._pos = divmod(j, SIZE)
         return self._obs(), 0.0, False, False, {}
@@ -242,8 +238,7 @@ class CraftWorld(gym.Env):
         if self.render_mode is None:
             warn_no_render_mode("CraftWorld", self.metadata)
             return None
-        require_reset(self._pos, "CraftWorld", "render")
-        r, c = self._pos
+        r, c = require_reset(self._pos, "CraftWorld", "render")
         if self.render_mode == "ansi":
             rows = [row.replace("A", " ") for row in self.rows]
             rows[r] = rows[r][:c] + "@" + rows[r][c + 1:]
@@ -252,7 +247,7 @@ class CraftWorld(gym.Env):
             return "\n".join(rows) + "\n" + where + "\n"
         img = _background(self.map_id).copy()
         cs = CELL_PIXELS
-        img[r * cs:(r + 1) * cs, c * cs:(c + 1) * cs][_AGENT_MASK] = _AGENT
+        img[r * cs:(r + 1) * cs, c * cs:(c + 1) * cs][_AGENT_MASK] = AGENT_COLOUR
         return img
 
     # -- helpers ---------------------------------------------------------------------------

@@ -36,7 +36,7 @@ class LetterWorld(gym.Env):
         render_mode: ``None``, ``"ansi"`` (a text picture) or ``"rgb_array"``.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
+    metadata: dict[str, Any] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
     RIGHT, LEFT, UP, DOWN = 0, 1, 2, 3
     ACTION_NAMES: ClassVar[tuple[str, ...]] = ("right", "left", "up", "down")
@@ -92,9 +92,9 @@ class LetterWorld(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        options = check_reset_options(
+        opts = check_reset_options(
             options, {"state": "a state index or an observation"}, "LetterWorld")
-        start = options.get("state")
+        start = opts.get("state")
         if start is None:
             self._state = self._index(0, *self.START)
         elif isinstance(start, (int, np.integer)):
@@ -105,8 +105,7 @@ class LetterWorld(gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Move one cell (walls are no-ops); entering A may turn it into B."""
-        require_reset(self._state, "LetterWorld")
-        state = self._next[self._state][self._check_action(action)]
+        state = self._next[require_reset(self._state, "LetterWorld")][self._check_action(action)]
         if state == self._flippable and self.np_random.random() < self.flip_probability:
             state += self.N_ROWS * self.N_COLS
         self._state = state

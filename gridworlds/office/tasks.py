@@ -125,7 +125,7 @@ class PatrolTask(OfficeTask):
     _ORDER = ("A", "B", "C", "D")
 
     def _get_edges(self) -> list[tuple[int, str, int, float]]:
-        rows = []
+        rows: list[tuple[int, str, int, float]] = []
         last = len(self._ORDER) - 1
         for u, mark in enumerate(self._ORDER):
             rows += [

@@ -6,13 +6,15 @@ tasks are in :mod:`gridworlds.office.tasks`, the full description in
 from __future__ import annotations
 
 from enum import Enum, IntEnum
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
 from gridworlds.core import (
+    AGENT_COLOUR,
+    FLOOR_COLOUR,
     check_cell,
     check_discrete_action,
     check_render_mode,
@@ -20,6 +22,7 @@ from gridworlds.core import (
     check_state_index,
     disc_mask,
     draw_text,
+    grid_canvas,
     require_reset,
     stamp_letter,
     text_width,
@@ -178,10 +181,8 @@ def ascii_map(agent: tuple[int, int] | None = None) -> str:
 
 CELL_PIXELS = 32
 _WALL_HALF = 2
-_FLOOR = (250, 250, 246)
 _GRID = (214, 214, 208)
 _WALL = (45, 45, 52)
-_AGENT = (0, 0, 0)
 _GLYPH_INK = (20, 20, 20)
 #: fill colour of each object's tile.
 COLOURS: dict[OfficeEvent, tuple[int, int, int]] = {
@@ -214,7 +215,7 @@ _LEGEND_TILE = 18
 
 def _draw_legend(width: int) -> np.ndarray:
     img = np.empty((len(LEGEND) * _LEGEND_ROW + 8, width, 3), dtype=np.uint8)
-    img[:] = _FLOOR
+    img[:] = FLOOR_COLOUR
     column = width // 2
     for r, row in enumerate(LEGEND):
         for c, obj in enumerate(row):
@@ -228,10 +229,7 @@ def _draw_legend(width: int) -> np.ndarray:
 
 def _draw_background() -> np.ndarray:
     cs, hw = CELL_PIXELS, _WALL_HALF
-    img = np.empty((HEIGHT * cs, WIDTH * cs, 3), dtype=np.uint8)
-    img[:] = _FLOOR
-    img[::cs, :] = _GRID
-    img[:, ::cs] = _GRID
+    img = grid_canvas(HEIGHT, WIDTH, cs, _GRID)
     for y in range(HEIGHT):
         for x in range(WIDTH):
             top, left = (HEIGHT - 1 - y) * cs, x * cs
@@ -278,7 +276,7 @@ _AGENT_MASK = disc_mask(CELL_PIXELS, outer=0.46, inner=0.36)  # a ring
 class OfficeWorld(gymnasium.Env):
     """The classic office world; see :mod:`gridworlds.office` for the full description."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
+    metadata: dict[str, Any] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
     width = WIDTH
     height = HEIGHT
@@ -301,18 +299,17 @@ class OfficeWorld(gymnasium.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        options = check_reset_options(options, {"start": "(x, y)"}, "OfficeWorld")
+        opts = check_reset_options(options, {"start": "(x, y)"}, "OfficeWorld")
         start = START
-        if "start" in options:
-            start = _cell_of(options["start"], "options['start']")
+        if "start" in opts:
+            start = _cell_of(opts["start"], "options['start']")
         self._pos = start
         return self._obs(), {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Move one cell (a blocked move stays put); the reward is always 0."""
-        require_reset(self._pos, "OfficeWorld")
+        x, y = require_reset(self._pos, "OfficeWorld")
         a = self._check_action(action)
-        x, y = self._pos
         j = int(_NEXT_INDEX[y * WIDTH + x, a])
         self._pos = (j % WIDTH, j // WIDTH)
         return self._obs(), 0.0, False, False, {}
@@ -321,13 +318,13 @@ class OfficeWorld(gymnasium.Env):
         if self.render_mode is None:
             warn_no_render_mode("OfficeWorld", self.metadata)
             return None
-        require_reset(self._pos, "OfficeWorld", "render")
+        pos = require_reset(self._pos, "OfficeWorld", "render")
         if self.render_mode == "ansi":
-            x, y = self._pos
-            obj = OBJECTS.get(self._pos)
+            x, y = pos
+            obj = OBJECTS.get(pos)
             where = f"agent at ({x}, {y})" + ("" if obj is None else f" on {obj.name}")
             legend = " ".join(f"{e.value}={e.name}" for e in OfficeEvent)
-            return ascii_map(self._pos) + "\n" + where + "\n" + legend + "\n"
+            return ascii_map(pos) + "\n" + where + "\n" + legend + "\n"
         return self._rgb()
 
     # -- helpers ---------------------------------------------------------------------------
@@ -350,7 +347,7 @@ class OfficeWorld(gymnasium.Env):
         cs = CELL_PIXELS
         x, y = self._pos
         top, left = (HEIGHT - 1 - y) * cs, x * cs
-        img[top : top + cs, left : left + cs][_AGENT_MASK] = _AGENT
+        img[top : top + cs, left : left + cs][_AGENT_MASK] = AGENT_COLOUR
         return img
 
     # -- tabular model (for exact solvers) -------------------------------------------------

@@ -159,7 +159,7 @@ class PuckCountCRM(CountingRewardMachine):
 
 
 def _lf_for(world: PuckWorld) -> PuckWorldLF:
-    return PuckWorldLF(world.tracking_distance, world.adversary_distance)
+    return PuckWorldLF(world.config.tracking_distance, world.config.adversary_distance)
 
 
 def make_sequence_env(max_steps: int | None = 1000, variant: str = "arena",

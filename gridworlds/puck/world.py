@@ -689,7 +689,7 @@ class PuckWorld(gym.Env):
 
     # -- rendering ------------------------------------------------------------------------------
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             warn_no_render_mode("PuckWorld", self.metadata)
             return None
