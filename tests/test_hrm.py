@@ -47,14 +47,13 @@ def corridor_env():
 def drive(agent, env, actions):
     """Run ``actions`` through the agent's acting and learning hooks, as learn() does."""
     obs, info = env.reset(seed=0)
-    s, g, k = agent._indices(obs, info)
-    agent._running = None
+    agent._running = None  # internal: no option runs at an episode's start (as learn() sets)
     for a in actions:
-        agent._act(g, k, 0.0)
+        # internal: acting is where HRM picks and tracks its option; predict has no such side
+        agent._act(*agent.q_index(obs, info), 0.0)
         obs2, r, term, _, info2 = env.step(a)
-        s2, g2, k2 = agent._indices(obs2, info2)
-        agent._learn_step(s, g, k, a, r, s2, g2, k2, term, info2)
-        s, g, k = s2, g2, k2
+        agent.learn_transition(obs, a, r, obs2, term, info2, info)
+        obs, info = obs2, info2
     return info2
 
 

@@ -70,7 +70,7 @@ def test_observations_stay_in_space_over_long_random_rollouts(continuous):
         obs, reward, terminated, truncated, info = env.step(action)
         assert space.contains(obs), (t, obs)
         # the unclipped simulator state: the walls really keep every body inside the arena
-        raw = np.asarray(env._raw)
+        raw = np.asarray(env._raw)  # internal: the observation is clipped, this is not
         assert np.abs(raw.reshape(5, 4)[:, :2]).max() < 1.0 - puck.BODY_RADIUS / 4
         assert reward == 0.0 and truncated is False and isinstance(terminated, bool)
         if terminated:
@@ -173,7 +173,7 @@ def test_batch_reader_matches_property_reader():
     actions = rng.integers(5, size=500).tolist()
     fast = PuckWorld(respawn_targets=True)
     slow = PuckWorld(respawn_targets=True)
-    slow._use_batch = False
+    slow._use_batch = False  # internal: the two readers of the simulator, compared
     a, b = rollout(fast, 3, actions), rollout(slow, 3, actions)
     assert slow._gather is None
     assert np.array_equal(a, b)

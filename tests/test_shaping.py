@@ -229,7 +229,8 @@ def test_counterfactual_tabular_update_uses_the_shaped_rows():
     agent = CounterfactualQLearningAgent(env, learning_rate=1.0, initial_q=0.0, seed=0)
     agent.learn(total_timesteps=1)  # one step from the start, every state
     k = {u: agent.configurations.index((u, ())) for u in (0, 1, 2, 3)}
-    q = agent.q[agent._ground_index(np.array([2, 1])), :, :]
+    g, _ = agent.q_index(*env.reset(seed=0))  # the start cell, (2, 1)
+    q = agent.q[g, :, :]
     moved = np.flatnonzero(q[k[0]])
     assert len(moved) == 1  # the one action taken
     for u in (0, 1, 2, 3):

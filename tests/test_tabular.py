@@ -131,7 +131,7 @@ def test_predict_explores_unless_deterministic():
 
 
 def row_ids(agent, infos):
-    return [agent._config_ids[(int(u), tuple(int(v) for v in c))]
+    return [agent.configurations.index((int(u), tuple(int(v) for v in c)))
             for u, c in zip(infos.machine_state, infos.counters)]
 
 
@@ -141,22 +141,22 @@ def test_counterfactual_update_equals_per_row_updates(action):
     agent = CounterfactualQLearningAgent(env, seed=0, learning_rate=0.3)
     env.reset(seed=0)
     obs, _, _, _, info = env.step(0)  # up to (2, 2)
-    s, g, k = agent._indices(obs, info)
+    g, _ = agent.q_index(obs, info)
     obs2, r, term, _, info2 = env.step(action)
-    s2, g2, k2 = agent._indices(obs2, info2)
+    g2, _ = agent.q_index(obs2, info2)
     assert (g2 == g) == (action == 1)
     cf_obs, _, cf_next, rewards, dones, infos = env.generate_counterfactual_experience(
-        s, action, s2)
-    for u, c in zip(infos.next_machine_state, infos.next_counters):
-        agent._config_id(int(u), tuple(int(v) for v in c))
+        env.to_ground_obs(obs), action, env.to_ground_obs(obs2))
+    for o2 in cf_next:  # number the rows' next configurations before filling the table
+        agent.q_index(o2)
     agent.q = np.random.default_rng(1).normal(size=agent.q.shape)  # every entry differs
     before, expected = agent.q.copy(), agent.q.copy()
     for o, o2, rew, done in zip(cf_obs, cf_next, rewards, dones):  # one row at a time,
-        _, gi, ki = agent._indices(o, None)  # decoded from the row's own observations,
-        _, gj, kj = agent._indices(o2, None)
+        gi, ki = agent.q_index(o)  # decoded from the row's own observations,
+        gj, kj = agent.q_index(o2)
         target = rew + (0.0 if done else agent.discount_factor * before[gj, kj].max())
         expected[gi, ki, action] += 0.3 * (target - before[gi, ki, action])  # all from `before`
-    agent._learn_step(s, g, k, action, float(r), s2, g2, k2, bool(term), info2)
+    agent.learn_transition(obs, action, r, obs2, term, info2, info)
     assert len(rewards) == 4 and np.count_nonzero(expected != before) == 4
     assert np.allclose(agent.q, expected, rtol=0, atol=1e-12)
 
@@ -165,13 +165,14 @@ def test_counterfactual_update_touches_exactly_the_batch_rows():
     env = make_office_task("Patrol")
     agent = CounterfactualQLearningAgent(env, seed=0)
     obs, info = env.reset(seed=0)
-    s, g, k = agent._indices(obs, info)
+    g, _ = agent.q_index(obs, info)
     obs2, r, term, _, info2 = env.step(3)  # left onto A: the machine advances from state 0
-    s2, g2, k2 = agent._indices(obs2, info2)
+    agent.q_index(obs2, info2)  # numbered first: the table may grow
     before = agent.q.copy()
-    agent._learn_step(s, g, k, 3, float(r), s2, g2, k2, bool(term), info2)
+    agent.learn_transition(obs, 3, r, obs2, term, info2, info)
     changed = {tuple(i) for i in np.argwhere(agent.q != before)}
-    infos = env.generate_counterfactual_experience(s, 3, s2)[5]
+    infos = env.generate_counterfactual_experience(
+        env.to_ground_obs(obs), 3, env.to_ground_obs(obs2))[5]
     assert changed == {(g, kk, 3) for kk in row_ids(agent, infos)} and len(changed) == 4
 
 
@@ -180,14 +181,14 @@ def test_real_configuration_outside_the_counterfactual_set_is_updated():
     env = CrossProduct(LetterWorld(flip_probability=0.0), machine, LetterLF(), max_steps=100)
     agent = CounterfactualQLearningAgent(env, seed=0)
     obs, info = env.reset(seed=0)  # then a policy that bounces on A: counters pass the bound
-    s, g, k = agent._indices(obs, info)
     for a in (1, 1) + (2, 3) * 3:
         obs2, r, term, _, info2 = env.step(a)
-        s2, g2, k2 = agent._indices(obs2, info2)
+        g, k = agent.q_index(obs, info)
+        agent.q_index(obs2, info2)  # numbered first: the table may grow
         before = agent.q[g, k, a]
-        agent._learn_step(s, g, k, a, float(r), s2, g2, k2, bool(term), info2)
+        agent.learn_transition(obs, a, r, obs2, term, info2, info)
         assert agent.q[g, k, a] != before  # the real row is always updated
-        s, g, k = s2, g2, k2
+        obs, info = obs2, info2
     assert info2["counters"] == (4,) and (0, (4,)) in agent.configurations
 
 
@@ -209,7 +210,8 @@ def test_ground_observations_without_a_model_are_numbered_on_first_sight():
     env = CrossProduct(Corridor(slip=0.0), LeftThenRight(), CorridorLF(), max_steps=30)
     agent = CounterfactualQLearningAgent(env, seed=0)
     agent.learn(total_timesteps=3000)
-    assert sorted(agent._ground_ids.values()) == list(range(7))  # 7 cells, dense ids
+    # an internal invariant (no public view of the numbering): 7 cells, dense ids
+    assert sorted(agent._ground_ids.values()) == list(range(7))
     assert agent.q.shape[0] >= 7
 
 
@@ -243,10 +245,11 @@ def test_terminal_rows_do_not_bootstrap_but_truncation_does():
     agent = QLearningAgent(term_env, learning_rate=1.0, seed=0)
     obs, info = term_env.reset(seed=0)
     for _ in range(3):  # right, right, right: 3 -> 6, the goal
-        s, g, k = agent._indices(obs, info)
+        before, before_info = obs, info
         obs, r, term, _, info = term_env.step(1)
     assert term and r == 1.0
-    agent._learn_step(s, g, k, 1, r, *agent._indices(obs, info), True, info)
+    g, k = agent.q_index(before, before_info)
+    agent.learn_transition(before, 1, r, obs, True, info, before_info)
     assert agent.q[g, k, 1] == 1.0  # terminal: no bootstrap
 
 
@@ -255,12 +258,12 @@ def test_ground_termination_ends_every_counterfactual_row():
     env = CrossProduct(Corridor(slip=0.0, terminal_at=4), LeftThenRight(), lf, max_steps=30)
     agent = CounterfactualQLearningAgent(env, learning_rate=1.0, seed=0)
     obs, info = env.reset(seed=0)
-    s, g, k = agent._indices(obs, info)
+    g, _ = agent.q_index(obs, info)
     obs2, r, term, _, info2 = env.step(1)  # 3 -> 4: the ground env terminates
-    s2, g2, k2 = agent._indices(obs2, info2)
     assert term and not env.machine.is_terminal(info2["machine_state"])
-    agent._learn_step(s, g, k, 1, float(r), s2, g2, k2, True, info2)
-    _, _, _, rewards, _, infos = env.generate_counterfactual_experience(s, 1, s2)
+    agent.learn_transition(obs, 1, r, obs2, True, info2, info)
+    _, _, _, rewards, _, infos = env.generate_counterfactual_experience(
+        env.to_ground_obs(obs), 1, env.to_ground_obs(obs2))
     assert np.allclose(agent.q[g, row_ids(agent, infos), 1], rewards)  # no bootstrap anywhere
 
 
@@ -269,7 +272,7 @@ def test_predict_and_evaluate():
     agent = CounterfactualQLearningAgent(env, seed=0)
     assert steps_to_optimal(agent, 15, OFFICE_BUDGET["Coffee"]) is not None
     obs, info = env.reset(seed=0)
-    row = agent.q[agent._indices(obs, info)[1:]]
+    row = agent.q[agent.q_index(obs, info)]
     best = set(np.flatnonzero(row == row.max()).tolist())
     assert {agent.predict(obs, deterministic=True)[0] for _ in range(20)} <= best  # decoded from the observation
     assert {agent.predict(obs, info=info, deterministic=True)[0] for _ in range(20)} <= best  # or read from info

@@ -52,7 +52,6 @@ and 0.88 on CraftWorld, where counterfactual Q-learning reaches 1.
 
 from __future__ import annotations
 
-import numbers
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,6 +59,7 @@ import gymnasium as gym
 import numpy as np
 
 from crm.agents.tabular import QLearningAgent
+from crm.automaton.checks import is_real
 
 __all__ = ["HRMAgent", "Option"]
 
@@ -143,7 +143,7 @@ class HRMAgent(QLearningAgent):
                              f"{option_learning!r}")
         self.option_learning = option_learning
         for name, value in (("r_max", r_max), ("r_min", r_min)):
-            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+            if not is_real(value) or not (
                     np.isfinite(value)):
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
         if r_max < r_min:

@@ -28,7 +28,6 @@ vectorised numpy update.
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Hashable
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -40,6 +39,7 @@ from tqdm.auto import tqdm
 
 from crm._cache import ByteCache
 from crm._compat import old_predict_info, warn_deprecated
+from crm.automaton.checks import is_int, is_real
 from crm.crossproduct import CrossProduct
 from crm.errors import CRMError, ObservationError
 from crm.wrappers import counterfactual_wrapper_problem
@@ -119,7 +119,7 @@ class History:
         window = every if window is None else window
         if every < 1 or window < 1:
             raise ValueError(f"every and window must be positive, got {every} and {window}")
-        rewards = self.task_rewards if task else self.rewards
+        rewards = self.task_rewards if task and self.task_rewards is not None else self.rewards
         total = np.concatenate([[0.0], np.cumsum(rewards)])
         at = np.arange(every, len(self.rewards) + 1, every)
         start = np.maximum(at - window, 0)
@@ -128,7 +128,9 @@ class History:
 
 def _ground_of(env: gym.Env) -> gym.Env:
     """The ground env of a (possibly wrapped) cross-product, itself unwrapped."""
-    return env.unwrapped.ground_env.unwrapped
+    cp = env.unwrapped
+    assert isinstance(cp, CrossProduct)
+    return cp.ground_env.unwrapped
 
 
 class QLearningAgent:
@@ -195,11 +197,11 @@ class QLearningAgent:
             ("learning_rate", learning_rate, 0.0, 1.0),
             ("discount_factor", discount_factor, 0.0, 1.0),
         ):
-            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+            if not is_real(value) or not (
                 low <= value <= high
             ):
                 raise ValueError(f"{name} must be a number in [{low}, {high}], got {value!r}")
-        if isinstance(initial_q, bool) or not isinstance(initial_q, numbers.Real) or not (
+        if not is_real(initial_q) or not (
             np.isfinite(initial_q)
         ):
             raise ValueError(f"initial_q must be a finite number, got {initial_q!r}")
@@ -229,7 +231,7 @@ class QLearningAgent:
             )
         self._discrete_start = int(space.start) if isinstance(space, spaces.Discrete) else None
         n_ground = getattr(ground, "n_states", None) if self._obs_to_index is not None else None
-        if self._discrete_start is not None:
+        if isinstance(space, spaces.Discrete):
             n_ground = int(space.n)
         self._ground_ids: dict[Hashable, int] = {}
         self._config_ids: dict[tuple[int, tuple[int, ...]], int] = {}
@@ -276,6 +278,27 @@ class QLearningAgent:
         grown = np.full(shape, self.initial_q)
         grown[:n_g, :n_k] = self.q
         self.q = grown
+
+    def q_index(self, observation: Any, info: dict | None = None) -> tuple[int, int]:
+        """``(ground index, configuration id)`` of an observation: its row is ``q[g, k]``.
+
+        An observation or configuration not seen before gets a new id (the table grows).
+
+        Args:
+            observation: an observation of the env.
+            info: its info dict; needed when the env uses a custom observation encoding.
+
+        Example:
+            >>> from gridworlds.office import make_office_task
+            >>> env = make_office_task("Coffee")
+            >>> agent = QLearningAgent(env, seed=0)
+            >>> obs, info = env.reset(seed=0)
+            >>> g, k = agent.q_index(obs, info)
+            >>> agent.q[g, k].tolist()        # the start's action values, before learning
+            [2.0, 2.0, 2.0, 2.0]
+        """
+        _, g, k = self._indices(observation, info)
+        return g, k
 
     def _indices(self, obs: Any, info: dict | None) -> tuple[Any, int, int]:
         """``(ground obs, ground index, configuration id)`` of a cross-product observation."""
@@ -325,7 +348,7 @@ class QLearningAgent:
         """
         old_info = old_predict_info(type(self).__name__, state)
         if old_info is not None:
-            return self._policy_action(observation, old_info, 0.0)
+            return self._policy_action(observation, old_info, 0.0)  # type: ignore[return-value]
         return self._policy_action(observation, info, 0.0 if deterministic else self.epsilon), None
 
     def _policy_action(self, obs: Any, info: dict | None, epsilon: float) -> int:
@@ -344,6 +367,36 @@ class QLearningAgent:
         column = self.q[g, :, a]  # a view: fancy indexing of one axis is the cheap kind
         bootstrap = self.q[g2].max(axis=-1)[k2] * (1 - done)
         column[k] += self.learning_rate * (r + self.discount_factor * bootstrap - column[k])
+
+    def learn_transition(
+        self,
+        observation: Any,
+        action: Any,
+        reward: float,
+        next_observation: Any,
+        terminated: bool,
+        next_info: dict[str, Any],
+        info: dict | None = None,
+    ) -> None:
+        """Learn from one step of the env, exactly as :meth:`learn` does after each step.
+
+        For a loop of your own: ``reset``, then for each step ``predict``, ``env.step`` and
+        this call (a counterfactual agent updates every configuration's row here).
+
+        Args:
+            observation: the observation the action was taken in.
+            action: the action, in the env's action space.
+            reward: the step's reward.
+            next_observation: the observation the step returned.
+            terminated: the step's ``terminated`` (no bootstrap past it).
+            next_info: the step's info dict (a counterfactual agent reads
+                ``ground_terminated`` from it).
+            info: ``observation``'s info dict; needed for a custom observation encoding.
+        """
+        s, g, k = self._indices(observation, info)
+        s2, g2, k2 = self._indices(next_observation, next_info)
+        self._learn_step(s, g, k, int(action) - self._action_start, float(reward), s2, g2, k2,
+                         bool(terminated), next_info)
 
     def _learn_step(self, s, g, k, a, r, s2, g2, k2, terminated, info) -> None:
         self._update(g, k, a, r, g2, k2, terminated)
@@ -377,12 +430,15 @@ class QLearningAgent:
 
     def _run(self, learn: bool, episodes: int | None, steps: int | None, bar: bool) -> History:
         for name, value in (("total_episodes", episodes), ("total_timesteps", steps)):
-            if value is not None and (isinstance(value, bool) or not isinstance(
-                    value, numbers.Integral) or value < 1):
+            if value is not None and (not is_int(value) or value < 1):
                 raise ValueError(f"{name} must be a positive integer or None, got {value!r}")
         if episodes is None and steps is None:
             raise ValueError("give total_timesteps, total_episodes or both")
-        returns, lengths, rewards, task_rewards, task_returns = [], [], [], [], []
+        returns: list[float] = []
+        lengths: list[int] = []
+        rewards: list[float] = []
+        task_rewards: list[float] = []
+        task_returns: list[float] = []
         t = 0
         with tqdm(total=steps if steps is not None else episodes, disable=not bar,
                   unit="step" if steps is not None else "episode", leave=False,
@@ -398,9 +454,9 @@ class QLearningAgent:
                 progress.update(n if steps is not None else 1)
         if learn:
             self.num_timesteps += t
-        lengths = np.array(lengths, dtype=np.int64)
+        length_array = np.array(lengths, dtype=np.int64)
         shaped = self.cp.reward_shaping is not None
-        return History(np.array(returns, dtype=np.float64), lengths, np.cumsum(lengths),
+        return History(np.array(returns, dtype=np.float64), length_array, np.cumsum(length_array),
                        np.array(rewards, dtype=np.float64),
                        np.array(task_returns, dtype=np.float64) if shaped else None,
                        np.array(task_rewards, dtype=np.float64) if shaped else None)

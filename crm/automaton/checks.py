@@ -24,7 +24,14 @@ import numpy as np
 
 from crm.errors import CounterError, MachineDefinitionError, RewardError
 
-__all__ = ["check_reward_signature", "counter_tuple", "is_int", "reward_value", "vocabulary_of"]
+__all__ = [
+    "check_reward_signature",
+    "counter_tuple",
+    "is_int",
+    "is_real",
+    "reward_value",
+    "vocabulary_of",
+]
 
 
 def is_int(value: Any) -> bool:
@@ -35,6 +42,19 @@ def is_int(value: Any) -> bool:
         (True, True, False, False)
     """
     return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def is_real(value: Any) -> bool:
+    """A real number that is not a bool (numpy numbers included; NaN and inf too).
+
+    A function rather than ``isinstance(value, numbers.Real)`` at the call site: a type
+    checker reads that test on a ``float`` argument as always false.
+
+    Example:
+        >>> is_real(0.5), is_real(np.float32(2)), is_real(3), is_real(True), is_real("1")
+        (True, True, True, False, False)
+    """
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
 def counter_tuple(values: Any, what: str) -> tuple[int, ...]:
@@ -152,7 +172,7 @@ def reward_value(value: Any) -> float | None:
     """
     if isinstance(value, np.ndarray) and value.size == 1 and value.dtype.kind in "iuf":
         value = value.reshape(())[()]
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+    if not is_real(value):
         return None
     value = float(value)
     return value if math.isfinite(value) else None
