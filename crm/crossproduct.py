@@ -26,7 +26,6 @@
 from __future__ import annotations
 
 import enum
-import numbers
 from collections.abc import Callable, Sequence
 from typing import Any, ClassVar, NamedTuple
 
@@ -35,7 +34,7 @@ import numpy as np
 from gymnasium import spaces
 
 from crm._cache import ByteCache
-from crm.automaton.checks import counter_tuple
+from crm.automaton.checks import counter_tuple, is_int
 from crm.automaton.machine import Machine
 from crm.errors import (
     CounterError,
@@ -271,7 +270,7 @@ class CrossProduct(gym.Env):
                 "decorate its detector methods with @event (from crm.label import event)"
             )
         if max_steps is not None and not (
-            isinstance(max_steps, numbers.Integral) and not isinstance(max_steps, bool)
+            is_int(max_steps)
             and max_steps >= 1
         ):
             raise CRMError(f"max_steps must be a positive integer or None, got {max_steps!r}")
@@ -298,7 +297,7 @@ class CrossProduct(gym.Env):
                 f"cannot flatten a {type(ground_space).__name__} observation space; override "
                 "_get_obs, _to_ground_obs and observation_space"
             ) from err
-        self._n_ground = int(np.prod(flat.shape))
+        self._n_ground = int(np.prod(flat.shape or ()))
         self._n_states = len(machine.states)
         self._n_counters = machine.n_counters
         self._eye = np.eye(self._n_states, dtype=np.float32)
@@ -310,6 +309,7 @@ class CrossProduct(gym.Env):
             if self._custom_obs:
                 self.observation_space = self._infer_custom_space()
             else:
+                assert isinstance(flat, spaces.Box)  # flatten_space of a flattenable space
                 low = np.concatenate(
                     [flat.low.astype(np.float32), np.zeros(self._n_states + self._n_counters)]
                 )
@@ -400,7 +400,7 @@ class CrossProduct(gym.Env):
             if not isinstance(ground_obs, np.ndarray):
                 ground_obs = np.asarray(ground_obs)
             return ground_obs if ground_obs.ndim == 1 else ground_obs.reshape(-1)
-        return spaces.flatten(self._ground_space, ground_obs)
+        return np.asarray(spaces.flatten(self._ground_space, ground_obs))
 
     def _get_obs(self, ground_obs: Any, u: int, c: tuple[int, ...]) -> np.ndarray:
         """Encode a ground observation and a machine configuration as one observation."""
@@ -457,7 +457,9 @@ class CrossProduct(gym.Env):
 
     __str__ = __repr__  # gymnasium.Env's __str__ would hide it behind "<CrossProduct instance>"
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset the ground env (``seed`` and ``options`` are passed on) and the machine.
 
         The initial observation's events are not fed to the machine.
@@ -483,7 +485,7 @@ class CrossProduct(gym.Env):
         info.update(events=frozenset(), machine_state=self.u, counters=self.c)
         return self._get_obs(ground_obs, self.u, self.c), info
 
-    def step(self, action: Any):
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Step the ground env, label the transition once, and step the machine.
 
         Returns:
@@ -549,11 +551,11 @@ class CrossProduct(gym.Env):
             self._ground_obs = None if terminated else s_next
         return self._get_obs(s_next, u, next_c), reward, terminated, truncated, info
 
-    def render(self):
+    def render(self) -> Any:
         """The ground env's rendering."""
         return self.ground_env.render()
 
-    def close(self):
+    def close(self) -> None:
         """Close the ground env."""
         self.ground_env.close()
         super().close()
@@ -601,12 +603,13 @@ class CrossProduct(gym.Env):
         else:
             self._check_transition(ground_obs, action, next_ground_obs)
             label = self._encode(self.lf(ground_obs, action, next_ground_obs))
-        batch = self._cf_cache.get(label) or self._cf_batch(label)
+        batch: _Batch = self._cf_cache.get(label) or self._cf_batch(label)
         ground_terminated = bool(ground_terminated)
         obs, next_obs, rewards = self._rows(batch, ground_obs, action, next_ground_obs,
                                             ground_terminated)
         actions = np.repeat(np.asarray(action)[None], len(rewards), axis=0)
         dones = np.ones_like(batch.dones) if ground_terminated else batch.dones.copy()
+        assert batch.infos is not None  # counterfactual batches carry their configurations
         return obs, actions, next_obs, rewards, dones, batch.infos
 
     def _check_transition(self, s: Any, a: Any, s_next: Any) -> None:

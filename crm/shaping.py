@@ -43,13 +43,13 @@ then solves the shaped task. The unshaped reward stays in ``info["unshaped_rewar
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from crm.automaton.checks import is_real
 from crm.automaton.machine import Machine
 from crm.errors import CRMError
 
@@ -60,7 +60,7 @@ Configuration = tuple[int, tuple[int, ...]]
 
 def _check_discount(name: str, value: Any, allow_one: bool) -> float:
     high_ok = (lambda v: v <= 1.0) if allow_one else (lambda v: v < 1.0)
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+    if not is_real(value) or not (
             0.0 <= value and high_ok(value)):
         interval = "[0, 1]" if allow_one else "[0, 1)"
         raise ValueError(f"{name} must be a number in {interval}, got {value!r}")

@@ -30,12 +30,12 @@ None
 from __future__ import annotations
 
 import math
-import numbers
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
+from crm.automaton.checks import is_real
 from crm.errors import CRMError
 
 __all__ = [
@@ -196,7 +196,7 @@ class ScaleReward(gym.Wrapper):
     transforms_counterfactual_rows: ClassVar[bool] = True
 
     def __init__(self, env: gym.Env, scale: float) -> None:
-        if isinstance(scale, bool) or not isinstance(scale, numbers.Real) or not math.isfinite(
+        if not is_real(scale) or not math.isfinite(
             scale
         ):
             raise CRMError(f"scale must be a finite number, got {scale!r}")

@@ -156,6 +156,8 @@ class Machine:
 
     #: initial machine state; override as a class attribute, a property or ``u_0=``.
     u_0: int = 0
+    #: initial counters, set by construction (``()`` for a reward machine).
+    c_0: tuple[int, ...]
     #: optional display names of states for drawings, e.g. ``{-1: "done", -2: "fail"}``.
     state_names: Mapping[int, str] = {}
     _counting = False
@@ -1207,8 +1209,8 @@ class CountingRewardMachine(Machine):
     """
 
     _counting = True
-    #: initial counters; ``None`` means zeros.
-    c_0: tuple[int, ...] | None = None
+    #: initial counters; ``None`` (the class default) means zeros: construction sets a tuple.
+    c_0: tuple[int, ...] = None  # type: ignore[assignment]
     #: counters above this are not explored by the default configuration search.
     counter_bound: int | None = None
     #: most configurations the configuration search (or a sampler) may give.
