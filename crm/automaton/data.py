@@ -191,9 +191,10 @@ def machine_from_dict(
         )
     rewards = dict(rewards or {})
     kind = data.get("kind")
-    target_cls = {"rm": RewardMachine, "crm": CountingRewardMachine}.get(kind)
-    if target_cls is None:
+    if kind not in ("rm", "crm"):
         raise MachineDefinitionError(f"machine data has kind {kind!r}; expected 'rm' or 'crm'")
+    kind = str(kind)
+    target_cls = RewardMachine if kind == "rm" else CountingRewardMachine
     if cls is not None and cls is not Machine:
         if not issubclass(cls, target_cls):
             raise MachineDefinitionError(

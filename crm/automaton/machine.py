@@ -190,7 +190,7 @@ class Machine:
         if c_0 is not None:
             self._set("c_0", counter_tuple(c_0, f"{type(self).__name__}: c_0"), given=True)
         if counter_bound is not None:
-            self.counter_bound = counter_bound
+            self.counter_bound: int | None = counter_bound
         delta_u = self._read("state_transitions", state_transitions)
         delta_r = self._read("reward_transitions", reward_transitions)
         delta_c = self._read("counter_updates", counter_updates) if self._counting else None
@@ -315,7 +315,7 @@ class Machine:
     def _get_reward_transitions(self) -> dict:
         return self._dicts_from_edge_hook()[1]
 
-    def _get_counter_updates(self) -> dict:
+    def _get_counter_updates(self) -> dict | None:
         return self._dicts_from_edge_hook()[2]
 
     def _dicts_from_edge_hook(self) -> tuple[dict, dict, dict | None]:
@@ -663,7 +663,7 @@ class Machine:
             for edge in self._edges_from(ui, pattern):
                 if self.edge_target[edge] >= n_u:
                     continue
-                choices = []
+                choices: list[tuple[int, ...]] = []
                 for i, delta in enumerate(self.edge_update[edge]):
                     positive = pattern >> i & 1
                     if delta > 0 or (positive and delta == 0):
@@ -941,7 +941,7 @@ class Machine:
             formula 'NOT A', returned None; a reward callable returns a finite number
         """
         e = self._flat_edges[edge]
-        value = e.reward(s, a, s_prime)
+        value = e.reward(s, a, s_prime)  # type: ignore[operator]  # constants are ConstantReward
         if type(value) is float and value - value == 0.0:  # the usual case: a finite float
             return value
         checked = reward_value(value)
@@ -983,7 +983,9 @@ class Machine:
         if cached is None:
             limit = int(getattr(self, "max_configurations", MAX_CONFIGURATIONS))
             n_u = len(self.nonterminal_states)
-            u_idx, counters, seen = [], [], set()
+            u_idx: list[int] = []
+            counters: list[tuple[int, ...]] = []
+            seen: set[tuple[int, tuple[int, ...]]] = set()
             for item in self.counterfactual_configurations():
                 if len(seen) >= limit:
                     raise CounterError(
