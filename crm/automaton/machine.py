@@ -156,6 +156,8 @@ class Machine:
 
     #: initial machine state; override as a class attribute, a property or ``u_0=``.
     u_0: int = 0
+    #: initial counters, set by construction (``()`` for a reward machine).
+    c_0: tuple[int, ...]
     #: optional display names of states for drawings, e.g. ``{-1: "done", -2: "fail"}``.
     state_names: Mapping[int, str] = {}
     _counting = False
@@ -188,7 +190,7 @@ class Machine:
         if c_0 is not None:
             self._set("c_0", counter_tuple(c_0, f"{type(self).__name__}: c_0"), given=True)
         if counter_bound is not None:
-            self.counter_bound = counter_bound
+            self.counter_bound: int | None = counter_bound
         delta_u = self._read("state_transitions", state_transitions)
         delta_r = self._read("reward_transitions", reward_transitions)
         delta_c = self._read("counter_updates", counter_updates) if self._counting else None
@@ -313,7 +315,7 @@ class Machine:
     def _get_reward_transitions(self) -> dict:
         return self._dicts_from_edge_hook()[1]
 
-    def _get_counter_updates(self) -> dict:
+    def _get_counter_updates(self) -> dict | None:
         return self._dicts_from_edge_hook()[2]
 
     def _dicts_from_edge_hook(self) -> tuple[dict, dict, dict | None]:
@@ -661,7 +663,7 @@ class Machine:
             for edge in self._edges_from(ui, pattern):
                 if self.edge_target[edge] >= n_u:
                     continue
-                choices = []
+                choices: list[tuple[int, ...]] = []
                 for i, delta in enumerate(self.edge_update[edge]):
                     positive = pattern >> i & 1
                     if delta > 0 or (positive and delta == 0):
@@ -939,7 +941,7 @@ class Machine:
             formula 'NOT A', returned None; a reward callable returns a finite number
         """
         e = self._flat_edges[edge]
-        value = e.reward(s, a, s_prime)
+        value = e.reward(s, a, s_prime)  # type: ignore[operator]  # constants are ConstantReward
         if type(value) is float and value - value == 0.0:  # the usual case: a finite float
             return value
         checked = reward_value(value)
@@ -981,7 +983,9 @@ class Machine:
         if cached is None:
             limit = int(getattr(self, "max_configurations", MAX_CONFIGURATIONS))
             n_u = len(self.nonterminal_states)
-            u_idx, counters, seen = [], [], set()
+            u_idx: list[int] = []
+            counters: list[tuple[int, ...]] = []
+            seen: set[tuple[int, tuple[int, ...]]] = set()
             for item in self.counterfactual_configurations():
                 if len(seen) >= limit:
                     raise CounterError(
@@ -1207,8 +1211,8 @@ class CountingRewardMachine(Machine):
     """
 
     _counting = True
-    #: initial counters; ``None`` means zeros.
-    c_0: tuple[int, ...] | None = None
+    #: initial counters; ``None`` (the class default) means zeros: construction sets a tuple.
+    c_0: tuple[int, ...] = None  # type: ignore[assignment]
     #: counters above this are not explored by the default configuration search.
     counter_bound: int | None = None
     #: most configurations the configuration search (or a sampler) may give.
