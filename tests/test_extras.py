@@ -21,6 +21,8 @@ from crm.errors import MissingExtraError
 
 ROOT = Path(__file__).resolve().parents[1]
 DEEP = ("torch", "stable_baselines3", "pymunk", "rich")
+#: what ``pip install crm-rl`` leaves out: the deep track and the extra ``experiments``
+LIGHT = (*DEEP, "scipy", "pandas", "optuna", "rliable", "ray", "minigrid")
 
 
 def _run_without(modules: tuple[str, ...], code: str) -> subprocess.CompletedProcess:
@@ -58,7 +60,9 @@ def test_tabular_track_works_without_the_deep_extra():
 @pytest.mark.parametrize("code, extra, missing", [
     ("import crm.agents.sb3.dqn", "deep", "torch, stable_baselines3"),
     ("from crm.agents.sb3 import CounterfactualSAC", "deep", "torch, stable_baselines3"),
-    ("import crm.experiments.cli", "experiments", "torch, stable_baselines3"),
+    ("import crm.experiments.runs", "deep", "torch, stable_baselines3"),
+    ("from crm.experiments import sweep", "deep", "torch, stable_baselines3"),
+    ("from crm.experiments import tune", "deep", "torch, stable_baselines3"),
     ("import gridworlds, gymnasium; gymnasium.make(gridworlds.puck.ENV_IDS[0])", "deep",
      "pymunk"),
 ])
@@ -100,3 +104,48 @@ def test_jupyter_lab_is_installed_by_the_dev_setup():
 
     proc = subprocess.run([str(exe), "--version"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip()[:1].isdigit(), proc.stderr
+
+
+def test_the_command_line_runs_the_tabular_experiments_on_the_light_install(tmp_path):
+    """``crm run office`` (and the other tabular experiments) need no deep module."""
+    proc = _run_without(LIGHT, f"""
+        import os
+        os.environ["CRM_FAST"] = "1"
+        from crm.experiments.cli import main
+
+        out = {str(tmp_path)!r}
+        assert main(["run", "office", "--seeds", "1", "--steps", "400", "--every", "200",
+                     "--no-progress", "--out", out + "/office"]) == 0
+        assert main(["run", "office-jair", "--seeds", "1", "--steps", "400", "--methods",
+                     "ql,crm", "--experiments", "single", "--no-progress",
+                     "--out", out + "/office-jair"]) == 0
+        assert main(["run", "puck-rm", "--help"]) == 0  # the options show without the extra
+        heavy = sorted(m for m in ("torch", "stable_baselines3", "scipy", "pandas", "optuna")
+                       if sys.modules[m] is not None)
+        print("ok", heavy)
+    """)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.split()[-2:] == ["ok", "[]"], proc.stdout[-2000:]
+    assert (tmp_path / "office" / "curves.csv").is_file()
+
+
+@pytest.mark.parametrize("argv, command, missing", [
+    (["run", "puck-rm", "--seeds", "1"], "crm run puck-rm",
+     "torch, stable_baselines3, scipy"),
+    (["run", "puck-crm", "--report-only"], "crm run puck-crm",
+     "torch, stable_baselines3, scipy"),
+    (["tune", "puck-rm", "--algo", "DQN", "--trials", "1"], "crm tune",
+     "torch, stable_baselines3, scipy, optuna"),
+])
+def test_a_deep_command_on_the_light_install_says_which_extra_in_one_line(argv, command,
+                                                                          missing):
+    proc = _run_without(LIGHT, f"""
+        from crm.experiments.cli import main
+
+        print("status", main({argv!r}))
+    """)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.split() == ["status", "1"], proc.stdout
+    assert proc.stderr == (f'{command} needs {missing}, which are not installed: pip install '
+                           f'"crm-rl[experiments]" (or, in a checkout, pip install -e '
+                           f'".[experiments]")\n'), proc.stderr  # one line, no traceback

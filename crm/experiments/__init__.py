@@ -13,8 +13,12 @@ Ray), :mod:`~crm.experiments.results` (curves per algorithm, CSV),
 (Optuna), :mod:`~crm.experiments.tabular` (``crm run office`` / ``letter``),
 :mod:`~crm.experiments.jair` (the JAIR protocol: ``crm run office-jair`` / ``craft-jair``) and
 :mod:`~crm.experiments.cli`.
+
+What each part needs: the command line, the tabular experiments (``crm run office`` /
+``letter`` / ``office-jair`` / ``craft-jair``) and :mod:`~crm.experiments.cases` work on the
+light install (``pip install crm-rl``); the PuckWorld case studies (``runs``, ``sweep``,
+``report``, ``tune``, ``crm run puck-rm`` / ``puck-crm``, ``crm tune``) need the extra
+``crm-rl[experiments]`` (PyTorch, Stable-Baselines3, SciPy, Optuna), and without it they raise
+:class:`~crm.errors.MissingExtraError` naming it. So this package imports nothing at all: each
+module imports what it needs.
 """
-
-from crm._extras import require
-
-require("crm.experiments", "experiments", "torch", "stable_baselines3")

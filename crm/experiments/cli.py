@@ -20,6 +20,11 @@ gets ``curves.csv``, ``summary.md`` and figures (:mod:`crm.experiments.report`).
 ``crm tune puck-rm --algo CounterfactualDQN --trials 20`` runs an Optuna study
 (:mod:`crm.experiments.tune`) in a SQLite file that several processes can share.
 
+The command line and the tabular experiments work on the light install (``pip install
+crm-rl``); the case studies and ``crm tune`` need ``crm-rl[experiments]`` (PyTorch,
+Stable-Baselines3, SciPy, Optuna), imported only when such a command runs: without them the
+command prints one line naming the extra to install and exits with status 1.
+
 >>> sorted(EXPERIMENTS)
 ['craft-jair', 'letter', 'office', 'office-jair', 'puck-crm', 'puck-rm']
 >>> main(["run", "office", "--help"])  # doctest: +ELLIPSIS
@@ -37,12 +42,17 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from crm.errors import closest
+from crm._extras import require
+from crm.errors import MissingExtraError, closest
 from crm.experiments.cases import CASES, CaseStudy, fast_mode, get_case
 from crm.experiments.jair import JairExperiment
 from crm.experiments.tabular import LETTER, OFFICE, positive_int
 
 __all__ = ["EXPERIMENTS", "CaseStudyExperiment", "Experiment", "main"]
+
+
+#: what the case studies import beyond the light install (all in the extra ``experiments``).
+CASE_STUDY_MODULES: tuple[str, ...] = ("torch", "stable_baselines3", "scipy")
 
 
 def _no_arguments(parser: argparse.ArgumentParser) -> None:
@@ -182,6 +192,7 @@ class CaseStudyExperiment:
         parser.add_argument("--no-progress", action="store_true", help="no progress display")
 
     def __call__(self, args: argparse.Namespace) -> int:
+        require(f"crm run {self.study.name}", "experiments", *CASE_STUDY_MODULES)
         from crm.experiments.report import write_report
         from crm.experiments.sweep import Sweep, SweepError, run_sweep
 
@@ -251,6 +262,7 @@ def _tune_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _tune(args: argparse.Namespace) -> int:
+    require("crm tune", "experiments", *CASE_STUDY_MODULES, "optuna")
     from crm.experiments import tune
 
     case = args.case
@@ -314,7 +326,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Returns:
         The exit status: the experiment's, 0 after ``--help``, 2 after a usage error (whose
-        message goes to stderr).
+        message goes to stderr), 1 when the command needs an extra that is not installed
+        (:class:`~crm.errors.MissingExtraError`, whose message, naming the extra, goes to
+        stderr).
 
     Example:
         >>> main(["run", "--help"])  # doctest: +ELLIPSIS
@@ -343,7 +357,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exit_:  # --help and usage errors
         return int(exit_.code or 0)
-    return args.run(args)
+    try:
+        return args.run(args)
+    except MissingExtraError as exc:  # a deep command on the light install: one line, no trace
+        print(exc if str(exc).startswith("crm ") else f"crm: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -20,10 +20,15 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
 
-from crm.experiments.agents import AgentConfig, agent_config, build_model
-from crm.experiments.cases import CaseStudy, Evaluation, algorithm_label, get_case
+from crm._extras import require
+
+require("crm.experiments.runs (the PuckWorld case studies)", "deep", "torch", "stable_baselines3")
+
+from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
+
+from crm.experiments.agents import AgentConfig, agent_config, build_model  # noqa: E402
+from crm.experiments.cases import CaseStudy, Evaluation, algorithm_label, get_case  # noqa: E402
 
 __all__ = [
     "METRICS",

@@ -117,6 +117,9 @@ def bootstrap_ci(samples: Sequence[np.ndarray], statistic: Callable, reps: int =
         >>> float(value[0]), bool(low[0] < value[0] < high[0])
         (4.5, True)
     """
+    from crm._extras import require
+
+    require("crm.experiments.stats.bootstrap_ci", "experiments", "scipy")
     from scipy import stats
 
     data = [_matrix(s) for s in samples]
