@@ -97,3 +97,38 @@ def test_title_first_and_exercises_section(path):
     assert any(re.match(r"#{1,3}\s+Exercises\b", h) for h in headings), (
         f"{path.name}: no '## Exercises' section"
     )
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_estimated_time_and_further_reading(path):
+    """Each chapter says how long it takes (under its title) and ends with further reading."""
+    cells = _load(path)["cells"]
+    assert re.search(r"\bTime\b\W*\s*about", _source(cells[0])), (
+        f"{path.name}: the first cell must give an estimated time ('Time: about N minutes')"
+    )
+    readings = [c for c in cells if c["cell_type"] == "markdown"
+                and re.match(r"##\s+Further reading\b", _source(c).lstrip())]
+    assert len(readings) == 1, f"{path.name}: no '## Further reading' cell"
+    assert _source(readings[0]).count("\n* ") >= 2, f"{path.name}: further reading lists < 2 items"
+
+
+#: chapters whose figures are drawn for the book's text width (688 px: a figure at most 6.8 in
+#: wide at matplotlib's 100 dpi is shown at full size, not shrunk)
+BOOK_WIDTH_CHAPTERS = ("06",)
+
+
+@pytest.mark.parametrize("path", [p for p in NOTEBOOKS if p.name[:2] in BOOK_WIDTH_CHAPTERS],
+                         ids=lambda p: p.name)
+def test_figures_fit_the_book_width(path):
+    import base64
+    import struct
+
+    widths = []
+    for cell in _load(path)["cells"]:
+        for out in cell.get("outputs", []):
+            png = out.get("data", {}).get("image/png")
+            if png:
+                header = base64.b64decode("".join(png)[:64])
+                widths.append(struct.unpack(">I", header[16:20])[0])  # the PNG's IHDR width
+    assert widths, f"{path.name}: no figures committed (executed with a non-inline backend?)"
+    assert max(widths) <= 700, f"{path.name}: figures {widths} px wide; the book shows 688 px"
