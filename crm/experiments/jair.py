@@ -29,6 +29,16 @@ CraftWorld map) and returns :class:`ProtocolCurves`; :func:`run_one` runs one of
 :func:`normalised_curve` turns recorded episodes into a curve, :func:`read_published_curve`
 reads the paper's summary files for comparison.
 
+The agents' defaults are the JAIR code's settings for its grid worlds (``reward_machines``:
+``rl_agents/qlearning/defaults.py`` and ``rl_agents/hrm/defaults.py``, loaded by ``run.py``;
+``cmd_util.py``; ``envs/__init__.py``): learning rate 0.5, epsilon 0.1, gamma 0.9, HRM
+``r_max = 1``, ``r_min = 0`` and a controller learning rate of 0.5, episodes of at most 1000
+steps. One setting is not our agents' default: their Q-learning and CRM started from
+initial Q 1.0 when the published curves were made (HRM from 2.0, our agents' default), so
+:class:`JairExperiment` uses :data:`JAIR_AGENT_KWARGS` unless ``--initial-q`` is given; with
+2.0 our office CRM is 7k steps later than theirs, with 1.0 it matches (the JAIR section of
+``benchmarks/README.md``, ``benchmarks/jair/factors.py``).
+
 Two engines run the same protocol: ``engine="single"`` trains one agent per run
 (:mod:`crm.agents.tabular`, :mod:`crm.agents.hrm`); ``engine="batched"`` (the default when
 the task sets can be batched, i.e. have ``make_vector``) trains every run of every given
@@ -72,6 +82,7 @@ from crm.crossproduct import CrossProduct
 
 __all__ = [
     "EXPERIMENTS",
+    "JAIR_AGENT_KWARGS",
     "METHODS",
     "WINDOWS",
     "JairExperiment",
@@ -88,6 +99,17 @@ __all__ = [
 
 #: the methods of the paper's tabular experiments.
 METHODS = ("ql", "ql-rs", "crm", "crm-rs", "hrm", "hrm-rs")
+#: the agents' settings of the JAIR runs that differ from this library's agents' defaults,
+#: per family: their tabular Q-learning (QL and CRM) started from Q = 1.0 when the published
+#: curves were made (``reward_machines`` at the commit of its ``results/``:
+#: ``src/rl_agents/qlearning/defaults.py`` and ``qlearning.py``, ``q_init=1.0``; later trees
+#: say 2.0), their HRM from 2.0 (``src/rl_agents/hrm/defaults.py``). ``crm run office-jair``
+#: and ``craft-jair`` use these unless ``--initial-q`` is given; :func:`run_protocol` and
+#: :func:`run_batched` use the agents' own defaults (initial Q 2.0) unless ``agent_kwargs``
+#: says otherwise.
+JAIR_AGENT_KWARGS: dict[str, dict[str, float]] = {"ql": {"initial_q": 1.0},
+                                                 "crm": {"initial_q": 1.0},
+                                                 "hrm": {"initial_q": 2.0}}
 #: the running-mean windows of the paper: (world, multi-task?) -> episodes.
 WINDOWS = {("office", True): 400, ("office", False): 100,
            ("craft", True): 1000, ("craft", False): 100}
@@ -789,7 +811,7 @@ class JairExperiment:
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         """Add ``--methods``, ``--experiments``, ``--seeds``, ``--steps``, ``--maps``,
-        ``--engine``, ``--out``, ``--published``, ``--no-progress``."""
+        ``--initial-q``, ``--engine``, ``--out``, ``--published``, ``--no-progress``."""
         multi = EXPERIMENTS[self.world]
         fast = _fast()
         seeds = 2 if fast else multi.seeds
@@ -809,6 +831,11 @@ class JairExperiment:
             maps = (1, 2) if fast else tuple(range(1, 11))
             parser.add_argument("--maps", type=_int_list, default=maps,
                                 help="CraftWorld maps (default 1-10, the paper's)")
+        parser.add_argument("--initial-q", type=float, default=None,
+                            help="initial Q-value of every learner (default: the JAIR runs', "
+                                 "1.0 for QL and CRM, 2.0 for HRM; 2.0 is this library's "
+                                 "agents' default, which earlier versions of this command "
+                                 "used for every method)")
         parser.add_argument("--engine", choices=("batched", "single"), default="batched",
                             help="batched runs (default) or one agent per run")
         parser.add_argument("--out", type=Path, default=Path("results") / f"{self.world}-jair",
@@ -817,6 +844,23 @@ class JairExperiment:
                             default=Path("benchmarks") / "jair" / "published",
                             help="folder of the paper's summary curves (for the plot)")
         parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+    @staticmethod
+    def agent_kwargs(family: str, args: argparse.Namespace) -> dict[str, float]:
+        """The agents' settings of one family (``"ql"``, ``"crm"`` or ``"hrm"``): JAIR's
+        (:data:`JAIR_AGENT_KWARGS`) unless ``--initial-q`` was given.
+
+        Example:
+            >>> parser = argparse.ArgumentParser()
+            >>> JairExperiment("office").add_arguments(parser)
+            >>> JairExperiment.agent_kwargs("crm", parser.parse_args([]))
+            {'initial_q': 1.0}
+            >>> JairExperiment.agent_kwargs("crm", parser.parse_args(["--initial-q", "2"]))
+            {'initial_q': 2.0}
+        """
+        if getattr(args, "initial_q", None) is not None:
+            return {"initial_q": float(args.initial_q)}
+        return dict(JAIR_AGENT_KWARGS[family])
 
     def task_sets(self, multi_task: bool, args: argparse.Namespace) -> list[TaskSet]:
         """The task sets of one experiment."""
@@ -840,7 +884,9 @@ class JairExperiment:
             "command": "crm run " + f"{self.world}-jair " + " ".join(sys.argv[3:]),
             "methods": list(args.methods), "experiments": list(args.experiments),
             "seeds": args.seeds, "steps": args.steps, "engine": args.engine,
-            "maps": list(getattr(args, "maps", ())), "python": platform.python_version(),
+            "maps": list(getattr(args, "maps", ())),
+            "agent_kwargs": {f: self.agent_kwargs(f, args) for f in ("ql", "crm", "hrm")},
+            "python": platform.python_version(),
             "numpy": np.__version__, "machine": platform.machine(), "batches": [],
             "earlier": earlier}
         results: dict[tuple[str, str], ProtocolCurves] = {}
@@ -859,13 +905,15 @@ class JairExperiment:
             for family in [f for f in families if f]:
                 t0 = time.perf_counter()
                 seeds = range(args.seeds)
+                kwargs = self.agent_kwargs(family[0].removesuffix("-rs"), args)
                 if args.engine == "batched":
                     out = run_batched(sets, family, seeds, args.steps, setting.window,
-                                      n_points=n_points, normalisers=normalisers,
-                                      progress=not args.no_progress)
+                                      agent_kwargs=kwargs, n_points=n_points,
+                                      normalisers=normalisers, progress=not args.no_progress)
                 else:
                     out = {m: run_protocol(sets, m, seeds, args.steps, setting.window,
-                                           n_points=n_points, engine="single")
+                                           agent_kwargs=kwargs, n_points=n_points,
+                                           engine="single")
                            for m in family}
                 seconds = time.perf_counter() - t0
                 record["batches"].append({"experiment": setting.name, "methods": family,

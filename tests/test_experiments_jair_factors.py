@@ -1,0 +1,96 @@
+"""The office gap to JAIR 2022 (issue 10): our agents' defaults are their settings but for
+QL's and CRM's initial Q (1.0 in the JAIR command); the office world's shortest solutions
+are longer than their runs' (so their normalisers cannot be ours); the factor study runs."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import inspect
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from crm.agents import batched, batched_hrm
+from crm.experiments.jair import JAIR_AGENT_KWARGS, JairExperiment, office_task_set
+
+FACTORS = Path(__file__).resolve().parents[1] / "benchmarks" / "jair" / "factors.py"
+
+
+def _factors():
+    spec = importlib.util.spec_from_file_location("jair_factors", FACTORS)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _defaults(cls):
+    return {k: p.default for k, p in inspect.signature(cls.__init__).parameters.items()
+            if p.default is not inspect.Parameter.empty}
+
+
+def test_our_defaults_are_the_jair_settings():
+    # reward_machines: rl_agents/qlearning/defaults.py and rl_agents/hrm/defaults.py
+    # (grid_environment: lr 0.5, epsilon 0.1, q_init 2.0, hrm_lr 0.5), cmd_util.py (gamma 0.9,
+    # r_min 0, r_max 1, no self-loop options), envs/__init__.py (max_episode_steps 1000)
+    for cls in (batched.BatchedQLearningAgent, batched.BatchedCounterfactualQLearningAgent):
+        d = _defaults(cls)
+        assert (d["epsilon"], d["learning_rate"], d["discount_factor"], d["initial_q"]) == (
+            0.1, 0.5, 0.9, 2.0)
+    d = _defaults(batched_hrm.BatchedHRMAgent)
+    assert (d["learning_rate"], d["initial_q"], d["r_max"], d["r_min"]) == (0.5, 2.0, 1.0, 0.0)
+    assert office_task_set().max_steps == 1000
+
+
+def test_the_jair_command_starts_ql_and_crm_from_q_one():
+    # their qlearning defaults at the commit of their results/: q_init 1.0; HRM 2.0
+    assert JAIR_AGENT_KWARGS == {"ql": {"initial_q": 1.0}, "crm": {"initial_q": 1.0},
+                                 "hrm": {"initial_q": 2.0}}
+    parser = argparse.ArgumentParser()
+    JairExperiment("office").add_arguments(parser)
+    args = parser.parse_args([])
+    assert [JairExperiment.agent_kwargs(f, args)["initial_q"] for f in ("ql", "crm", "hrm")] \
+        == [1.0, 1.0, 2.0]
+    ours = parser.parse_args(["--initial-q", "2.0"])  # this library's agents' default
+    assert {JairExperiment.agent_kwargs(f, ours)["initial_q"] for f in ("ql", "crm", "hrm")} \
+        == {2.0}
+
+
+def test_the_jair_office_normalisers_are_not_this_worlds():
+    factors = _factors()
+    ts = office_task_set()
+    shortest = ts.normalisers(epsilon=0.0)  # 1 / the shortest solution's length
+    assert [round(1 / shortest[n]) for n in ts.names] == [15, 29, 29, 30]
+    # their t1 constant beats even the deterministic optimum of this world: their runs had
+    # shorter paths (their monitor logs: 11 steps on t1, 23 on t3)
+    assert factors.JAIR_NORMALISERS[0] > shortest["Coffee"]
+    ours = ts.normalisers()
+    ratio = np.array(factors.JAIR_NORMALISERS) / np.array([ours[n] for n in ts.names])
+    assert (ratio > 1.25).all()
+
+
+def test_the_factor_study_runs_and_a_timeout_is_terminal_when_asked():
+    factors = _factors()
+    env = factors._timeout_terminal(office_task_set().make_vector(2, [None, None]))
+    env.reset(seed=[0, 1])
+    for _ in range(1000):
+        t = env.advance(np.zeros(2, dtype=np.int64))  # up into a wall from (2, 1): no event
+    assert t.truncated.all() and t.terminated.all()
+    out = factors.run("timeout-ql", seeds=2, steps=2000)
+    assert out["family"] == "ql" and out["timeout_terminal"]
+    for label in ("ours", "jair"):
+        p = np.array(out["normalisers"][label]["percentiles"])
+        assert p.shape == (3, 100) and (p[0] <= p[1]).all() and (p[1] <= p[2]).all()
+
+
+def test_their_falls_off_bug_gives_their_normalisers_and_path_lengths():
+    # their old _get_reward paid the reward of the edge into the terminal on falling off
+    factors = _factors()
+    ts = office_task_set()
+    bug = type(ts)("office-bug", ts.make_ground, factors.falls_off_bug_tasks, ts.make_lf,
+                   task_names=ts.names)
+    shortest = bug.normalisers(epsilon=0.0)
+    assert [round(1 / shortest[n]) for n in ts.names] == [11, 23, 23, 25]  # their logs
+    norms = bug.normalisers()
+    assert [norms[n] for n in ts.names] == pytest.approx(factors.JAIR_NORMALISERS, rel=0.005)
