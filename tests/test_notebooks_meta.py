@@ -123,14 +123,7 @@ def test_estimated_time_and_further_reading(path):
     assert _source(readings[0]).count("\n* ") >= 2, f"{path.name}: further reading lists < 2 items"
 
 
-#: chapters whose figures are drawn for the book's text width (688 px: a figure at most 6.8 in
-#: wide at matplotlib's 100 dpi is shown at full size, not shrunk)
-BOOK_WIDTH_CHAPTERS = ("06",)
-
-
-@pytest.mark.parametrize("path", [p for p in NOTEBOOKS if p.name[:2] in BOOK_WIDTH_CHAPTERS],
-                         ids=lambda p: p.name)
-def test_figures_fit_the_book_width(path):
+def _png_widths(path: Path) -> list[int]:
     import base64
     import struct
 
@@ -141,5 +134,28 @@ def test_figures_fit_the_book_width(path):
             if png:
                 header = base64.b64decode("".join(png)[:64])
                 widths.append(struct.unpack(">I", header[16:20])[0])  # the PNG's IHDR width
+    return widths
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_a_chapter_that_plots_commits_its_figures(path):
+    # executed with MPLBACKEND=Agg (as the tests run), a notebook saves no figure at all
+    code = "".join(_source(c) for c in _load(path)["cells"] if c["cell_type"] == "code")
+    if re.search(r"^\s*(import matplotlib|from matplotlib)", code, re.MULTILINE):
+        assert _png_widths(path), (
+            f"{path.name}: draws figures but none is committed; re-execute it with matplotlib's "
+            "inline backend (unset MPLBACKEND)"
+        )
+
+
+#: chapters whose figures are drawn for the book's text width (688 px: a figure at most 6.8 in
+#: wide at matplotlib's 100 dpi is shown at full size, not shrunk)
+BOOK_WIDTH_CHAPTERS = ("06",)
+
+
+@pytest.mark.parametrize("path", [p for p in NOTEBOOKS if p.name[:2] in BOOK_WIDTH_CHAPTERS],
+                         ids=lambda p: p.name)
+def test_figures_fit_the_book_width(path):
+    widths = _png_widths(path)
     assert widths, f"{path.name}: no figures committed (executed with a non-inline backend?)"
     assert max(widths) <= 700, f"{path.name}: figures {widths} px wide; the book shows 688 px"
