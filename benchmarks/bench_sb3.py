@@ -552,8 +552,10 @@ def _sides(case: int, args, published: bool) -> list[Side]:
                                                  else PubCounterfactualSAC)
     sides = []
     if args.settings == "case-study":
+        # both sides at the standard agent's settings: case 2's tuned settings differ between
+        # SAC and C-SAC (networks, batch size), which would time different work, not overhead
+        cfg = _case_config(case, base, args)
         for algo, cf in ((base, False), ("Counterfactual" + base, True)):
-            cfg = _case_config(case, algo, args)
             sides.append(Side("crm", ("C-" if cf else "") + base, cf,
                               functools.partial(build_model, case, algo, config=cfg)))
         if published:
