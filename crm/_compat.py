@@ -40,3 +40,27 @@ def old_predict_info(owner: str, state: Any) -> dict | None:
         )
         return state
     return None
+
+
+def old_learn_budget(record: str, total_steps: int | None,
+                     total_timesteps: int | None) -> int | None:
+    """The step budget of an old-style ``learn(total_steps=...)`` call, or ``None`` for a new one.
+
+    Before 0.2 the tabular agents' ``learn(total_steps=...)`` returned their ``record`` (a
+    ``History`` or ``BatchedHistory``); now ``learn(total_timesteps=...)`` returns the agent,
+    as SB3's does. An old call warns, and the caller keeps the old return value.
+
+    Raises:
+        ValueError: both spellings were given.
+    """
+    if total_steps is None:
+        return None
+    warn_deprecated(
+        f"learn(total_steps=...) returning a {record}",
+        f"learn(total_timesteps=...), which returns the agent (SB3's contract); the {record} "
+        "is agent.history",
+        stacklevel=4,
+    )
+    if total_timesteps is not None:
+        raise ValueError("give total_timesteps or the deprecated total_steps, not both")
+    return total_steps

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from crm._compat import warn_deprecated
+from crm._compat import old_learn_budget
 from crm.agents.tabular import History
 from crm.errors import CRMError, ObservationError
 from crm.vector.configurations import ConfigurationSpace
@@ -593,15 +593,9 @@ class BatchedQLearningAgent:
         Raises:
             ValueError: neither budget is given, or one is not a positive integer.
         """
-        if total_steps is not None:
-            warn_deprecated(
-                "learn(total_steps=...) returning a BatchedHistory",
-                "learn(total_timesteps=...), which returns the agent (SB3's contract); the "
-                "BatchedHistory is agent.history",
-            )
-            if total_timesteps is not None:
-                raise ValueError("give total_timesteps or the deprecated total_steps, not both")
-            self.learn(total_steps, total_episodes, record_rewards, progress_bar)
+        old_budget = old_learn_budget("BatchedHistory", total_steps, total_timesteps)
+        if old_budget is not None:
+            self.learn(old_budget, total_episodes, record_rewards, progress_bar)
             return self.history  # type: ignore[return-value]
         seeds, self._reset_seeds = self._reset_seeds or [None] * self.n_runs, None
         #: what the last :meth:`learn` call saw (a :class:`BatchedHistory`).

@@ -38,7 +38,7 @@ from gymnasium import spaces
 from tqdm.auto import tqdm
 
 from crm._cache import ByteCache
-from crm._compat import old_predict_info, warn_deprecated
+from crm._compat import old_learn_budget, old_predict_info
 from crm.automaton.checks import is_int, is_real
 from crm.crossproduct import CrossProduct
 from crm.errors import CRMError, ObservationError
@@ -488,15 +488,9 @@ class QLearningAgent:
         Raises:
             ValueError: neither budget is given, or one is not a positive integer.
         """
-        if total_steps is not None:
-            warn_deprecated(
-                "learn(total_steps=...) returning a History",
-                "learn(total_timesteps=...), which returns the agent (SB3's contract); the "
-                "History is agent.history",
-            )
-            if total_timesteps is not None:
-                raise ValueError("give total_timesteps or the deprecated total_steps, not both")
-            self.learn(total_steps, total_episodes=total_episodes, progress_bar=progress_bar)
+        old_budget = old_learn_budget("History", total_steps, total_timesteps)
+        if old_budget is not None:
+            self.learn(old_budget, total_episodes=total_episodes, progress_bar=progress_bar)
             return self.history  # type: ignore[return-value]
         self.history = self._run(True, total_episodes, total_timesteps, progress_bar)
         return self
