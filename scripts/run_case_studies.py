@@ -26,7 +26,6 @@ import argparse
 import json
 import os
 import sys
-import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -66,20 +65,32 @@ def record_path(case: int, algo: str) -> Path:
     return RESULTS / "tuning" / f"{CASES[case].name}-{algo}.json"
 
 
+def finished_trials(path: Path) -> int:
+    """How many trials the committed record of a study holds (0 when there is none)."""
+    if not path.exists():
+        return 0
+    record = json.loads(path.read_text(encoding="utf-8"))
+    return sum(t["state"] == "COMPLETE" or t["state"] == "PRUNED" for t in record["trials"])
+
+
 def stage_tune(case: int, workers: int) -> None:
     settings = TUNING[case]
     for algo in tuned_algos(case):
-        t0 = time.perf_counter()
+        path = record_path(case, algo)
+        # the committed record is the result; the SQLite study is a local cache that a fresh
+        # checkout does not have, so a finished record is never tuned again
+        if finished_trials(path) >= settings["trials"]:
+            print(f"case {case} {algo}: tuned already ({path.name})", flush=True)
+            continue
         study = tune.tune(case, algo, settings["trials"], steps=settings["steps"],
                           evaluation=settings["evaluation"], metric=settings["metric"],
                           storage=storage(case), workers=workers)
         record = dict(tune.describe(study))
-        record["seconds_this_call"] = round(time.perf_counter() - t0, 1)
-        path = record_path(case, algo)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
-        print(f"case {case} {algo}: best {record['best']} ({record['seconds_this_call']} s)",
-              flush=True)
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+        tmp.replace(path)
+        print(f"case {case} {algo}: best {record['best']}", flush=True)
 
 
 def tuned_overrides(case: int) -> dict[str, dict]:

@@ -373,7 +373,9 @@ def best_overrides(study) -> dict[str, Any]:
 def describe(study) -> Mapping[str, Any]:
     """The study as plain data (for the committed record): settings, trials, best."""
     trials = [{"number": t.number, "state": t.state.name, "value": t.value, "params": t.params,
-               "intermediate": dict(t.intermediate_values)} for t in study.trials]
+               "intermediate": dict(t.intermediate_values),
+               "seconds": (round(t.duration.total_seconds(), 1) if t.duration is not None
+                           else None)} for t in study.trials]
     return {"study": study.study_name, "attrs": dict(study.user_attrs), "trials": trials,
             "best": {"number": study.best_trial.number, "value": study.best_value,
                      "overrides": best_overrides(study)}}
