@@ -255,3 +255,37 @@ def test_counterfactual_dqn_stores_shaped_rows():
         unshaped = 0.0  # no coffee and no office within 20 steps of the start
         assert buffer.rewards[i, 0] == pytest.approx(
             unshaped + 0.9 * shaping.potential(u2) - shaping.potential(u), abs=1e-6)
+
+
+@pytest.mark.parametrize("task", ["CoffeeMail", "Patrol"])
+def test_shaping_is_a_q_initialisation(task):
+    # Wiewiora (2003): Q-learning with potential shaping from Q0 makes the same updates as
+    # unshaped Q-learning from Q0 + Phi(u): the shaped table is the other minus Phi, entry
+    # by entry. (This is why QL+RS from 1.0 barely explores: with Phi = -V it is QL from
+    # 1 - V(u), which is 0 in the last state before the reward.)
+    env = make_office_task(task, max_steps=60)  # time-outs too (they bootstrap)
+    solution = solve(env)  # the walk: the optimal policy, a random action half the time
+    shaping = shape(env)
+    shaped = QLearningAgent(env, initial_q=1.0, seed=0)
+    offset = QLearningAgent(env, initial_q=1.0, seed=0)
+    started: dict[tuple[int, int], float] = {}
+    rng = np.random.default_rng(0)
+    obs, info = env.reset(seed=0)
+    for _ in range(4000):
+        action = (int(rng.integers(4)) if rng.random() < 0.5
+                  else int(solution.predict(obs, info=info, deterministic=True)[0]))
+        next_obs, reward, terminated, truncated, next_info = env.step(action)
+        for o, i in ((obs, info), (next_obs, next_info)):
+            key = offset.q_index(o, i)
+            if key not in started:  # the offset agent's first sight of this row
+                started[key] = shaping.potential(i["machine_state"], i["counters"])
+                offset.q[key] += started[key]
+        shaped.learn_transition(obs, action, reward, next_obs, terminated, next_info, info)
+        offset.learn_transition(obs, action, next_info["unshaped_reward"], next_obs,
+                                terminated, next_info, info)
+        obs, info = env.reset() if terminated or truncated else (next_obs, next_info)
+    for (g, k), phi in started.items():
+        np.testing.assert_allclose(shaped.q[g, k], offset.q[g, k] - phi, atol=1e-9)
+    moved = [key for key in started if (shaped.q[key] != 1.0).any()]
+    # it compared learnt rows, not only initial ones, past the first machine states
+    assert len(moved) > 80 and len({k for _, k in moved}) >= 4

@@ -9,10 +9,15 @@ from the exact solver) and the constants hard-coded in JAIR's ``export_results.p
     python benchmarks/jair/factors.py base-ql base-crm ...   # names from CONFIGS
     python benchmarks/jair/factors.py --list
 
-Writes ``benchmarks/jair/factors/<name>.json`` (the medians and the three percentile curves).
-Committed there: base-ql, base-crm, base-hrm, timeout-ql, qinit1-ql, qinit1-crm (run with
-this script's defaults on the loaded 2-core VM, 520-1480 s each); lr01-ql, lr01-crm and
-timeout-hrm are defined but were not run (JAIR's learning rate is 0.5, ours). The "base"
+    python benchmarks/jair/factors.py qinit1-ql-rs --single  # office single-task (t3)
+
+Writes ``benchmarks/jair/factors/<name>[-single].json`` (the medians and the three
+percentile curves). Committed there: base-ql, base-crm, base-hrm, timeout-ql, qinit1-ql,
+qinit1-crm, bug-qinit1-ql, bug-qinit1-crm (run with this script's defaults on the loaded
+2-core VM, 520-1480 s each), and the QL+RS configurations (``-rs``: the runs are shaped
+with the machine's potential) multi- and single-task, with qinit1-ql and bug-qinit1-ql
+single-task (16-26 s each on a less loaded VM); lr01-ql, lr01-crm and timeout-hrm are
+defined but were not run (JAIR's learning rate is 0.5, ours). The "base"
 configurations use this library's agents' defaults (initial Q 2.0), not ``crm run
 office-jair``'s (:data:`crm.experiments.jair.JAIR_AGENT_KWARGS`).
 """
@@ -20,6 +25,7 @@ office-jair``'s (:data:`crm.experiments.jair.JAIR_AGENT_KWARGS`).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
@@ -50,10 +56,14 @@ CONFIGS: dict[str, tuple[str, dict, bool]] = {
     "bug-qinit1-ql": ("ql", {"initial_q": 1.0}, False),
     "bug-qinit1-crm": ("crm", {"initial_q": 1.0}, False),
     "bug-crm": ("crm", {}, False),
+    # QL+RS (the machine's potential, -V as in their code; a "-rs" name shapes the runs)
+    "qinit1-ql-rs": ("ql", {"initial_q": 1.0}, False),
+    "base-ql-rs": ("ql", {}, False),
+    "bug-qinit1-ql-rs": ("ql", {"initial_q": 1.0}, False),
 }
 
 
-def falls_off_bug_tasks() -> list:
+def falls_off_bug_tasks(multi_task: bool = True) -> list:
     """The office tasks as the JAIR code of its published runs read them: touching a
     decoration ("falling off", no edge holds) ends the episode and pays the reward of the
     state's edge into the terminal state, if it has one (their old ``_get_reward`` looked the
@@ -71,7 +81,8 @@ def falls_off_bug_tasks() -> list:
 
         return type(cls.__name__ + "FallsOffBug", (cls,), {"_get_edges": _get_edges})
 
-    return [bug(cls)() for cls in TASKS.values()]
+    names = list(TASKS) if multi_task else ["CoffeeMail"]
+    return [bug(TASKS[n])() for n in names]
 
 
 def _timeout_terminal(env):
@@ -88,20 +99,23 @@ def _timeout_terminal(env):
     return env
 
 
-def run(name: str, seeds: int, steps: int) -> dict:
+def run(name: str, seeds: int, steps: int, multi_task: bool = True) -> dict:
+    """One configuration on office multi-task (the four tasks) or single-task (t3)."""
     from crm.agents import batched, batched_hrm
 
     family, kwargs, timeout_terminal = CONFIGS[name]
-    ts = office_task_set(True)
+    ts = office_task_set(multi_task)
     if name.startswith("bug-"):
-        from crm.vector import VectorMultiTaskCrossProduct
+        from crm.vector import VectorCrossProduct, VectorMultiTaskCrossProduct
         from gridworlds.batched import BatchedOfficeWorld, office_labelling
 
-        ts = TaskSet("office-bug", ts.make_ground, falls_off_bug_tasks, ts.make_lf,
-                     task_names=ts.names)
-        env = VectorMultiTaskCrossProduct(BatchedOfficeWorld(seeds), falls_off_bug_tasks(),
-                                          office_labelling(), max_steps=1000,
-                                          names=list(ts.names))
+        tasks = functools.partial(falls_off_bug_tasks, multi_task)
+        ts = TaskSet("office-bug", ts.make_ground, tasks, ts.make_lf, task_names=ts.names)
+        env = (VectorMultiTaskCrossProduct(BatchedOfficeWorld(seeds), tasks(),
+                                           office_labelling(), max_steps=1000,
+                                           names=list(ts.names)) if multi_task
+               else VectorCrossProduct(BatchedOfficeWorld(seeds), tasks()[0],
+                                       office_labelling(), max_steps=1000))
     else:
         env = ts.make_vector(seeds, [None] * seeds)
     ours = ts.normalisers()
@@ -110,24 +124,31 @@ def run(name: str, seeds: int, steps: int) -> dict:
     cls = {"ql": batched.BatchedQLearningAgent,
            "crm": batched.BatchedCounterfactualQLearningAgent,
            "hrm": batched_hrm.BatchedHRMAgent}[family]
+    shaping = None
+    if name.endswith("-rs"):
+        from crm.shaping import PotentialShaping
+
+        shaping = [PotentialShaping.from_machine(env.machine, 0.9)] * seeds
     t0 = time.perf_counter()
-    agent = cls(env, discount_factor=0.9, seeds=list(range(seeds)), **kwargs)
-    h = agent.learn(total_steps=steps, record_rewards=False)
+    agent = cls(env, discount_factor=0.9, seeds=list(range(seeds)), shaping=shaping, **kwargs)
+    h = agent.learn(total_timesteps=steps, record_rewards=False).history
     seconds = time.perf_counter() - t0
     order = np.argsort(h.episode_run, kind="stable")
     bounds = np.searchsorted(h.episode_run[order], np.arange(seeds + 1))
-    out = {"config": name, "family": family, "agent_kwargs": kwargs,
+    out = {"config": name, "experiment": "multi" if multi_task else "single",
+           "family": family, "agent_kwargs": kwargs, "shaped": shaping is not None,
            "timeout_terminal": timeout_terminal, "seeds": seeds, "steps": steps,
            "seconds": round(seconds, 1), "normalisers": {}}
     for label, norm in (("ours", np.array([ours[n] for n in ts.names])),
-                        ("jair", np.array(JAIR_NORMALISERS))):
+                        ("jair", np.array(JAIR_NORMALISERS if multi_task
+                                          else JAIR_NORMALISERS[2:3]))):
         curves = []
         for r in range(seeds):
             mine = order[bounds[r]:bounds[r + 1]]
             rates = (h.episode_unshaped_return[mine] / h.episode_length[mine]
-                     / norm[h.episode_task[mine]])
+                     / norm[h.episode_task[mine] if multi_task else 0])
             st, values = normalised_curve(h.episode_end[mine], rates, steps,
-                                          WINDOWS["office", True], 100)
+                                          WINDOWS["office", multi_task], 100)
             curves.append(values)
         p = np.percentile(np.array(curves), [25, 50, 75], axis=0)
         hits = np.flatnonzero(p[1] >= 0.9)
@@ -145,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=60)
     parser.add_argument("--steps", type=int, default=100_000)
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "factors")
+    parser.add_argument("--single", action="store_true",
+                        help="office single-task (t3) instead of the four tasks")
     parser.add_argument("--list", action="store_true")
     args = parser.parse_args(argv)
     if args.list or not args.configs:
@@ -152,8 +175,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     args.out.mkdir(parents=True, exist_ok=True)
     for name in args.configs:
-        res = run(name, args.seeds, args.steps)
-        (args.out / f"{name}.json").write_text(json.dumps(res) + "\n")
+        res = run(name, args.seeds, args.steps, multi_task=not args.single)
+        stem = f"{name}-single" if args.single else name
+        (args.out / f"{stem}.json").write_text(json.dumps(res) + "\n")
         for label, r in res["normalisers"].items():
             print(f"{name} [{label}] {r['medians']} first>=0.9: {r['first_0.9']} "
                   f"({res['seconds']} s)", flush=True)
