@@ -51,8 +51,9 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         failure_options: also make options for edges into a terminal state that pay
             ``<= 0``.
         seeds: one seed per run (an int ``s``: ``s, s + 1, ...``).
-        shaping: as :class:`~crm.agents.batched.BatchedQLearningAgent` (the controller
-            learns from the shaped reward, the options from the machine's).
+        shaping: as :class:`~crm.agents.batched.BatchedQLearningAgent` (both the
+            controller and the options learn from shaped rewards, as in
+            :class:`~crm.agents.hrm.HRMAgent`).
         dtype: the tables' float type.
 
     Raises:
@@ -269,6 +270,12 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         else:  # the common case: both read from the per-label tables
             ended_o = self._left_o[labels]
             gain = self._gain_o[labels]
+        if self._phi is not None:  # each option's term from its own start state
+            phi = self._phi
+            after = np.take_along_axis(phi, np.maximum(self._next_state[labels], 0)[:, start_of],
+                                       axis=1)
+            after = np.where(ground_ended[:, None], 0.0, after)
+            gain = gain + self._phi_gamma[:, None] * after - phi[:, self._start_state[start_of]]
         update = self._ok_o[labels] & self._possible[:, start_of] & live[:, None]
         real = t.next_u
         self._possible = np.where(

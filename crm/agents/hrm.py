@@ -11,7 +11,10 @@ configuration and ends as soon as the configuration changes (or the episode ends
   step, *every* option that starts in the current configuration is updated with that step,
   with the option reward ``r + r_max`` if the configuration became the option's target,
   ``r + r_min`` if it became another one, and ``r`` if it did not change; ``r`` is the
-  machine's reward (unshaped: ``info["unshaped_reward"]`` when a shaping is installed).
+  machine's reward, shaped when a shaping is installed (:mod:`crm.shaping`) with the
+  potential of the option's own start configuration, as every counterfactual row is: that
+  is the JAIR code's HRM+RS, which shapes both levels. (For an option this is not
+  policy-invariant: its end bonus changes by ``gamma Phi`` of where it ended.)
   With ``option_learning="all"`` (the default, as the JAIR code does), every option learns
   from the step instead, as if the machine were in the option's start configuration: its
   edge, reward and next configuration come from that configuration and the step's label
@@ -317,7 +320,8 @@ class HRMAgent(QLearningAgent):
     def _all_arrays(self) -> dict[str, Any]:
         """Start configurations of every option, as arrays (rebuilt when options appear)."""
         cache = self._all
-        if cache is None or cache["n"] != len(self.options):
+        shaping = self.cp.reward_shaping
+        if cache is None or cache["n"] != len(self.options) or cache["shaping"] is not shaping:
             machine = self.cp.machine
             starts = list(dict.fromkeys(o.start for o in self.options))
             where = {cfg: j for j, cfg in enumerate(starts)}
@@ -331,7 +335,11 @@ class HRMAgent(QLearningAgent):
                 "start_of": start_of,
                 "target_cid": np.array([self._cid(o.target) for o in self.options],
                                        dtype=np.int64),
-                "next": {},  # label -> (next cids, rewards or None when callable, ok)
+                "next": {},  # label -> (next cids, edges, ok, shaping terms)
+                "shaping": shaping,
+                # the potential of each start (the shaping term when the ground env ended)
+                "ended_terms": (None if shaping is None else -np.array(
+                    [shaping.potential(u, c) for u, c in starts], dtype=np.float64)),
             }
         return cache
 
@@ -349,13 +357,21 @@ class HRMAgent(QLearningAgent):
             next_cid = np.array([self._cid((states[u], tuple(int(v) for v in c))) if good else -1
                                  for u, c, good in zip(next_u.tolist(), next_c.tolist(),
                                                        ok.tolist())], dtype=np.int64)
-            step = arrays["next"][label] = (next_cid, edges, ok)
-        next_cid, edges, ok = step
+            shaping = arrays["shaping"]
+            terms = None
+            if shaping is not None:  # each start's own term, as a counterfactual row's
+                ids = np.asarray(states)
+                terms = shaping.terms(ids[arrays["u_idx"]], arrays["counters"], ids[next_u],
+                                      next_c)
+            step = arrays["next"][label] = (next_cid, edges, ok, terms)
+        next_cid, edges, ok, terms = step
         rewards = np.zeros(len(edges))
         if ok.any():
             rewards[ok] = machine.rewards(edges[ok], s, a + self._action_start, s2)
         start_of = arrays["start_of"]
         ground_ended = bool(terminated) and not machine.is_terminal(info["machine_state"])
+        if terms is not None:
+            rewards = rewards + (arrays["ended_terms"] if ground_ended else terms)
         ended = (next_cid != arrays["start_cid"]) | ground_ended
         reached = next_cid[start_of] == arrays["target_cid"]
         bonus = np.where(reached, self.r_max, np.where(ended[start_of], self.r_min, 0.0))
@@ -382,14 +398,13 @@ class HRMAgent(QLearningAgent):
         if self.option_learning == "all":
             self._learn_all_options(s, g, a, s2, g2, terminated, info)
         elif len(ids):  # every option that starts here learns from this step, off-policy
-            r_machine = float(info.get("unshaped_reward", r)) if info else r
             targets = [self.options[i].target for i in ids]
             done = changed or terminated  # the machine's or the ground env's termination
             bonus = np.array([self.r_max if t == next_config else self.r_min if done
                               else 0.0 for t in targets])
             bootstrap = 0.0 if done else self._policies[ids, g2].max(axis=1) * gamma
             rows = self._policies[ids, g, a]
-            self._policies[ids, g, a] = rows + alpha * (r_machine + bonus + bootstrap - rows)
+            self._policies[ids, g, a] = rows + alpha * (r + bonus + bootstrap - rows)
         # the controller: accumulate the running option's reward; update when it ends
         self._last_next = (g2, next_config)
         running = self._running
