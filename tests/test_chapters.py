@@ -1,5 +1,5 @@
 """The fast chapters (notebooks 01-05), re-run: their outputs are not stale, and their checkers
-reject wrong answers even under ``PYTHONOPTIMIZE=1``.
+reject wrong answers even under ``PYTHONOPTIMIZE=1``; so do chapter 06's checkers.
 
 Each notebook runs once, top to bottom, in a fresh ``python3`` kernel started with
 ``PYTHONOPTIMIZE=1`` (``assert`` statements vanish there, so a checker built on them would
@@ -11,6 +11,10 @@ accept anything). Then
 * cells appended after the last one feed each checker the known wrong answers (and a right
   answer given as an instance, where the exercise asks for a class): each wrong answer must
   raise the notebook's ``WrongAnswer``.
+
+Chapter 06 trains agents: its committed outputs come from the full budget and hold timings,
+so it runs at ``CRM_FAST=1`` (its checkers work on any budget) and only its checkers are
+probed, the same way.
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ nbclient = pytest.importorskip("nbclient")
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 FAST = sorted(NOTEBOOKS.glob("0[1-5]_*.ipynb"))
+#: chapters whose checkers are probed but whose outputs are not compared (they train agents)
+PROBED_ONLY = sorted(NOTEBOOKS.glob("06_*.ipynb"))
 
 _PROBE = '''
 try:
@@ -99,6 +105,38 @@ class _FiniteTwice(CountingRewardMachine):
         ("a constant decoder", "check_decode(lambda obs: (0, 0, 0))", False),
         ("no rows", "check_rows_by_hand(lambda machine, label: [])", False),
     ]),
+    "06": ('''
+def _cf_update_loop(q, g, a, g2, k, k2, r, done, lr, gamma):
+    """Right numbers, one row at a time: a Python loop."""
+    for i in range(len(k)):
+        target = r[i] + (0.0 if done[i] else gamma * q[g2, k2[i]].max())
+        q[g, k[i], a] += lr * (target - q[g, k[i], a])
+
+
+def _cf_update_copy(q, *args):
+    """Right numbers, on a copy."""
+    q = q.copy()
+    cf_update_solution(q, *args)
+    return q
+
+
+def _cf_update_no_done(q, g, a, g2, k, k2, r, done, lr, gamma):
+    """Bootstraps past terminal rows."""
+    q[g, k, a] += lr * (r + gamma * q[g2].max(axis=-1)[k2] - q[g, k, a])
+''', [
+        ("the first reach (section 3), not the settling point", "check_settled_at(first_reach)",
+         False),
+        ("the solution", "check_settled_at(settled_at_solution)", True),
+        ("a Python loop over the rows", "check_cf_update(_cf_update_loop)", False),
+        ("a copy instead of an in-place update", "check_cf_update(_cf_update_copy)", False),
+        ("no terminal mask", "check_cf_update(_cf_update_no_done)", False),
+        ("the solution", "check_cf_update(cf_update_solution)", True),
+        ("one step short", "check_shortest_steps(lambda v, gamma: "
+         "round(np.log(v) / np.log(gamma)))", False),
+        ("a float", "check_shortest_steps(lambda v, gamma: "
+         "float(shortest_steps_solution(v, gamma)))", False),
+        ("the solution", "check_shortest_steps(shortest_steps_solution)", True),
+    ]),
 }
 
 _VOLATILE = [
@@ -130,7 +168,7 @@ def _text(outputs: list) -> list[str]:
     return [_normalise(stream["stdout"])] + out
 
 
-def _execute(path: Path, monkeypatch) -> tuple[dict, dict]:
+def _execute(path: Path, monkeypatch, budget: str = "0") -> tuple[dict, dict]:
     committed = nbformat.read(path, as_version=4)
     nb = copy.deepcopy(committed)
     setup, probes = PROBES[path.name[:2]]
@@ -138,7 +176,7 @@ def _execute(path: Path, monkeypatch) -> tuple[dict, dict]:
     extra += [_PROBE.format(call=call) for _, call, _ in probes]
     nb.cells += [nbformat.v4.new_code_cell(code) for code in extra if code]
     monkeypatch.setenv("PYTHONOPTIMIZE", "1")
-    monkeypatch.setenv("CRM_FAST", "0")  # the committed outputs are from the full budget
+    monkeypatch.setenv("CRM_FAST", budget)  # "0": the budget of the committed outputs
     monkeypatch.setenv("OMP_NUM_THREADS", "1")
     monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
@@ -163,7 +201,17 @@ def test_fast_chapter_outputs_are_current_and_checkers_reject(path, monkeypatch)
         f"{path.name}: outputs differ from the committed ones; re-execute it (jupyter nbconvert "
         "--to notebook --execute --inplace) and commit:\n" + "\n".join(stale))
 
-    extra = [c for c in run.cells[n:]]
+    _check_probes(path, run.cells[n:])
+
+
+@pytest.mark.parametrize("path", PROBED_ONLY, ids=lambda p: p.name[:2])
+def test_training_chapter_checkers_reject(path, monkeypatch):
+    committed, run = _execute(path, monkeypatch, budget="1")
+    _check_probes(path, run.cells[len(committed.cells):])
+
+
+def _check_probes(path: Path, extra: list) -> None:
+    """The appended cells ran under ``-O``; each probe was accepted or rejected as it should."""
     flags = "".join(o.get("text", "") for c in extra for o in c.outputs)
     assert "optimize 1" in flags, "the kernel did not run with PYTHONOPTIMIZE=1"
     _, probes = PROBES[path.name[:2]]
