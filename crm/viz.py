@@ -167,19 +167,21 @@ PAD = 0.12  # space around label boxes, inches
 MAX_WIDTH = 9.0
 _NAME_WIDTH = 0.9  # state names wider than this (inches) are broken over several lines
 _LABEL_WIDTH = 1.5  # edge-label lines wider than this (inches) break before AND / OR / |
+#: narrower line widths (inches) tried, in turn, by a drawing given a ``max_width`` it exceeds
+_NARROWER_LABELS = (1.2, 0.9, 0.6)
 
 
-def _wrap_label(line: str, fontsize: float) -> str:
+def _wrap_label(line: str, fontsize: float, width: float = _LABEL_WIDTH) -> str:
     """Break a long edge label before its ``AND``, ``OR`` and ``|`` (continuations indented)."""
     import re
 
     words = re.split(r" (?=(?:AND|OR|\|) )", line)
-    if len(words) == 1 or _measure([line], fontsize)[line][0] <= _LABEL_WIDTH:
+    if len(words) == 1 or _measure([line], fontsize)[line][0] <= width:
         return line
     out, current = [], words[0]
     for word in words[1:]:
         candidate = f"{current} {word}"
-        if _measure([candidate], fontsize)[candidate][0] > _LABEL_WIDTH:
+        if _measure([candidate], fontsize)[candidate][0] > width:
             out.append(current)
             current = word
         else:
@@ -455,6 +457,7 @@ def draw(
     fontsize: float = 8.0,
     title: str | None = None,
     highlight: int | None = None,
+    max_width: float | None = None,
 ) -> Any:
     """Draw the machine with matplotlib and return the ``Axes``.
 
@@ -470,7 +473,10 @@ def draw(
     overlaps; a long machine is then wrapped into bands (a snake) when that fits the
     ``ax`` better. Without an ``ax``, long edge labels break before ``AND``/``OR``/``|`` and
     machines of five or more columns wider than :data:`MAX_WIDTH` inches wrap, so that the
-    picture fits a notebook or book column at a readable size.
+    picture fits a notebook or book column at a readable size. A ``max_width`` replaces
+    that limit and, where wrapping is not enough, breaks the edge labels at more of their
+    ``AND``/``OR``/``|``, until the picture fits (or the labels can break no further): a
+    larger ``fontsize`` then fits a page instead of being shrunk with the picture.
 
     Args:
         machine: the machine to draw.
@@ -479,6 +485,10 @@ def draw(
             scaling to fit ``ax``.
         title: the title; by default the machine's class name.
         highlight: a state id to outline in blue.
+        max_width: without an ``ax``, the widest (inches) the figure may be (the book's
+            688-pixel column takes 6.6 inches at 100 dpi, with the inline backend's
+            padding). By default :data:`MAX_WIDTH`, with label lines broken only where
+            wider than 1.5 inches.
 
     Returns:
         the matplotlib ``Axes``.
@@ -499,16 +509,19 @@ def draw(
         >>> fig, small = plt.subplots(figsize=(2, 1.5))   # a small axes: everything shrinks
         >>> draw(rm, ax=small).texts[1].get_fontsize() < 8
         True
+        >>> wide = RewardMachine(
+        ...     state_transitions={0: {"A AND B": -1, "NOT A OR NOT B": 0}},
+        ...     reward_transitions={0: {"A AND B": 1, "NOT A OR NOT B": 0}},
+        ... )
+        >>> ax = draw(wide, fontsize=12, max_width=4)   # a larger font, 4 inches at most
+        >>> bool(ax.figure.get_size_inches()[0] <= 4), [t.get_text() for t in ax.texts][1:3]
+        (True, ['A AND B\\n| r = 1', 'NOT A\\nOR NOT B\\n| r = 0'])
         >>> plt.close("all")
     """
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle, FancyArrowPatch
 
     groups = _grouped(machine)
-    # on its own figure a drawing must fit a page's width: long labels break over lines
-    wrap = (lambda s: _wrap_label(s, fontsize)) if ax is None else (lambda s: s)
-    texts = {k: "\n".join(wrap(edge_label(e)) for e in es) for k, es in groups.items()}
-    size = _measure(set(texts.values()), fontsize)
     raw = {}
     for u in machine.states:
         name = state_label(machine, u, tex=True)
@@ -525,22 +538,40 @@ def draw(
         x0, x1, y0, y1 = layout["bounds"]
         return min(target[0] / (x1 - x0), target[1] / (y1 - y0))
 
-    layouts = {}
-    best = None
+    def width(layout):
+        x0, x1, _, _ = layout["bounds"]
+        return x1 - x0
+
     target = None if ax is None else _axes_inches(ax)
+    limit = MAX_WIDTH if max_width is None else max_width
     most = max(1, n_cols // 2) if n_cols >= 5 else 1  # only long machines wrap
-    for bands in range(1, most + 1):
-        layout = layouts[bands] = _layout(machine, groups, texts, size, names, name_size, bands)
-        x0, x1, y0, y1 = layout["bounds"]
-        if target is None:
-            if x1 - x0 <= MAX_WIDTH or bands == most:
-                best = layout
-                break
-            continue
-        if best is None or fit(layout, target) > fit(best, target) * 1.25:
-            best = layout
-    if best is None:
-        best = layouts[1]
+    # on its own figure a drawing must fit a page's width: long labels break over lines,
+    # at narrower widths in turn where a max_width asks for it
+    line_widths = (_LABEL_WIDTH,) + (() if max_width is None else _NARROWER_LABELS)
+    best = None
+    for line_width in line_widths if ax is None else (None,):
+        wrap = (lambda s: s) if line_width is None else (
+            lambda s, w=line_width: _wrap_label(s, fontsize, w))
+        texts = {k: "\n".join(wrap(edge_label(e)) for e in es) for k, es in groups.items()}
+        size = _measure(set(texts.values()), fontsize)
+        layouts = {}
+        chosen = None
+        for bands in range(1, most + 1):
+            layout = layouts[bands] = _layout(machine, groups, texts, size, names, name_size,
+                                              bands)
+            if target is None:
+                if width(layout) <= limit or bands == most:
+                    chosen = layout
+                    break
+                continue
+            if chosen is None or fit(layout, target) > fit(chosen, target) * 1.25:
+                chosen = layout
+        if chosen is None:
+            chosen = layouts[1]
+        if best is None or width(chosen) < width(best):
+            best = chosen
+        if target is not None or width(best) <= limit:
+            break
     pos, final, shared = best["pos"], best["final"], best["shared"]
     radius = best["radius"]
     x0, x1, y0, y1 = best["bounds"]

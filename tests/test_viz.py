@@ -154,3 +154,31 @@ def test_office_tasks_fit_a_book_column(name):
               and p.get_zorder() == 8}
         assert len(ys) >= 3
     plt.close(ax.figure)
+
+
+def test_a_max_width_breaks_labels_until_a_larger_font_fits():
+    """PuckCountCRM (chapter 08) at 10 pt fits the book's 6.8 inches, labels not shrunk."""
+    from gridworlds.puck import PuckCountCRM
+
+    wide = draw(PuckCountCRM(n=10), fontsize=10)
+    assert wide.figure.get_size_inches()[0] > 6.8  # too wide as it is
+    ax = draw(PuckCountCRM(n=10), fontsize=10, max_width=6.8)
+    assert ax.figure.get_size_inches()[0] <= 6.8
+    _check_legible(ax)
+    labels = [t for t in ax.texts if t.get_zorder() == 7]
+    assert all(t.get_fontsize() == 10 for t in labels)
+    assert "T_1 / (Z,-)\n| r = 10" in [t.get_text() for t in labels]
+    plt.close("all")
+
+
+@pytest.mark.parametrize("name", list(MACHINES))
+def test_a_max_width_that_fits_changes_nothing_and_any_max_width_stays_legible(name):
+    plain = draw(MACHINES[name]())
+    width, _ = plain.figure.get_size_inches()
+    same = draw(MACHINES[name](), max_width=width + 0.01)
+    assert [t.get_text() for t in same.texts] == [t.get_text() for t in plain.texts]
+    assert np.allclose(same.figure.get_size_inches(), plain.figure.get_size_inches())
+    narrow = draw(MACHINES[name](), fontsize=10, max_width=6.8)
+    _check_legible(narrow)
+    assert narrow.figure.get_size_inches()[0] <= draw(MACHINES[name](), fontsize=10).figure.get_size_inches()[0]
+    plt.close("all")
