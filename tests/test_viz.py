@@ -180,5 +180,6 @@ def test_a_max_width_that_fits_changes_nothing_and_any_max_width_stays_legible(n
     assert np.allclose(same.figure.get_size_inches(), plain.figure.get_size_inches())
     narrow = draw(MACHINES[name](), fontsize=10, max_width=6.8)
     _check_legible(narrow)
-    assert narrow.figure.get_size_inches()[0] <= draw(MACHINES[name](), fontsize=10).figure.get_size_inches()[0]
+    unlimited = draw(MACHINES[name](), fontsize=10)
+    assert narrow.figure.get_size_inches()[0] <= unlimited.figure.get_size_inches()[0]
     plt.close("all")
