@@ -159,3 +159,19 @@ def test_figures_fit_the_book_width(path):
     widths = _png_widths(path)
     assert widths, f"{path.name}: no figures committed (executed with a non-inline backend?)"
     assert max(widths) <= 700, f"{path.name}: figures {widths} px wide; the book shows 688 px"
+
+
+#: the widest code line (columns) that the book's code boxes show without clipping
+CODE_WIDTH = 88
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_code_lines_fit_the_book_code_boxes(path):
+    long = [
+        f"cell {i}, line {j + 1} ({len(line)} columns): {line.strip()[:60]}"
+        for i, cell in enumerate(_load(path)["cells"]) if cell["cell_type"] == "code"
+        for j, line in enumerate(_source(cell).splitlines()) if len(line) > CODE_WIDTH
+    ]
+    assert not long, (
+        f"{path.name}: code lines over {CODE_WIDTH} columns are clipped in the book; wrap "
+        "them:\n" + "\n".join(long))
