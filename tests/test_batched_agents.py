@@ -88,6 +88,29 @@ def test_a_batched_run_is_the_single_run_with_its_seed(single_cls, batched_cls, 
                 and world != "craft-multitask")  # craft: every episode times out early on
 
 
+@pytest.mark.parametrize("world", ["office-coffeemail", "craft-multitask"])
+def test_shaped_options_are_the_single_run_and_change_it(world):
+    # JAIR's HRM+RS (shape_options=True): each option's rows are shaped with its own start
+    # state's potential, on both engines alike
+    make_single, make_vec = WORLDS[world]
+    seeds, steps = [3, 11], 2000
+    env = make_vec(len(seeds))
+    potential = PotentialShaping.from_machine(env.machine)
+    agent = BatchedHRMAgent(env, seeds=seeds, shaping=[None, potential], shape_options=True)
+    history = agent.learn(total_timesteps=steps).history
+    for r, seed in enumerate(seeds):
+        env1 = make_single()
+        if r:
+            shape(env1)
+        single = HRMAgent(env1, seed=seed, shape_options=True)
+        assert_same_run(single.learn(total_timesteps=steps).history, history, r)
+    unshaped_options = BatchedHRMAgent(make_vec(len(seeds)), seeds=seeds,
+                                       shaping=[None, potential])
+    unshaped_options.learn(total_timesteps=steps)
+    assert np.array_equal(unshaped_options.policies[0], agent.policies[0])  # no shaping
+    assert not np.array_equal(unshaped_options.policies[1], agent.policies[1])
+
+
 def test_tables_equal_the_single_agents():
     env = make_office_vector(2, "Patrol")
     agent = BatchedCounterfactualQLearningAgent(env, seeds=[7, 8])

@@ -141,6 +141,15 @@ def test_the_batched_engine_gives_the_single_engines_curves(methods):
                         n_points=25).runs.tolist() == batched[methods[0]].runs.tolist()
 
 
+def test_the_single_engine_runs_a_single_task_set():
+    # a single-task env's info names no task: its episodes are the set's only task's
+    single = office_task_set(multi_task=False)
+    curves = run_protocol(single, "ql", seeds=[0], total_steps=600, window=5, n_points=6,
+                          engine="single")
+    assert np.array_equal(curves.runs, run_batched(single, ["ql"], seeds=[0], total_steps=600,
+                                                   window=5, n_points=6)["ql"].runs)
+
+
 def test_craft_maps_share_one_batch():
     sets = craft_task_sets(multi_task=False, maps=[1, 3])
     normalisers = {}

@@ -51,9 +51,10 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         failure_options: also make options for edges into a terminal state that pay
             ``<= 0``.
         seeds: one seed per run (an int ``s``: ``s, s + 1, ...``).
-        shaping: as :class:`~crm.agents.batched.BatchedQLearningAgent` (both the
-            controller and the options learn from shaped rewards, as in
-            :class:`~crm.agents.hrm.HRMAgent`).
+        shape_options: the options learn from shaped rewards too, as in
+            :class:`~crm.agents.hrm.HRMAgent` (the runs with a shaping).
+        shaping: as :class:`~crm.agents.batched.BatchedQLearningAgent` (the controller
+            learns from the shaped reward; the options too with ``shape_options``).
         dtype: the tables' float type.
 
     Raises:
@@ -70,7 +71,8 @@ class BatchedHRMAgent(BatchedQLearningAgent):
     def __init__(self, env: VectorCrossProduct, epsilon: float = 0.1,
                  learning_rate: float = 0.5, discount_factor: float = 0.9, *,
                  initial_q: float = 2.0, r_max: float = 1.0, r_min: float = 0.0,
-                 failure_options: bool = False, seeds: int | Sequence[int | None] = 0,
+                 failure_options: bool = False, shape_options: bool = False,
+                 seeds: int | Sequence[int | None] = 0,
                  shaping: Sequence[Any] | None = None, dtype: Any = np.float64) -> None:
         if isinstance(env, VectorCrossProduct) and env.machine.n_counters:
             raise TypeError("BatchedHRMAgent learns on reward machines; for a counting reward "
@@ -84,6 +86,7 @@ class BatchedHRMAgent(BatchedQLearningAgent):
             raise ValueError(f"r_max ({r_max}) must not be below r_min ({r_min})")
         self.r_max, self.r_min = float(r_max), float(r_min)
         self.failure_options = bool(failure_options)
+        self.shape_options = bool(shape_options)
         super().__init__(env, epsilon, learning_rate, discount_factor, initial_q=initial_q,
                          seeds=seeds, shaping=shaping, dtype=dtype)
 
@@ -270,7 +273,7 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         else:  # the common case: both read from the per-label tables
             ended_o = self._left_o[labels]
             gain = self._gain_o[labels]
-        if self._phi is not None:  # each option's term from its own start state
+        if self.shape_options and self._phi is not None:  # from each option's own start
             phi = self._phi
             after = np.take_along_axis(phi, np.maximum(self._next_state[labels], 0)[:, start_of],
                                        axis=1)

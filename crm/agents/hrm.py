@@ -11,10 +11,12 @@ configuration and ends as soon as the configuration changes (or the episode ends
   step, *every* option that starts in the current configuration is updated with that step,
   with the option reward ``r + r_max`` if the configuration became the option's target,
   ``r + r_min`` if it became another one, and ``r`` if it did not change; ``r`` is the
-  machine's reward, shaped when a shaping is installed (:mod:`crm.shaping`) with the
-  potential of the option's own start configuration, as every counterfactual row is: that
-  is the JAIR code's HRM+RS, which shapes both levels. (For an option this is not
-  policy-invariant: its end bonus changes by ``gamma Phi`` of where it ended.)
+  machine's reward (unshaped: ``info["unshaped_reward"]`` when a shaping is installed).
+  With ``shape_options=True`` and a shaping installed (:mod:`crm.shaping`), ``r`` is shaped
+  with the potential of the option's own start configuration, as a counterfactual row is:
+  that is the JAIR code's HRM+RS, which shapes both levels. For an option this is not
+  policy-invariant (its end bonus changes by ``gamma Phi`` of where it ended), which is
+  why it is not the default.
   With ``option_learning="all"`` (the default, as the JAIR code does), every option learns
   from the step instead, as if the machine were in the option's start configuration: its
   edge, reward and next configuration come from that configuration and the step's label
@@ -105,6 +107,9 @@ class HRMAgent(QLearningAgent):
         r_min: added when the configuration changes to something else.
         failure_options: also make options for edges into a terminal state that pay
             ``<= 0`` (left out by default).
+        shape_options: with a shaping installed on the env, the options learn from shaped
+            rewards too (each from its own start configuration's potential), as in the JAIR
+            code's HRM+RS; by default only the controller does.
         option_learning: ``"all"``: every option (of every configuration of
             ``counterfactual_configurations``, and of any other one visited) whose start is
             possible after the previous step learns from each step; ``"current"``: only the
@@ -138,9 +143,11 @@ class HRMAgent(QLearningAgent):
         r_min: float = 0.0,
         option_learning: str = "all",
         failure_options: bool = False,
+        shape_options: bool = False,
         seed: int | None = None,
     ) -> None:
         self.failure_options = bool(failure_options)
+        self.shape_options = bool(shape_options)
         if option_learning not in ("current", "all"):
             raise ValueError(f"option_learning must be 'current' or 'all', got "
                              f"{option_learning!r}")
@@ -320,7 +327,7 @@ class HRMAgent(QLearningAgent):
     def _all_arrays(self) -> dict[str, Any]:
         """Start configurations of every option, as arrays (rebuilt when options appear)."""
         cache = self._all
-        shaping = self.cp.reward_shaping
+        shaping = self.cp.reward_shaping if self.shape_options else None
         if cache is None or cache["n"] != len(self.options) or cache["shaping"] is not shaping:
             machine = self.cp.machine
             starts = list(dict.fromkeys(o.start for o in self.options))
@@ -398,13 +405,15 @@ class HRMAgent(QLearningAgent):
         if self.option_learning == "all":
             self._learn_all_options(s, g, a, s2, g2, terminated, info)
         elif len(ids):  # every option that starts here learns from this step, off-policy
+            r_option = (r if self.shape_options or not info
+                        else float(info.get("unshaped_reward", r)))
             targets = [self.options[i].target for i in ids]
             done = changed or terminated  # the machine's or the ground env's termination
             bonus = np.array([self.r_max if t == next_config else self.r_min if done
                               else 0.0 for t in targets])
             bootstrap = 0.0 if done else self._policies[ids, g2].max(axis=1) * gamma
             rows = self._policies[ids, g, a]
-            self._policies[ids, g, a] = rows + alpha * (r + bonus + bootstrap - rows)
+            self._policies[ids, g, a] = rows + alpha * (r_option + bonus + bootstrap - rows)
         # the controller: accumulate the running option's reward; update when it ends
         self._last_next = (g2, next_config)
         running = self._running

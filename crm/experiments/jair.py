@@ -33,9 +33,10 @@ The agents' defaults are the JAIR code's settings for its grid worlds (``reward_
 ``rl_agents/qlearning/defaults.py`` and ``rl_agents/hrm/defaults.py``, loaded by ``run.py``;
 ``cmd_util.py``; ``envs/__init__.py``): learning rate 0.5, epsilon 0.1, gamma 0.9, HRM
 ``r_max = 1``, ``r_min = 0`` and a controller learning rate of 0.5, episodes of at most 1000
-steps. One setting is not our agents' default: their Q-learning and CRM started from
-initial Q 1.0 when the published curves were made (HRM from 2.0, our agents' default), so
-:class:`JairExperiment` uses :data:`JAIR_AGENT_KWARGS` unless ``--initial-q`` is given; with
+steps. Two settings are not our agents' defaults: their Q-learning and CRM started from
+initial Q 1.0 when the published curves were made (HRM from 2.0, our agents' default), and
+their HRM+RS shapes the options too, so :class:`JairExperiment` uses
+:data:`JAIR_AGENT_KWARGS` (``--initial-q`` replaces its initial Q); with
 2.0 our office CRM is 7k steps later than theirs, with 1.0 it matches (the JAIR section of
 ``benchmarks/README.md``, ``benchmarks/jair/factors.py``).
 
@@ -103,13 +104,15 @@ METHODS = ("ql", "ql-rs", "crm", "crm-rs", "hrm", "hrm-rs")
 #: per family: their tabular Q-learning (QL and CRM) started from Q = 1.0 when the published
 #: curves were made (``reward_machines`` at the commit of its ``results/``:
 #: ``src/rl_agents/qlearning/defaults.py`` and ``qlearning.py``, ``q_init=1.0``; later trees
-#: say 2.0), their HRM from 2.0 (``src/rl_agents/hrm/defaults.py``). ``crm run office-jair``
-#: and ``craft-jair`` use these unless ``--initial-q`` is given; :func:`run_protocol` and
-#: :func:`run_batched` use the agents' own defaults (initial Q 2.0) unless ``agent_kwargs``
-#: says otherwise.
-JAIR_AGENT_KWARGS: dict[str, dict[str, float]] = {"ql": {"initial_q": 1.0},
-                                                 "crm": {"initial_q": 1.0},
-                                                 "hrm": {"initial_q": 2.0}}
+#: say 2.0), their HRM from 2.0 (``src/rl_agents/hrm/defaults.py``); their HRM+RS shapes
+#: the options' rewards as well as the controller's (``HierarchicalRMWrapper(add_rs=...)``),
+#: which is ``shape_options=True`` (a no-op without a shaping). ``crm run office-jair`` and
+#: ``craft-jair`` use these (``--initial-q`` replaces the initial Q); :func:`run_protocol`
+#: and :func:`run_batched` use the agents' own defaults (initial Q 2.0, only the controller
+#: shaped) unless ``agent_kwargs`` says otherwise.
+JAIR_AGENT_KWARGS: dict[str, dict[str, float | bool]] = {
+    "ql": {"initial_q": 1.0}, "crm": {"initial_q": 1.0},
+    "hrm": {"initial_q": 2.0, "shape_options": True}}
 #: the running-mean windows of the paper: (world, multi-task?) -> episodes.
 WINDOWS = {("office", True): 400, ("office", False): 100,
            ("craft", True): 1000, ("craft", False): 100}
@@ -290,8 +293,9 @@ class _EpisodeRecorder(gym.Wrapper):
 
     observes_only: ClassVar[bool] = True
 
-    def __init__(self, env: gym.Env):
+    def __init__(self, env: gym.Env, only_task: str = "0"):
         super().__init__(env)
+        self._only_task = only_task  # the task of a single-task env (its info has none)
         self.ends: list[int] = []
         self.tasks: list[str] = []
         self.returns: list[float] = []
@@ -299,12 +303,12 @@ class _EpisodeRecorder(gym.Wrapper):
         self._t = 0
         self._ret = 0.0
         self._len = 0
-        self._task = "0"
+        self._task = only_task
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
         self._ret, self._len = 0.0, 0
-        self._task = str(info.get("task", "0"))
+        self._task = str(info.get("task", self._only_task))
         return obs, info
 
     def step(self, action):
@@ -385,7 +389,7 @@ def run_one(
         from crm.shaping import shape
 
         shape(env, discount_factor)
-    recorder = _EpisodeRecorder(env)
+    recorder = _EpisodeRecorder(env, task_set.names[0] if len(task_set.names) == 1 else "0")
     agent = _agent(method, recorder, seed, discount_factor, dict(agent_kwargs or {}))
     agent.learn(total_timesteps=int(total_steps))
     rates = np.array([r / n / normalisers[t] for r, n, t in
@@ -846,9 +850,9 @@ class JairExperiment:
         parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
     @staticmethod
-    def agent_kwargs(family: str, args: argparse.Namespace) -> dict[str, float]:
+    def agent_kwargs(family: str, args: argparse.Namespace) -> dict[str, float | bool]:
         """The agents' settings of one family (``"ql"``, ``"crm"`` or ``"hrm"``): JAIR's
-        (:data:`JAIR_AGENT_KWARGS`) unless ``--initial-q`` was given.
+        (:data:`JAIR_AGENT_KWARGS`), with ``--initial-q``'s initial Q if it was given.
 
         Example:
             >>> parser = argparse.ArgumentParser()
@@ -858,9 +862,10 @@ class JairExperiment:
             >>> JairExperiment.agent_kwargs("crm", parser.parse_args(["--initial-q", "2"]))
             {'initial_q': 2.0}
         """
+        kwargs = dict(JAIR_AGENT_KWARGS[family])
         if getattr(args, "initial_q", None) is not None:
-            return {"initial_q": float(args.initial_q)}
-        return dict(JAIR_AGENT_KWARGS[family])
+            kwargs["initial_q"] = float(args.initial_q)
+        return kwargs
 
     def task_sets(self, multi_task: bool, args: argparse.Namespace) -> list[TaskSet]:
         """The task sets of one experiment."""
