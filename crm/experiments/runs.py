@@ -219,10 +219,10 @@ def evaluate_greedy(model, case: int | str | CaseStudy, seed: int, episodes: int
                 alive[j] = False
     success = np.zeros(episodes, dtype=bool)
     progress = np.zeros(episodes)
-    for j, info in enumerate(last_info):
+    for e, info in enumerate(last_info):
         u, cnt = info.get("machine_state", machine.u_0), tuple(info.get("counters", ()))
-        success[j] = machine.is_terminal(u)
-        progress[j] = c.progress(u, cnt)
+        success[e] = machine.is_terminal(u)
+        progress[e] = c.progress(u, cnt)
     return {"return_mean": float(returns.mean()), "return_std": float(returns.std()),
             "success_rate": float(success.mean()), "progress": float(progress.mean()),
             "episode_length": float(lengths.mean())}

@@ -144,8 +144,8 @@ def interval_estimates(scores: np.ndarray, aggregate: str = "iqm", reps: int = R
         >>> round(e[0].value, 3), e[0].low <= e[0].value <= e[0].high, str(e[1])
         (0.5, True, '1.00 [1.00, 1.00]')
     """
-    fn = {"iqm": iqm, "mean": np.mean, "median": np.median}[aggregate]
-    value, low, high = bootstrap_ci([scores], fn, reps, seed)
+    statistics: dict[str, Callable] = {"iqm": iqm, "mean": np.mean, "median": np.median}
+    value, low, high = bootstrap_ci([scores], statistics[aggregate], reps, seed)
     return [Estimate(float(v), float(lo), float(hi)) for v, lo, hi in zip(value, low, high)]
 
 

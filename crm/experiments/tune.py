@@ -132,7 +132,7 @@ def _objective(case: CaseStudy, algo: str, steps: int, seeds: Sequence[int],
         trial.set_user_attr("pid", os.getpid())  # which process ran it
         overrides = suggest(trial, algo)
         config = agent_config(case, algo, overrides)
-        per_seed = []
+        per_seed: list[float] = []  # the finished seeds' mean scores
         for k, seed in enumerate(seeds):
             values: list[float] = []
 
