@@ -396,7 +396,7 @@ def minimise(
     # reachable non-terminal states, breadth first
     start = machine.index[machine.u_0]
     order, seen, queue = [start], {start}, deque([start])
-    moves: dict[int, list[tuple[int, Any, bool]]] = {}
+    moves: dict[int, list[tuple[int, Any, int | None]]] = {}  # (next, reward, terminal)
     while queue:
         ui = queue.popleft()
         moves[ui] = []
@@ -423,7 +423,7 @@ def minimise(
             block = new
             break
         block = new
-    rep = {}
+    rep: dict[int, int] = {}  # block -> its first state in breadth-first order
     for ui in order:
         rep.setdefault(block[ui], ui)
 

@@ -438,21 +438,21 @@ def read_jair(
         raise head.error(f"the initial state {u_0} is listed as terminal on line {tail.number}")
 
     # propositions -> event names
-    def event_name(literal: _Literal, line: _Line) -> str:
-        char = literal.proposition
+    def event_name(char: str, column: int, line: _Line) -> str:
         if chars_to_names:
             if char not in chars_to_names:
                 raise line.error(
                     f"proposition {char!r} has no event; known propositions: "
-                    f"{', '.join(sorted(chars_to_names))}", literal.column)
+                    f"{', '.join(sorted(chars_to_names))}", column)
             return chars_to_names[char]
         if not (char.isascii() and (char.isalpha() or char == "_")):
             raise line.error(
                 f"proposition {char!r} is not a valid event name; pass propositions= to map "
-                "it, e.g. {" + repr(char) + ": 'EVENT'}", literal.column)
+                "it, e.g. {" + repr(char) + ": 'EVENT'}", column)
         return char
 
-    named = [[[(event_name(lit, e.line) if lit.proposition is not None else None, lit)
+    named = [[[(event_name(lit.proposition, lit.column, e.line)
+                if lit.proposition is not None else None, lit)
                for lit in cube] for cube in e.cubes] for e in edges]
     events: list[str] = []
     for edge_cubes in named:
@@ -549,8 +549,8 @@ def _writing_names(machine: Machine, propositions: Propositions) -> list[str]:
     chars_to_names, _ = _proposition_names(propositions)
     if chars_to_names:
         names_to_chars: dict[str, str] = {}
-        for char, name in chars_to_names.items():
-            names_to_chars.setdefault(name, char)
+        for proposition, name in chars_to_names.items():
+            names_to_chars.setdefault(name, proposition)
     else:
         names_to_chars = {ev: ev for ev in machine.events}
     out = []
