@@ -34,6 +34,9 @@ from typing import Any
 from crm.automaton.formula import KEYWORDS
 from crm.errors import LabellingError
 
+#: the attribute ``@event`` sets on a detector; functions take attributes, so it is set by name
+_DETECTOR_MARK = "_crm_event"
+
 
 def event(fn: Callable) -> Callable:
     """Mark a method ``(self, s, a, s_prime) -> Enum member | iterable | None`` as a detector.
@@ -68,7 +71,7 @@ def event(fn: Callable) -> Callable:
     """
     if not callable(fn):
         raise LabellingError(f"@event decorates a method, got {fn!r}")
-    fn._crm_event = True
+    setattr(fn, _DETECTOR_MARK, True)
     return fn
 
 
@@ -96,8 +99,14 @@ def check_vocabulary(enum_cls: type[enum.Enum], owner: str) -> None:
 class _LabellingMeta(type):
     """Makes ``@event`` usable bare in the class body and collects detectors once."""
 
+    # set on every class __new__ creates (declared here so that the type checker knows them)
+    event_enum: type[enum.Enum] | None
+    detector_names: tuple[str, ...]
+    _detectors: tuple[Callable, ...]
+
     @classmethod
-    def __prepare__(mcls, name: str, bases: tuple, **kwargs: Any) -> dict:
+    def __prepare__(mcls, name: str, bases: tuple[type, ...], /,
+                    **kwargs: Any) -> dict[str, object]:
         return {"event": event}
 
     def __new__(mcls, name: str, bases: tuple, namespace: dict, **kwargs: Any):
@@ -107,9 +116,9 @@ class _LabellingMeta(type):
         names: list[str] = []
         for klass in reversed(cls.__mro__):
             for attr, value in vars(klass).items():
-                if getattr(value, "_crm_event", False) and attr not in names:
+                if getattr(value, _DETECTOR_MARK, False) and attr not in names:
                     names.append(attr)
-        names = [n for n in names if getattr(getattr(cls, n), "_crm_event", False)]
+        names = [n for n in names if getattr(getattr(cls, n), _DETECTOR_MARK, False)]
         cls.detector_names = tuple(names)
         cls._detectors = tuple(getattr(cls, n) for n in names)
         if namespace.get("event_enum") is None and cls._detectors:
