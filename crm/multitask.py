@@ -71,7 +71,8 @@ class TaskUnion:
     task: int
 
     @classmethod
-    def of(cls, machines: Sequence[Machine], names: Sequence[str] | None = None) -> TaskUnion:
+    def of(cls, machines: Sequence[Machine], names: Sequence[str] | None = None
+           ) -> RewardTaskUnion | CountingTaskUnion:
         """The union of ``machines``, as the right machine class.
 
         Args:
@@ -275,6 +276,8 @@ class MultiTaskCrossProduct(CrossProduct):
         >>> agent.evaluate(2, seed=0).lengths.tolist()   # coffee, then mail: both optimal
         [15, 29]
     """
+
+    machine: RewardTaskUnion | CountingTaskUnion  # the union of the tasks, as built in __init__
 
     def __init__(
         self,
