@@ -13,7 +13,7 @@ digraph RewardMachine {
 from __future__ import annotations
 
 from collections import defaultdict
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -191,7 +191,9 @@ def _measure(texts, fontsize):
     import matplotlib.pyplot as plt
 
     fig = plt.figure()
-    renderer = fig.canvas.get_renderer()
+    # the Agg canvases (every backend that draws to a file) have get_renderer, but matplotlib's
+    # stubs declare the figure's canvas as FigureCanvasBase, which does not
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
     sizes = {}
     for s in texts:
         t = fig.text(0, 0, s, fontsize=fontsize, bbox=dict(pad=2, boxstyle="round"))
@@ -243,6 +245,17 @@ def _overlap(a, b, margin: float) -> bool:
     """Whether boxes ``(x0, y0, x1, y1)`` overlap, or come closer than ``margin``."""
     return not (a[2] + margin < b[0] or b[2] + margin < a[0] or a[3] + margin < b[1]
                 or b[3] + margin < a[1])
+
+
+class _Drawn(NamedTuple):
+    """One arrow of the drawing and its label, as the layout places them."""
+
+    kind: str  # "loop" (a self-loop), "edge", or "note" (a sink's shared label)
+    u: int
+    v: int
+    rad: float | None  # an edge's arc3 curvature; None for loops and notes
+    anchor: np.ndarray | None  # the label's centre; None until placed, or if unlabelled
+    text: str | None  # the label; None where a sink's note carries it
 
 
 def _bezier(p0, c, p2, t):
@@ -358,12 +371,12 @@ def _layout(machine, groups, texts, size, names, name_size, bands):
     # geometry of every edge: control point of its quadratic Bezier, label anchor
     placed = []  # label boxes (x0, y0, x1, y1)
     loop_boxes = {}
-    drawn = []
+    drawn: list[_Drawn] = []
     for (u, v), s in texts.items():
         w, h = size[s]
         if u == v:
             anchor = pos[u] + np.array([0, side[u] * (radius + 0.32 + h / 2)])
-            drawn.append(("loop", u, v, None, anchor, s))
+            drawn.append(_Drawn("loop", u, v, None, anchor, s))
             placed.append(
                 (anchor[0] - w / 2, anchor[1] - h / 2, anchor[0] + w / 2, anchor[1] + h / 2)
             )
@@ -381,16 +394,16 @@ def _layout(machine, groups, texts, size, names, name_size, bands):
             return (not back or r > 0) and _clear(p0, _control(p0, p2, r), p2, others, 0.15,
                                                   radius, boxes)
 
-        rad = next((r for r in choices if clear(r, loops)),
+        arc = next((r for r in choices if clear(r, loops)),
                    next((r for r in choices if clear(r, ())), choices[-1]))
-        drawn.append(("edge", u, v, rad, None, None if v in shared else s))
+        drawn.append(_Drawn("edge", u, v, arc, None, None if v in shared else s))
     # place labels of edges, nudging along the curve to avoid overlaps
-    final = []
+    final: list[_Drawn] = []
     for t, s in shared.items():
         w, h = size[s]
         anchor = pos[t] + np.array([radius + 0.15 + w / 2, 0.0])
         final.append(
-            (
+            _Drawn(
                 "note",
                 t,
                 t,
@@ -405,13 +418,13 @@ def _layout(machine, groups, texts, size, names, name_size, bands):
     circles = list(pos.values())
     for kind, u, v, rad, anchor, s in drawn:
         if s is None:
-            final.append((kind, u, v, rad, None, None))
+            final.append(_Drawn(kind, u, v, rad, None, None))
             continue
         w, h = size[s]
         if kind == "edge":
             p0, p2 = pos[u], pos[v]
             c = _control(p0, p2, rad)
-            best = None
+            best: tuple[int, np.ndarray, tuple[float, float, float, float]] | None = None
             for t in (0.5, 0.45, 0.55, 0.4, 0.6, 0.35, 0.65, 0.3, 0.7, 0.25, 0.75, 0.2, 0.8):
                 q = _bezier(p0, c, p2, t)
                 box = (q[0] - w / 2, q[1] - h / 2, q[0] + w / 2, q[1] + h / 2)
@@ -427,9 +440,10 @@ def _layout(machine, groups, texts, size, names, name_size, bands):
                     best = (hits, q, box)
                 if hits == 0:
                     break
+            assert best is not None  # the loop over t runs at least once
             anchor = best[1]
             placed.append(best[2])
-        final.append((kind, u, v, rad, anchor, s))
+        final.append(_Drawn(kind, u, v, rad, anchor, s))
 
     boxes = placed + [(p[0] - radius, p[1] - radius, p[0] + radius, p[1] + radius)
                       for p in pos.values()]
@@ -546,7 +560,7 @@ def draw(
     x0, x1, y0, y1 = best["bounds"]
     if ax is None:  # 1 data unit = 1 inch
         fig = plt.figure(figsize=(x1 - x0, y1 - y0))
-        ax = fig.add_axes([0, 0, 1, 1])
+        ax = fig.add_axes((0, 0, 1, 1))
         k = 1.0
     else:
         k = min(1.0, fit(best, target))  # everything measured in points shrinks with the axes
