@@ -28,7 +28,7 @@ import functools
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple, overload
 
 import gymnasium as gym
 import numpy as np
@@ -124,6 +124,7 @@ class Solution:
     max_steps: int | None = None
     _model: tuple = field(repr=False, default=())
     _ground: Any = field(repr=False, default=None)
+    _action_start: int = field(repr=False, default=0)  # the env's Discrete action_space.start
 
     def __len__(self) -> int:
         return len(self.states)
@@ -131,6 +132,15 @@ class Solution:
     def __repr__(self) -> str:
         return (f"Solution({len(self.states)} product states, discount {self.discount_factor}, "
                 f"start value {self.start_value:.6g}, expected steps {self.expected_steps:.6g})")
+
+    @overload
+    def predict(self, observation: Any, state: dict, episode_start: Any = None,
+                deterministic: bool = True, *, info: dict | None = None) -> int: ...
+
+    @overload
+    def predict(self, observation: Any, state: tuple[np.ndarray, ...] | None = None,
+                episode_start: Any = None, deterministic: bool = True, *,
+                info: dict | None = None) -> tuple[int, None]: ...
 
     def predict(
         self,
@@ -140,7 +150,7 @@ class Solution:
         deterministic: bool = True,
         *,
         info: dict | None = None,
-    ) -> tuple[int, None]:
+    ) -> tuple[int, None] | int:
         """The optimal action for a cross-product observation, as SB3's ``predict`` gives it.
 
         Args:
@@ -178,7 +188,7 @@ class Solution:
                 f"product state {key} (ground index, machine state, counters) is not reachable "
                 "from the initial state distribution, so it was not solved"
             )
-        return int(self.policy[row]) + int(cp.action_space.start)
+        return int(self.policy[row]) + self._action_start
 
     def action_probabilities(self, epsilon: float = 0.0, tol: float = 1e-8) -> np.ndarray:
         """Epsilon-greedy action probabilities, even over the optimal actions (within ``tol``)."""
@@ -202,7 +212,7 @@ class Solution:
         Returns:
             the :class:`PolicyStatistics`.
         """
-        horizon = self.max_steps if max_steps == "env" else max_steps
+        horizon = _horizon(max_steps, self.max_steps)
         src, action, prob, reward, dst, start = self._model
         n = len(self.states)
         weight = self.action_probabilities(epsilon)[src, action] * prob
@@ -260,12 +270,13 @@ class Solution:
             >>> solution.episode_reward_per_step(0.0) == solution.reward_per_step(0.0)
             True
         """
-        horizon = self.env.max_steps if max_steps == "env" else max_steps
+        horizon = _horizon(max_steps, self.env.max_steps)
         src, action, prob, reward, dst, start = self._model
         n = len(self.states)
         weight = self.action_probabilities(epsilon)[src, action] * prob
         alive, success = dst >= 0, dst == _TERMINAL
-        mass, paid = start.copy(), np.zeros(n)  # P(at s), E[return so far; at s]
+        mass: np.ndarray = start.copy()  # P(at s)
+        paid: np.ndarray = np.zeros(n)  # E[return so far; at s]
         total = 0.0
         for t in range(1, (horizon if horizon is not None else 10**6) + 1):
             if mass.sum() < tol:
@@ -281,6 +292,15 @@ class Solution:
         else:
             return float("nan")
         return float(total)
+
+
+def _horizon(max_steps: int | None | str, env_limit: int | None) -> int | None:
+    """An episode time limit argument, ``"env"`` read as ``env_limit``."""
+    if isinstance(max_steps, str):
+        if max_steps != "env":
+            raise TypeError(f'max_steps must be an int, None or "env", got {max_steps!r}')
+        return env_limit
+    return max_steps
 
 
 @dataclass(frozen=True)
@@ -316,7 +336,30 @@ def _toy_text_model(env: gym.Env) -> _GroundModel | None:
                         lambda: [(float(p), i) for i, p in enumerate(start) if p > 0])
 
 
-def _check_model(env: gym.Env) -> tuple[CrossProduct, _GroundModel, int | None]:
+def _method_model(env: gym.Env) -> _GroundModel | None:
+    """The model of an env with the methods of ``_MODEL`` (it has no terminations)."""
+    obs_to_index, index_to_obs, probabilities, initial = (
+        getattr(env, name, None) for name in _MODEL)
+    if not (callable(obs_to_index) and callable(index_to_obs) and callable(probabilities)
+            and callable(initial)):
+        return None
+
+    def moves(i: int, a: int) -> list[tuple[float, int, bool]]:
+        return [(p, j, False) for p, j in probabilities(i, a)]
+
+    return _GroundModel(obs_to_index, index_to_obs, moves, initial)
+
+
+class _Problem(NamedTuple):
+    """What :func:`solve` reads off the env it is given."""
+
+    cp: CrossProduct
+    actions: spaces.Discrete  # the cross-product's action space
+    ground: _GroundModel
+    horizon: int | None  # the smallest time limit around the cross-product and its ground env
+
+
+def _check_model(env: gym.Env) -> _Problem:
     """The cross-product, its ground model and the time limit of everything around them."""
     limits = []
     outer = env
@@ -327,19 +370,15 @@ def _check_model(env: gym.Env) -> tuple[CrossProduct, _GroundModel, int | None]:
     if not isinstance(cp, CrossProduct):
         raise TypeError(f"solve() needs a crm CrossProduct (possibly wrapped), got "
                         f"{type(env).__name__}")
-    if not isinstance(cp.action_space, spaces.Discrete):
-        raise TypeError(f"solve() needs a Discrete action space, got {cp.action_space}")
+    actions = cp.action_space
+    if not isinstance(actions, spaces.Discrete):
+        raise TypeError(f"solve() needs a Discrete action space, got {actions}")
     limits.append(cp.max_steps)
     ground = cp.ground_env
     while True:
-        methods = [getattr(ground, name, None) for name in _MODEL]
-        if all(callable(m) for m in methods):
-            obs_to_index, index_to_obs, probabilities, initial = methods
-            model = _GroundModel(
-                obs_to_index, index_to_obs,
-                lambda i, a, f=probabilities: [(p, j, False) for p, j in f(i, a)], initial)
-            break
-        model = _toy_text_model(ground)
+        model = _method_model(ground)
+        if model is None:
+            model = _toy_text_model(ground)
         if model is not None:
             break
         if not isinstance(ground, gym.Wrapper):
@@ -359,7 +398,7 @@ def _check_model(env: gym.Env) -> tuple[CrossProduct, _GroundModel, int | None]:
         limits.append(_time_limit(ground))
         ground = ground.env
     known = [limit for limit in limits if limit is not None]
-    return cp, model, (min(known) if known else None)
+    return _Problem(cp, actions, model, min(known) if known else None)
 
 
 def solve(
@@ -418,12 +457,12 @@ def solve(
         >>> solution.max_steps, round(solution.statistics().success_probability, 3)
         (100, 0.74)
     """
-    cp, ground, horizon = _check_model(env)
+    cp, actions, ground, horizon = _check_model(env)
     if not 0.0 < discount_factor <= 1.0:
         raise ValueError(f"discount_factor must lie in (0, 1], got {discount_factor!r}")
     machine, lf = cp.machine, cp.lf
     bound = getattr(machine, "counter_bound", None) if counter_bound is None else counter_bound
-    n_actions, a0 = int(cp.action_space.n), int(cp.action_space.start)
+    n_actions, a0 = int(actions.n), int(actions.start)
     n_u = len(machine.nonterminal_states)
     shaping = getattr(cp, "reward_shaping", None)  # solve the shaped task when one is installed
 
@@ -467,7 +506,7 @@ def solve(
     rows: list[tuple[int, int, float, float, int]] = []  # (src, action, p, reward, dst)
     while queue:
         g, u, c = key = queue.popleft()
-        src = index[key]
+        src_row = index[key]
         for a in range(n_actions):
             for p, j, ground_done in moves(g, a):
                 edge = machine.edge_index(u, c, label(g, a, j))
@@ -477,12 +516,12 @@ def solve(
                 if shaping is not None:
                     r += shaping.term(u, c, machine.states[target], c2, bool(ground_done))
                 if target >= n_u:
-                    dst = _TERMINAL
+                    dst_row = _TERMINAL
                 elif ground_done:  # the ground env ended the episode; the machine did not
-                    dst = _GROUND_END
+                    dst_row = _GROUND_END
                 else:
-                    dst = visit((j, machine.states[target], c2))
-                rows.append((src, a, p, r, dst))
+                    dst_row = visit((j, machine.states[target], c2))
+                rows.append((src_row, a, p, r, dst_row))
 
     src, action, prob, reward, dst = (np.array(col) for col in zip(*rows))
     src, action, dst = src.astype(np.int64), action.astype(np.int64), dst.astype(np.int64)
@@ -508,7 +547,7 @@ def solve(
         env=cp, discount_factor=float(discount_factor), states=states, index=index, q=q,
         values=values[:n].copy(), policy=q.argmax(axis=1), start_value=float(start @ values[:n]),
         expected_steps=np.nan, cut=len(cut), max_steps=horizon,
-        _model=(src, action, prob, reward, dst, start), _ground=ground,
+        _model=(src, action, prob, reward, dst, start), _ground=ground, _action_start=a0,
     )
     solution.expected_steps = solution.statistics(0.0).episode_length
     return solution
