@@ -11,7 +11,7 @@ all counterfactual rows of a step as one block; the rows take the step's *buffer
 from __future__ import annotations
 
 import re
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from gymnasium import spaces
@@ -20,6 +20,13 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from crm.errors import CRMError
 from crm.wrappers import counterfactual_wrapper_problem
+
+if TYPE_CHECKING:
+    # the mixin is only ever combined with an off-policy algorithm (DQN, SAC, DDPG, TD3); the
+    # type checker reads it as one, so that its super() calls and self.env are checked
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm as _MixinBase
+else:
+    _MixinBase = object
 
 
 class CounterfactualReplayBuffer(ReplayBuffer):
@@ -226,7 +233,7 @@ class _RowsChangingWrapper:
 
 def _chain_names(text: str) -> list[str]:
     """Wrapper class names at the front of ``str(wrapped env)``: ``<A<B<CrossProduct(...)>>``."""
-    names = []
+    names: list[str] = []
     while True:
         match = re.match(r"<(\w+)", text)
         if match is None:
@@ -280,7 +287,7 @@ def enable_counterfactuals(env: VecEnv, owner: str) -> None:
     env.env_method("set_counterfactual_info", True)
 
 
-class CounterfactualMixin:
+class CounterfactualMixin(_MixinBase):
     """Turns an SB3 off-policy algorithm into its counterfactual version.
 
     The constructor is the algorithm's own; only ``replay_buffer_class`` is fixed to
@@ -314,4 +321,5 @@ class CounterfactualMixin:
 
     def set_env(self, env: Any, force_reset: bool = True) -> None:
         super().set_env(env, force_reset=force_reset)
-        enable_counterfactuals(self.env, type(self).__name__)
+        if self.env is not None:  # SB3 types env as Optional; set_env has just set it
+            enable_counterfactuals(self.env, type(self).__name__)
