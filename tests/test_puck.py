@@ -4,6 +4,7 @@ case-study machines and the registered ids."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import pickle
 
@@ -175,7 +176,7 @@ def test_batch_reader_matches_property_reader():
     slow = PuckWorld(respawn_targets=True)
     slow._use_batch = False  # internal: the two readers of the simulator, compared
     a, b = rollout(fast, 3, actions), rollout(slow, 3, actions)
-    assert slow._gather is None
+    assert slow._sim.reader is None
     assert np.array_equal(a, b)
 
 
@@ -686,6 +687,14 @@ def test_wrap_around_keeps_the_overshoot_and_walls_bounce():
     for _ in range(5):
         obs, *_ = walls.step(0)
     assert unpack_obs(obs).agent_pos[0] < 0.96 and unpack_obs(obs).agent_vel[0] < 0
+
+
+def test_every_config_field_is_an_attribute_of_the_env():
+    env = PuckWorld(variant="published", drag=0.9)
+    for f in dataclasses.fields(puck.PuckConfig):
+        assert getattr(env, f.name) == getattr(env.config, f.name), f.name
+    with pytest.raises(AttributeError):
+        env.drag = 0.5  # read-only: the physics reads env.config, which is frozen
 
 
 def test_variants_and_their_parameters_are_checked():

@@ -19,16 +19,19 @@ from gymnasium import spaces
 
 try:  # the light install (pip install crm-rl) has no pymunk: PuckWorld is in crm-rl[deep]
     import pymunk
+
+    _HAVE_PYMUNK = True
 except ModuleNotFoundError:
-    pymunk = None
+    _HAVE_PYMUNK = False
 
 try:  # pymunk's batch API reads every body in one call (5x faster than property reads)
     import pymunk.batch as _batch
 
     _BATCH_FIELDS = _batch.BodyFields.POSITION | _batch.BodyFields.VELOCITY
     _BATCH_LAYOUT = _batch.get_body_layout(_BATCH_FIELDS)
+    _HAVE_BATCH = True
 except (ImportError, AttributeError):  # older pymunk: fall back to property reads
-    _batch = None
+    _HAVE_BATCH = False
 
 from crm.errors import MissingExtraError
 from gridworlds.core import (
@@ -107,6 +110,23 @@ class PuckObs(NamedTuple):
     target_vel: np.ndarray  # (3, 2)
     adversary_pos: np.ndarray  # (2,)
     adversary_vel: np.ndarray  # (2,)
+
+
+class _BatchReader(NamedTuple):
+    """Reads a space's bodies with pymunk's batch API, in the observation's layout."""
+
+    buf: _batch.Buffer
+    gather: np.ndarray  # the buffer's floats, in observation order, by index
+
+
+class _Simulation(NamedTuple):
+    """An episode's pymunk space and its bodies (rebuilt on reset and on unpickling)."""
+
+    space: pymunk.Space
+    agent: pymunk.Body
+    targets: tuple[pymunk.Body, ...]
+    adversary: pymunk.Body
+    reader: _BatchReader | None  # None without the batch API (or with _use_batch off)
 
 
 def unpack_obs(obs: np.ndarray) -> PuckObs:
@@ -300,7 +320,8 @@ class PuckWorld(gym.Env):
         render_size: pixels per side of a rendered frame.
         **overrides: :class:`PuckConfig` fields replacing the variant's (``max_speed``,
             ``thrust``, ``drag``, ``velocity_noise``, ``respawn_targets``, ...). Every field
-            is also readable as an attribute of the env (``env.max_speed``).
+            is also readable as an attribute of the env (``env.max_speed`` is
+            ``env.config.max_speed``).
 
     Example:
         >>> env = PuckWorld(variant="published")
@@ -323,7 +344,7 @@ class PuckWorld(gym.Env):
         render_size: int = 400,
         **overrides: Any,
     ) -> None:
-        if pymunk is None:
+        if not _HAVE_PYMUNK:
             raise MissingExtraError("PuckWorld", "deep", ["pymunk"])
         if not isinstance(continuous, bool):
             raise TypeError(f"continuous must be a bool, got {type(continuous).__name__}")
@@ -339,8 +360,6 @@ class PuckWorld(gym.Env):
         self.continuous = continuous
         self.render_mode = render_mode
         self.config = config
-        for f in dataclasses.fields(PuckConfig):  # every field readable as an attribute
-            setattr(self, f.name, getattr(config, f.name))
         if isinstance(render_size, bool) or not isinstance(render_size, int) or render_size < 32:
             raise ValueError(f"render_size must be an int >= 32, got {render_size!r}")
         self.render_size = render_size
@@ -381,13 +400,8 @@ class PuckWorld(gym.Env):
         moves = ((t, 0.0), (-t, 0.0), (0.0, t), (0.0, -t))
         self._discrete_dv = (((0.0, 0.0),) + moves) if config.noop_action else moves
 
-        self._space: pymunk.Space | None = None
-        self._agent: pymunk.Body | None = None
-        self._adversary: pymunk.Body | None = None
-        self._targets: list[pymunk.Body] = []
+        self._sim: _Simulation | None = None  # None until the first reset
         self._target_speeds = [0.0] * N_TARGETS
-        self._gather: np.ndarray | None = None
-        self._buf = None
         self._raw: list[float] = []
         self._use_batch = True  # tests switch this off to compare with the fallback
         self._pending_respawn: list[int] = []
@@ -398,10 +412,88 @@ class PuckWorld(gym.Env):
         kind = "continuous" if self.continuous else "discrete"
         return f"PuckWorld({kind}, variant={self.variant!r})"
 
+    # -- the configuration's fields, readable as attributes of the env ---------------------------
+
+    @property
+    def boundary(self) -> str:
+        return self.config.boundary
+
+    @property
+    def noop_action(self) -> bool:
+        return self.config.noop_action
+
+    @property
+    def thrust(self) -> float:
+        return self.config.thrust
+
+    @property
+    def max_speed(self) -> float:
+        return self.config.max_speed
+
+    @property
+    def speed_limit(self) -> str:
+        return self.config.speed_limit
+
+    @property
+    def drag(self) -> float:
+        return self.config.drag
+
+    @property
+    def velocity_noise(self) -> float:
+        return self.config.velocity_noise
+
+    @property
+    def target_placement(self) -> str:
+        return self.config.target_placement
+
+    @property
+    def target_speed(self) -> float:
+        return self.config.target_speed
+
+    @property
+    def target_separation(self) -> float:
+        return self.config.target_separation
+
+    @property
+    def respawn_targets(self) -> bool:
+        return self.config.respawn_targets
+
+    @property
+    def respawn_clearance(self) -> float:
+        return self.config.respawn_clearance
+
+    @property
+    def adversary_start(self) -> tuple[float, float]:
+        return self.config.adversary_start
+
+    @property
+    def adversary_speed(self) -> float:
+        return self.config.adversary_speed
+
+    @property
+    def adversary_motion(self) -> str:
+        return self.config.adversary_motion
+
+    @property
+    def adversary_terminates(self) -> bool:
+        return self.config.adversary_terminates
+
+    @property
+    def tracking_distance(self) -> float:
+        return self.config.tracking_distance
+
+    @property
+    def adversary_distance(self) -> float:
+        return self.config.adversary_distance
+
+    @property
+    def start_jitter(self) -> float:
+        return self.config.start_jitter
+
     # -- physics world --------------------------------------------------------------------------
 
-    def _build_space(self, state: dict[str, np.ndarray]) -> None:
-        """Create a fresh pymunk space holding the bodies in ``state`` (see :meth:`_snapshot`)."""
+    def _build_simulation(self, state: dict[str, np.ndarray]) -> _Simulation:
+        """A fresh pymunk space holding the bodies in ``state`` (see :meth:`_snapshot`)."""
         space = pymunk.Space()
         space.gravity = (0.0, 0.0)
         space.damping = 1.0  # no global damping: the agent's drag is applied per env step
@@ -425,17 +517,16 @@ class PuckWorld(gym.Env):
             space.add(body, shape)
             return body
 
-        self._agent = puck(state["agent_pos"], state["agent_vel"], _CAT_AGENT, 0.5)
-        self._targets = [
+        agent = puck(state["agent_pos"], state["agent_vel"], _CAT_AGENT, 0.5)
+        targets = tuple(
             puck(state["target_pos"][i], state["target_vel"][i], _CAT_TARGET, 1.0)
             for i in range(N_TARGETS)
-        ]
-        self._adversary = puck(state["adversary_pos"], state["adversary_vel"], _CAT_ADV, 0.5)
+        )
+        adversary = puck(state["adversary_pos"], state["adversary_vel"], _CAT_ADV, 0.5)
         tv = state["target_vel"]
         self._target_speeds = np.hypot(tv[:, 0], tv[:, 1]).tolist()
-        self._space = space
-        self._gather = None
-        if _batch is not None and self._use_batch:
+        reader = None
+        if _HAVE_BATCH and self._use_batch:
             # Map the batch buffer (records in the space's native body order) to our layout.
             buf = _batch.Buffer()
             _batch.get_space_bodies(space, _batch.BodyFields.BODY_ID, buf)
@@ -444,21 +535,22 @@ class PuckWorld(gym.Env):
             p_off = _BATCH_LAYOUT[_batch.BodyFields.POSITION][0]
             v_off = _BATCH_LAYOUT[_batch.BodyFields.VELOCITY][0]
             gather = []
-            for body in (self._agent, *self._targets, self._adversary):
+            for body in (agent, *targets, adversary):
                 base = ids.index(body.id) * stride
                 gather += [base + p_off, base + p_off + 1, base + v_off, base + v_off + 1]
-            self._gather = np.array(gather, dtype=np.intp)
-            self._buf = _batch.Buffer()
+            reader = _BatchReader(_batch.Buffer(), np.array(gather, dtype=np.intp))
+        return _Simulation(space, agent, targets, adversary, reader)
 
-    def _snapshot(self) -> dict[str, np.ndarray]:
+    @staticmethod
+    def _snapshot(sim: _Simulation) -> dict[str, np.ndarray]:
         """The simulator state as plain arrays (used for pickling)."""
         return {
-            "agent_pos": np.array(self._agent.position),
-            "agent_vel": np.array(self._agent.velocity),
-            "target_pos": np.array([b.position for b in self._targets]),
-            "target_vel": np.array([b.velocity for b in self._targets]),
-            "adversary_pos": np.array(self._adversary.position),
-            "adversary_vel": np.array(self._adversary.velocity),
+            "agent_pos": np.array(sim.agent.position),
+            "agent_vel": np.array(sim.agent.velocity),
+            "target_pos": np.array([b.position for b in sim.targets]),
+            "target_vel": np.array([b.velocity for b in sim.targets]),
+            "adversary_pos": np.array(sim.adversary.position),
+            "adversary_vel": np.array(sim.adversary.velocity),
         }
 
     def _placement_limit(self) -> float:
@@ -471,7 +563,7 @@ class PuckWorld(gym.Env):
         from ``np_random``; the last draw after 100 tries).
         """
         rng, lim = self.np_random, self._placement_limit()
-        sep, clear = self.target_separation, self.respawn_clearance
+        sep, clear = self.config.target_separation, self.config.respawn_clearance
         for _ in range(100):
             p = rng.uniform(-lim, lim, 2)
             far = len(others) == 0 or np.hypot(*(others - p).T).min() >= sep
@@ -480,28 +572,28 @@ class PuckWorld(gym.Env):
         return p
 
     def _initial_state(self, options: dict[str, Any] | None) -> dict[str, np.ndarray]:
-        rng = self.np_random
-        j = self.start_jitter
+        rng, cfg = self.np_random, self.config
+        j = cfg.start_jitter
         state = {
             "agent_pos": np.array(AGENT_START) + rng.uniform(-j, j, 2),
             "agent_vel": np.zeros(2),
             "target_pos": np.array(TARGET_STARTS) + rng.uniform(-j, j, (N_TARGETS, 2)),
-            "adversary_pos": np.array(self.adversary_start) + rng.uniform(-j, j, 2),
+            "adversary_pos": np.array(cfg.adversary_start) + rng.uniform(-j, j, 2),
             "adversary_vel": np.zeros(2),
         }
         angles = rng.uniform(0.0, 2.0 * np.pi, N_TARGETS)
-        state["target_vel"] = self.target_speed * np.stack([np.cos(angles), np.sin(angles)], 1)
-        if self.target_placement == "uniform":
+        state["target_vel"] = cfg.target_speed * np.stack([np.cos(angles), np.sin(angles)], 1)
+        if cfg.target_placement == "uniform":
             placed = np.zeros((0, 2))
             for _ in range(N_TARGETS):
                 placed = np.vstack([placed, self._place_target(placed, None)])
             state["target_pos"] = placed
-        options = check_reset_options(options, _RESET_OPTIONS, "PuckWorld")
-        if options:
+        given = check_reset_options(options, _RESET_OPTIONS, "PuckWorld")
+        if given:
             shapes = {"target_pos": (N_TARGETS, 2), "target_vel": (N_TARGETS, 2)}
             for key in _RESET_OPTION_KEYS:
-                if key in options:
-                    state[key] = _as_point_array(key, options[key], shapes.get(key, (2,)))
+                if key in given:
+                    state[key] = _as_point_array(key, given[key], shapes.get(key, (2,)))
             inner = ARENA if self._wrap else ARENA - BODY_RADIUS
             for key in ("agent_pos", "target_pos", "adversary_pos"):
                 if np.abs(state[key]).max() > inner:
@@ -512,13 +604,13 @@ class PuckWorld(gym.Env):
                     )
             v = state["agent_vel"]
             top = np.abs(v).max() if self._axis_limit else np.hypot(*v)
-            if top > self.max_speed:
-                raise ValueError(f"reset option 'agent_vel' exceeds max_speed={self.max_speed}")
+            if top > cfg.max_speed:
+                raise ValueError(f"reset option 'agent_vel' exceeds max_speed={cfg.max_speed}")
             tv = state["target_vel"]
-            if np.hypot(tv[:, 0], tv[:, 1]).max() > self.target_speed + 1e-12:
+            if np.hypot(tv[:, 0], tv[:, 1]).max() > cfg.target_speed + 1e-12:
                 raise ValueError(
                     f"reset option 'target_vel': every target speed must be <= "
-                    f"target_speed={self.target_speed}"
+                    f"target_speed={cfg.target_speed}"
                 )
         return state
 
@@ -529,28 +621,28 @@ class PuckWorld(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode (see the module docstring for the start state and ``options``)."""
         super().reset(seed=seed)
-        self._build_space(self._initial_state(options))
+        sim = self._sim = self._build_simulation(self._initial_state(options))
         self._pending_respawn = []
-        obs = self._observe()
+        obs = self._observe(sim)
         return obs, {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply the thrust, advance the physics, and check the adversary's zone."""
-        require_reset(self._space, "PuckWorld")
+        sim, cfg = require_reset(self._sim, "PuckWorld"), self.config
         dvx, dvy = self._action_to_dv(action)
         if self._pending_respawn:
-            self._respawn(self._pending_respawn)
+            self._respawn(sim, self._pending_respawn)
             self._pending_respawn = []
         raw = self._raw  # the simulator state after the previous step, as Python floats
 
         # Agent: drag, thrust (+ noise), speed limit.
-        vx = raw[2] * self.drag + dvx
-        vy = raw[3] * self.drag + dvy
-        if self.velocity_noise > 0.0:
-            nx, ny = self.np_random.normal(0.0, self.velocity_noise, 2).tolist()
+        vx = raw[2] * cfg.drag + dvx
+        vy = raw[3] * cfg.drag + dvy
+        if cfg.velocity_noise > 0.0:
+            nx, ny = self.np_random.normal(0.0, cfg.velocity_noise, 2).tolist()
             vx += nx
             vy += ny
-        top = self.max_speed
+        top = cfg.max_speed
         if self._axis_limit:
             vx, vy = min(max(vx, -top), top), min(max(vy, -top), top)
         else:
@@ -559,27 +651,27 @@ class PuckWorld(gym.Env):
                 k = top / speed
                 vx *= k
                 vy *= k
-        self._agent.velocity = (vx, vy)
+        sim.agent.velocity = (vx, vy)
 
         # Adversary: towards the agent, straight or one fixed step along each axis.
         dx, dy = raw[0] - raw[16], raw[1] - raw[17]
         if self._axis_adversary:
-            s = self.adversary_speed
-            self._adversary.velocity = (math.copysign(s, dx) if dx else 0.0,
-                                        math.copysign(s, dy) if dy else 0.0)
+            s = cfg.adversary_speed
+            sim.adversary.velocity = (math.copysign(s, dx) if dx else 0.0,
+                                      math.copysign(s, dy) if dy else 0.0)
         else:
             dist = math.hypot(dx, dy)
-            k = self.adversary_speed / dist if dist > 1e-12 else 0.0
-            self._adversary.velocity = (dx * k, dy * k)
+            k = cfg.adversary_speed / dist if dist > 1e-12 else 0.0
+            sim.adversary.velocity = (dx * k, dy * k)
 
-        space, n = self._space, self.physics_substeps
+        space, n = sim.space, self.physics_substeps
         h = STEP_DT / n
         for _ in range(n):
             space.step(h)
         if self._wrap:
-            self._wrap_bodies()
+            self._wrap_bodies(sim)
 
-        obs = self._observe()
+        obs = self._observe(sim)
         raw = self._raw
         # Targets bounce elastically; undo the tiny numerical drift of their speed, if any.
         for i, o in enumerate(OBS_TARGETS):
@@ -589,24 +681,25 @@ class PuckWorld(gym.Env):
                 k = want / got
                 raw[o + 2] *= k
                 raw[o + 3] *= k
-                self._targets[i].velocity = (raw[o + 2], raw[o + 3])
+                sim.targets[i].velocity = (raw[o + 2], raw[o + 3])
 
         # Decide on the float32 observation, with the labelling function's arithmetic, so that
         # "terminated" <=> event A and "relocated next step" <=> event T_i hold exactly.
         ol = obs.tolist()
         x, y = ol[0], ol[1]
-        terminated = (self.adversary_terminates
-                      and math.hypot(x - ol[16], y - ol[17]) < self.adversary_distance)
-        if self.respawn_targets:
-            r = self.tracking_distance
+        terminated = (cfg.adversary_terminates
+                      and math.hypot(x - ol[16], y - ol[17]) < cfg.adversary_distance)
+        if cfg.respawn_targets:
+            r = cfg.tracking_distance
             self._pending_respawn = [
                 i for i, o in enumerate(OBS_TARGETS) if math.hypot(x - ol[o], y - ol[o + 1]) < r
             ]
         return obs, 0.0, terminated, False, {}
 
-    def _wrap_bodies(self) -> None:
+    @staticmethod
+    def _wrap_bodies(sim: _Simulation) -> None:
         """Move every body that left the square to the opposite side (keeping the overshoot)."""
-        for body in (self._agent, *self._targets, self._adversary):
+        for body in (sim.agent, *sim.targets, sim.adversary):
             x, y = body.position
             if -ARENA <= x <= ARENA and -ARENA <= y <= ARENA:
                 continue
@@ -620,7 +713,7 @@ class PuckWorld(gym.Env):
             if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
                 x, y = action.tolist()
                 if math.isfinite(x) and math.isfinite(y):  # fast path (what agents pass)
-                    t = self.thrust
+                    t = self.config.thrust
                     return min(max(x, -1.0), 1.0) * t, min(max(y, -1.0), 1.0) * t
             try:
                 a = np.asarray(action, dtype=np.float64)
@@ -637,7 +730,7 @@ class PuckWorld(gym.Env):
                 raise InvalidActionError(
                     f"continuous PuckWorld action must be finite, got {action!r}"
                 )
-            t = self.thrust
+            t = self.config.thrust
             return min(max(x, -1.0), 1.0) * t, min(max(y, -1.0), 1.0) * t
         n = len(self._discrete_dv)
         try:
@@ -654,17 +747,18 @@ class PuckWorld(gym.Env):
             raise InvalidActionError(f"discrete PuckWorld action must be in 0..{n - 1}, got {idx}")
         return self._discrete_dv[idx]
 
-    def _observe(self) -> np.ndarray:
+    def _observe(self, sim: _Simulation) -> np.ndarray:
         """Read the simulator into ``self._raw`` (float64 list, unclipped) and return the
         clipped float32 observation.
         """
-        if self._gather is not None:
-            buf = self._buf
+        reader = sim.reader
+        if reader is not None:
+            buf = reader.buf
             buf.clear()
-            _batch.get_space_bodies(self._space, _BATCH_FIELDS, buf)
-            raw = np.frombuffer(buf.float_buf(), dtype=np.float64)[self._gather]
+            _batch.get_space_bodies(sim.space, _BATCH_FIELDS, buf)
+            raw = np.frombuffer(buf.float_buf(), dtype=np.float64)[reader.gather]
         else:  # pymunk without the batch API: one property read per vector
-            a, t1, t2, t3, b = self._agent, *self._targets, self._adversary
+            a, t1, t2, t3, b = sim.agent, *sim.targets, sim.adversary
             raw = np.array([
                 *a.position, *a.velocity,
                 *t1.position, *t1.velocity,
@@ -679,13 +773,13 @@ class PuckWorld(gym.Env):
         self._last_obs = obs
         return obs
 
-    def _respawn(self, indices: Sequence[int]) -> None:
+    def _respawn(self, sim: _Simulation, indices: Sequence[int]) -> None:
         """Move the given targets to random places (see :meth:`_place_target`)."""
-        agent = np.array(self._agent.position)
+        agent = np.array(sim.agent.position)
         for i in indices:
-            others = np.array([b.position for j, b in enumerate(self._targets) if j != i])
+            others = np.array([b.position for j, b in enumerate(sim.targets) if j != i])
             p = self._place_target(others, agent)
-            self._targets[i].position = (float(p[0]), float(p[1]))
+            sim.targets[i].position = (float(p[0]), float(p[1]))
 
     # -- rendering ------------------------------------------------------------------------------
 
@@ -693,12 +787,12 @@ class PuckWorld(gym.Env):
         if self.render_mode is None:
             warn_no_render_mode("PuckWorld", self.metadata)
             return None
-        require_reset(self._last_obs, "PuckWorld", "render")
+        obs = require_reset(self._last_obs, "PuckWorld", "render")
         if self._renderer is None:
             self._renderer = _Renderer(
-                self.render_size, self.tracking_distance, self.adversary_distance
+                self.render_size, self.config.tracking_distance, self.config.adversary_distance
             )
-        return self._renderer.draw(self._last_obs)
+        return self._renderer.draw(obs)
 
     def close(self) -> None:
         if self._renderer is not None:
@@ -710,19 +804,18 @@ class PuckWorld(gym.Env):
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        for key in ("_space", "_agent", "_adversary", "_targets", "_renderer", "_buf", "_gather"):
+        for key in ("_sim", "_renderer"):
             state.pop(key, None)
-        state["_sim_snapshot"] = None if self._space is None else self._snapshot()
+        state["_sim_snapshot"] = None if self._sim is None else self._snapshot(self._sim)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         snapshot = state.pop("_sim_snapshot", None)
         self.__dict__.update(state)
-        self._space, self._agent, self._adversary, self._targets = None, None, None, []
-        self._renderer, self._buf, self._gather = None, None, None
+        self._sim, self._renderer = None, None
         if snapshot is not None:
             speeds = self._target_speeds
-            self._build_space(snapshot)
+            self._sim = self._build_simulation(snapshot)
             self._target_speeds = speeds
 
 
