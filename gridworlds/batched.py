@@ -35,6 +35,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from crm.vector import (
+    BatchedLabellingFunction,
     BatchedWorld,
     CopyStreams,
     GroundStep,
@@ -64,6 +65,15 @@ def _no_render(render_mode: Any) -> None:
     if render_mode is not None:
         raise ValueError("the batched worlds do not render; build the single world with "
                          "gymnasium.make(id, render_mode=...) to look at one copy")
+
+
+def _by_next_state(lf: BatchedLabellingFunction) -> TableLabelling:
+    """A tabulated grid-world labelling: its labels depend on the next cell only, so
+    :func:`~crm.vector.tabular_labelling` gives a :class:`~crm.vector.TableLabelling`.
+    """
+    if not isinstance(lf, TableLabelling):
+        raise TypeError(f"the labels depend on more than the next state ({type(lf).__name__})")
+    return lf
 
 
 # ----------------------------------------------------------------------------- office
@@ -103,7 +113,7 @@ def office_labelling() -> TableLabelling:
         >>> lf.events_of(lf.table[7 * 12 + 10])             # (10, 7) is C
         frozenset({<OfficeEvent.C: 'c'>})
     """
-    return tabular_labelling(_office_template(), office.OfficeLF())
+    return _by_next_state(tabular_labelling(_office_template(), office.OfficeLF()))
 
 
 def make_office_vector(num_envs: int, task: str, max_steps: int | None = office.TIME_LIMIT,
@@ -167,7 +177,8 @@ class BatchedCraftWorld(TabularWorld):
 
 @functools.cache
 def _craft_labelling(maps: tuple[int, ...]) -> TableLabelling:
-    return tabular_labelling(_craft_template(maps), [craft.CraftLF(m) for m in maps])
+    return _by_next_state(tabular_labelling(_craft_template(maps),
+                                            [craft.CraftLF(m) for m in maps]))
 
 
 def craft_labelling(world: BatchedCraftWorld) -> TableLabelling:
