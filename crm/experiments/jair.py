@@ -244,7 +244,7 @@ class ProtocolCurves:
 
     def median_at(self, step: int) -> float:
         """The median at the last sample point not after ``step``."""
-        i = np.searchsorted(self.steps, step, side="right") - 1
+        i = int(np.searchsorted(self.steps, step, side="right")) - 1
         return float(self.percentiles[1, max(i, 0)])
 
 
@@ -460,6 +460,7 @@ def run_protocol(
                                     discount_factor=discount_factor, agent_kwargs=agent_kwargs,
                                     normalisers=normalisers, n_points=n_points)
             curves.append(values)
+    assert steps is not None  # set by the first run; there is at least one (checked above)
     return ProtocolCurves(method, tuple(ts.name for ts in sets), seeds, steps,
                           np.array(curves), norms)
 
@@ -576,7 +577,8 @@ def run_batched(
     seeds = tuple(int(s) for s in seeds)
     if not seeds or not sets:
         raise ValueError("give at least one seed and one task set")
-    if not _batchable(sets):
+    make_vector = sets[0].make_vector
+    if make_vector is None or not _batchable(sets):
         raise ValueError("the task sets must share one make_vector to be batched")
     normalisers = {} if normalisers is None else normalisers
     for ts in sets:
@@ -584,7 +586,7 @@ def run_batched(
             normalisers[ts.name] = ts.normalisers(discount_factor=discount_factor,
                                                   statistic=normaliser)
     runs = [(m, ts, seed) for m in methods for ts in sets for seed in seeds]
-    env = sets[0].make_vector(len(runs), [ts.layout for _, ts, _ in runs])
+    env = make_vector(len(runs), [ts.layout for _, ts, _ in runs])
     shaping = None
     if any(m.endswith("-rs") for m in methods):
         potential = PotentialShaping.from_machine(env.machine, discount_factor)
@@ -613,6 +615,7 @@ def run_batched(
                                          int(window), n_points)
         curves[method].append(values)
     norms = {f"{ts.name}/{t}": v for ts in sets for t, v in normalisers[ts.name].items()}
+    assert steps is not None  # set by the first run; there is at least one (checked above)
     for method in methods:
         out[method] = ProtocolCurves(method, tuple(ts.name for ts in sets), seeds, steps,
                                      np.array(curves[method]), norms)
@@ -928,11 +931,13 @@ class JairExperiment:
                       f"in {seconds:.0f} s", flush=True)
         record["seconds"] = round(time.perf_counter() - start, 1)
         _write_atomic(args.out / "run.json", json.dumps(record, indent=1) + "\n")
-        results = {**self.read_results(args.out), **results}
-        summary = self.summary(results, args.published)
+        # this invocation's curves over those an earlier one wrote (both have steps and bands)
+        every: dict[tuple[str, str], ProtocolCurves | _Bands] = {
+            **self.read_results(args.out), **results}
+        summary = self.summary(every, args.published)
         _write_atomic(args.out / "summary.md", summary + "\n")
         print(summary)
-        self.plot(results, args.published, args.out)
+        self.plot(every, args.published, args.out)
         print(f"wrote {args.out} in {record['seconds']:.0f} s")
         return 0
 
