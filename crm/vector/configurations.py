@@ -129,7 +129,7 @@ class ConfigurationSpace:
         """Whether each counter row has an id."""
         if self.n_counters == 0:
             return np.ones(len(counters), dtype=bool)
-        return ~(np.asarray(counters) > self.max_counter).any(axis=1)
+        return ~np.any(np.asarray(counters) > self.max_counter, axis=1)
 
     def decode(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(state indices, counters)`` of ids (the inverse of :meth:`ids`).

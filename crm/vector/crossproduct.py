@@ -45,7 +45,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from crm.automaton.machine import Machine
-from crm.errors import LabellingError, MachineDefinitionError
+from crm.errors import LabellingError, MachineDefinitionError, ObservationError
 from crm.label import LabellingFunction, check_vocabulary
 from crm.vector.configurations import ConfigurationSpace
 from crm.vector.world import check_world
@@ -197,6 +197,14 @@ def _seeds(seed: Any, n: int) -> list[int | None]:
     return [None if s is None else int(s) for s in seeds]
 
 
+class _Potentials(NamedTuple):
+    """An installed potential-based shaping, as the arrays the steps read."""
+
+    space: ConfigurationSpace  # numbers the configurations phi is indexed by
+    phi: np.ndarray  # the potential of each configuration id
+    gamma: float  # the shaping's discount factor
+
+
 class VectorCrossProduct(VectorEnv):
     """``N`` copies of (batched world x machine) as a Gymnasium vector env.
 
@@ -304,6 +312,9 @@ class VectorCrossProduct(VectorEnv):
         ground_space = world.single_observation_space
         self._ground_space = ground_space
         flat = spaces.flatten_space(ground_space)
+        if not isinstance(flat, spaces.Box):  # a Graph or Sequence space has no fixed size
+            raise ObservationError(f"cannot flatten a {type(ground_space).__name__} observation "
+                                   "space into a fixed-size vector")
         self._n_ground = int(np.prod(flat.shape))
         n_states = len(machine.states)
         low = np.concatenate([flat.low.astype(np.float32), np.zeros(n_states + self._nc)])
@@ -329,8 +340,7 @@ class VectorCrossProduct(VectorEnv):
         self._started = False
         #: the installed potential-based shaping (see :meth:`set_reward_shaping`), or None.
         self.reward_shaping: Any = None
-        self._phi: np.ndarray | None = None
-        self._phi_space: ConfigurationSpace | None = None
+        self._potentials: _Potentials | None = None  # the shaping's arrays, when installed
         self._cf_cache: tuple | None = None
 
     # ------------------------------------------------------------------ configuration
@@ -547,8 +557,9 @@ class VectorCrossProduct(VectorEnv):
         g_term = np.asarray(ground.terminated, dtype=bool)
         terminated = machine.edge_terminal[edges] | g_term
         unshaped = rewards
-        if self._phi is not None:
-            rewards = rewards + self._shaping_terms(u, c, next_u, next_c, g_term)
+        if self._potentials is not None:
+            rewards = rewards + self._shaping_terms(self._potentials, u, c, next_u, next_c,
+                                                    g_term)
         steps = self._steps + 1
         truncated = np.asarray(ground.truncated, dtype=bool)
         if self.max_steps is not None:
@@ -631,7 +642,7 @@ class VectorCrossProduct(VectorEnv):
         ids = self._state_ids[t.next_u]
         info = {"events": t.events, "machine_state": ids, "counters": t.next_counters,
                 "ground_reward": t.ground_rewards}
-        if self._phi is not None:
+        if self._potentials is not None:
             info["unshaped_reward"] = t.unshaped_rewards
         if t.tasks is not None:
             info["task"] = t.tasks.copy()
@@ -710,21 +721,23 @@ class VectorCrossProduct(VectorEnv):
             ([0.09, 0.09], [0.0, 0.0])
         """
         if shaping is None:
-            self.reward_shaping, self._phi, self._phi_space = None, None, None
+            self.reward_shaping, self._potentials = None, None
             return
         if not (hasattr(shaping, "potentials") and hasattr(shaping, "discount_factor")):
             raise TypeError(f"a batched reward shaping is a crm.shaping.PotentialShaping (its "
                             f"potentials and discount_factor), got {type(shaping).__name__}")
         space, phi = potential_table(self.machine, shaping.potentials)
-        self.reward_shaping, self._phi, self._phi_space = shaping, phi, space
-        self._gamma = float(shaping.discount_factor)
+        self.reward_shaping = shaping
+        self._potentials = _Potentials(space, phi, float(shaping.discount_factor))
 
-    def _shaping_terms(self, u: np.ndarray, c: np.ndarray, next_u: np.ndarray,
-                       next_c: np.ndarray, ground_terminated: np.ndarray) -> np.ndarray:
-        space, phi = self._phi_space, self._phi
+    @staticmethod
+    def _shaping_terms(potentials: _Potentials, u: np.ndarray, c: np.ndarray,
+                       next_u: np.ndarray, next_c: np.ndarray,
+                       ground_terminated: np.ndarray) -> np.ndarray:
+        space, phi = potentials.space, potentials.phi
         now = phi[_safe_ids(space, u, c)]
         after = np.where(ground_terminated, 0.0, phi[_safe_ids(space, next_u, next_c)])
-        return self._gamma * after - now
+        return potentials.gamma * after - now
 
     # ------------------------------------------------------------------ counterfactuals
 
@@ -764,11 +777,12 @@ class VectorCrossProduct(VectorEnv):
                 rewards[copies] = np.where(fn[copies] == k, values[:, None], rewards[copies])
         u_rows, c_rows = space.decode(tr.rows)
         g_term = t.ground_terminated[:, None]
-        if self._phi is not None:
-            now = self._phi[_safe_ids(self._phi_space, u_rows, c_rows)][None, :]
-            after = self._phi[_safe_ids(self._phi_space, next_u.reshape(-1),
-                                        next_c.reshape(n * m, -1))].reshape(n, m)
-            rewards += self._gamma * np.where(g_term, 0.0, after) - now
+        potentials = self._potentials
+        if potentials is not None:
+            now = potentials.phi[_safe_ids(potentials.space, u_rows, c_rows)][None, :]
+            after = potentials.phi[_safe_ids(potentials.space, next_u.reshape(-1),
+                                             next_c.reshape(n * m, -1))].reshape(n, m)
+            rewards += potentials.gamma * np.where(g_term, 0.0, after) - now
         dones = tr.terminal[labels] | g_term
         ground = self.world.observe(t.states).reshape(n, -1)
         next_ground = self.world.observe(t.next_states).reshape(n, -1)
@@ -868,7 +882,7 @@ class VectorMultiTaskCrossProduct(VectorCrossProduct):
                     raise ValueError(f"unknown task {chosen!r}; tasks are {self.task_names}")
                 chosen = self.task_names.index(chosen)
             if isinstance(chosen, bool) or not isinstance(chosen, numbers.Integral) or not (
-                    0 <= chosen < len(self.task_names)):
+                    0 <= int(chosen) < len(self.task_names)):
                 raise ValueError(f"task must be a name or an index in "
                                  f"0..{len(self.task_names) - 1}, got {chosen!r}")
             task = np.where(mask, int(chosen), task)
@@ -936,7 +950,7 @@ class SingleCopy(gym.Env):
 
 def _scalar_info(info: dict) -> dict:
     """The first copy's entries of a vector info (those its mask marks)."""
-    out = {}
+    out: dict[str, Any] = {}  # an info dict: values of the entries' own types
     for key, value in info.items():
         if key.startswith("_") or not info[f"_{key}"][0]:
             continue

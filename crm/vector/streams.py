@@ -45,16 +45,16 @@ class CopyStreams:
     def __init__(self, generators: Sequence[np.random.Generator], buffer: int = 256) -> None:
         if isinstance(buffer, bool) or not isinstance(buffer, numbers.Integral) or buffer < 8:
             raise ValueError(f"buffer must be an integer >= 8, got {buffer!r}")
-        self.generators = list(generators)
-        self.size = int(buffer)
+        self.generators: list[np.random.Generator] = list(generators)
+        self.size: int = int(buffer)
         n = len(self.generators)
-        self._buf = np.empty((n, self.size))
+        self._buf: np.ndarray = np.empty((n, self.size))  # row i: copy i's next uniforms
         for i, g in enumerate(self.generators):
             self._buf[i] = g.random(self.size)
-        self._pos = np.zeros(n, dtype=np.int64)
-        self._rows = np.arange(n)
-        self._row_starts = self._rows * self.size
-        self._ahead = np.arange(self.size)[:, None]  # offsets of the values peeked
+        self._pos: np.ndarray = np.zeros(n, dtype=np.int64)  # each row's next unused column
+        self._rows: np.ndarray = np.arange(n)
+        self._row_starts: np.ndarray = self._rows * self.size
+        self._ahead: np.ndarray = np.arange(self.size)[:, None]  # offsets of the values peeked
 
     @classmethod
     def from_seeds(cls, seeds: Sequence[int | None], buffer: int = 256,

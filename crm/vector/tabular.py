@@ -26,10 +26,11 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Protocol, cast
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 
 from crm.errors import LabellingError, ObservationError
 from crm.label import vocabulary
@@ -41,14 +42,33 @@ _MODEL = ("n_states", "obs_to_index", "index_to_obs", "transition_probabilities"
           "initial_state_distribution")
 
 
-def _model_of(env: gym.Env) -> gym.Env:
+class _TabularModel(Protocol):
+    """A single world with the tabular model of :data:`_MODEL` (what :func:`_model_of` checks)."""
+
+    n_states: int
+    observation_space: spaces.Space
+    action_space: spaces.Space
+
+    def obs_to_index(self, obs: Any) -> int: ...
+
+    def index_to_obs(self, i: int) -> Any: ...
+
+    def transition_probabilities(self, i: int, a: int) -> Sequence[tuple[float, int]]: ...
+
+    def initial_state_distribution(self) -> Sequence[tuple[float, int]]: ...
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]: ...
+
+
+def _model_of(env: gym.Env) -> _TabularModel:
     base = env.unwrapped
     missing = [name for name in _MODEL if not hasattr(base, name)]
     if missing:
         raise ObservationError(
             f"{type(base).__name__} has no tabular model (missing {', '.join(missing)}); "
             "write a crm.vector.BatchedWorld for it instead")
-    return base
+    return cast(_TabularModel, base)  # it has every name of _MODEL, checked just above
 
 
 class TabularWorld(BatchedWorld):
@@ -91,6 +111,9 @@ class TabularWorld(BatchedWorld):
         self.num_envs = int(num_envs)
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
+        if not isinstance(first.action_space, spaces.Discrete):
+            raise ObservationError(f"TabularWorld needs a Discrete action space, got "
+                                   f"{first.action_space}")
         n_actions = int(first.action_space.n)
         sizes = [int(env.n_states) for env in self.layouts]
         self.n_states = sizes[0] if len(set(sizes)) == 1 else max(sizes)
