@@ -37,12 +37,13 @@ from __future__ import annotations
 import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple, overload
 
 import numpy as np
 
 from crm._compat import old_learn_budget
 from crm.agents.tabular import History
+from crm.automaton.machine import Machine
 from crm.errors import CRMError, ObservationError
 from crm.vector.configurations import ConfigurationSpace
 from crm.vector.crossproduct import (
@@ -52,6 +53,7 @@ from crm.vector.crossproduct import (
     potential_table,
 )
 from crm.vector.streams import CopyStreams
+from crm.vector.world import BatchedWorld
 
 __all__ = ["BatchedCounterfactualQLearningAgent", "BatchedHistory", "BatchedQLearningAgent"]
 
@@ -153,6 +155,17 @@ class BatchedHistory:
         return at, (total[:, at] - total[:, start]) / (at - start)
 
 
+class _Episodes(NamedTuple):
+    """The episodes a call finished: :class:`BatchedHistory`'s ``episode_*`` columns."""
+
+    run: np.ndarray
+    end: np.ndarray
+    returns: np.ndarray
+    unshaped_returns: np.ndarray
+    lengths: np.ndarray
+    tasks: np.ndarray | None  # multi-task envs only
+
+
 class _EpisodeLog:
     """Finished episodes, appended as arrays (grown in chunks)."""
 
@@ -164,21 +177,23 @@ class _EpisodeLog:
             lengths: np.ndarray, tasks: np.ndarray | None) -> None:
         self.chunks.append((runs, t, returns, unshaped, lengths, tasks))
 
-    def arrays(self) -> tuple:
+    def arrays(self) -> _Episodes:
         if not self.chunks:
             empty_i, empty_f = np.zeros(0, dtype=np.int64), np.zeros(0)
-            return (empty_i, empty_i, empty_f, empty_f, empty_i,
-                    empty_i if self.multitask else None)
-        cols = list(zip(*self.chunks))
-        out = [np.concatenate(c) for c in (cols[0], cols[2], cols[3], cols[4])]
-        ends = np.repeat(np.array(cols[1], dtype=np.int64), [len(r) for r in cols[0]])
-        out.insert(1, ends)
-        out.append(np.concatenate(cols[5]) if self.multitask else None)
-        return tuple(out)
+            return _Episodes(empty_i, empty_i, empty_f, empty_f, empty_i,
+                             empty_i if self.multitask else None)
+        runs, ends, returns, unshaped, lengths, tasks = zip(*self.chunks)
+        return _Episodes(
+            np.concatenate(runs),
+            np.repeat(np.array(ends, dtype=np.int64), [len(r) for r in runs]),
+            np.concatenate(returns), np.concatenate(unshaped), np.concatenate(lengths),
+            np.concatenate(tasks) if self.multitask else None)
 
 
 def _check_unit(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0 <= value <= 1:
+    # "not 0 <= value <= 1" (NaN fails "value <= 1"), in the comparisons numbers.Real declares
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or value < 0 or not (
+            value <= 1):
         raise ValueError(f"{name} must be a number in [0.0, 1.0], got {value!r}")
     return float(value)
 
@@ -282,6 +297,8 @@ class BatchedQLearningAgent:
     """
 
     counterfactual = False
+    #: what the last :meth:`learn` call saw (set by it).
+    history: BatchedHistory
 
     def __init__(self, env: VectorCrossProduct, epsilon: float = 0.1,
                  learning_rate: float = 0.5, discount_factor: float = 0.9, *,
@@ -291,8 +308,9 @@ class BatchedQLearningAgent:
         if not isinstance(env, VectorCrossProduct):
             raise TypeError(f"{type(self).__name__} learns on a crm.vector.VectorCrossProduct, "
                             f"got {type(env).__name__}")
-        world = env.world
-        if getattr(world, "n_states", None) is None or not hasattr(world, "index"):
+        world: BatchedWorld = env.world
+        n_states = getattr(world, "n_states", None)
+        if n_states is None or not hasattr(world, "index"):
             raise ObservationError(f"{type(self).__name__} needs a tabular batched world (with "
                                    "n_states and index(states))")
         self.epsilon = _check_unit("epsilon", epsilon)
@@ -301,9 +319,12 @@ class BatchedQLearningAgent:
         if isinstance(initial_q, bool) or not isinstance(initial_q, numbers.Real) or not (
                 np.isfinite(initial_q)):
             raise ValueError(f"initial_q must be a finite number, got {initial_q!r}")
-        self.initial_q = float(initial_q)
-        self.env, self.world, self.machine = env, world, env.machine
-        n = self.n_runs = env.num_envs
+        self.initial_q: float = float(initial_q)
+        self.env: VectorCrossProduct = env
+        self.world: BatchedWorld = world
+        self.machine: Machine = env.machine
+        self.n_runs: int = env.num_envs
+        n = self.n_runs
         if isinstance(seeds, numbers.Integral) and not isinstance(seeds, bool):
             seeds = [int(seeds) + i for i in range(n)]
         seeds = [None if s is None else int(s) for s in seeds]
@@ -313,14 +334,14 @@ class BatchedQLearningAgent:
         generators = [np.random.default_rng(s) for s in seeds]
         self._reset_seeds: list[int | None] | None = [
             None if s is None else int(g.integers(2**31)) for s, g in zip(seeds, generators)]
-        self.streams = CopyStreams(generators, buffer=512)
-        self.n_actions = int(env.single_action_space.n)
-        self._action_start = int(env.single_action_space.start)
-        self.num_timesteps = 0
-        self._runs = np.arange(n)
-        self.space = ConfigurationSpace(self.machine, max_counter)
-        self.n_ground = int(world.n_states)
-        self.dtype = np.dtype(dtype)
+        self.streams: CopyStreams = CopyStreams(generators, buffer=512)
+        self.n_actions: int = int(env.single_action_space.n)
+        self._action_start: int = int(env.single_action_space.start)
+        self.num_timesteps: int = 0
+        self._runs: np.ndarray = np.arange(n)
+        self.space: ConfigurationSpace = ConfigurationSpace(self.machine, max_counter)
+        self.n_ground: int = int(n_states)
+        self.dtype: np.dtype = np.dtype(dtype)
         self._init_tables()
         self._set_shaping(shaping)
         self._build()
@@ -560,7 +581,9 @@ class BatchedQLearningAgent:
             rewards = np.array(reward_list).T if reward_list else np.zeros((n, 0))
             if shaped:
                 task_rewards = np.array(task_list).T if task_list else np.zeros((n, 0))
-        return BatchedHistory(n, t_step, *log.arrays(), rewards, taken, task_rewards)
+        e = log.arrays()
+        return BatchedHistory(n, t_step, e.run, e.end, e.returns, e.unshaped_returns, e.lengths,
+                              e.tasks, rewards, taken, task_rewards)
 
     def _episode_cut(self, cut: np.ndarray) -> None:
         """A hook: the runs in ``cut`` were interrupted by the budget."""
@@ -568,9 +591,19 @@ class BatchedQLearningAgent:
     def _learn(self, g, k, a, r, g2, k2, t: VectorTransition, active) -> None:
         self._update(g, k, a, r, g2, k2, t, active)
 
+    @overload
+    def learn(self, total_timesteps: None = None, total_episodes: int | None = None,
+              record_rewards: bool = True, progress_bar: bool = False, *,
+              total_steps: int) -> BatchedHistory: ...
+
+    @overload
     def learn(self, total_timesteps: int | None = None, total_episodes: int | None = None,
               record_rewards: bool = True, progress_bar: bool = False, *,
-              total_steps: int | None = None) -> BatchedQLearningAgent:
+              total_steps: None = None) -> BatchedQLearningAgent: ...
+
+    def learn(self, total_timesteps: int | None = None, total_episodes: int | None = None,
+              record_rewards: bool = True, progress_bar: bool = False, *,
+              total_steps: int | None = None) -> BatchedQLearningAgent | BatchedHistory:
         """Train every run for ``total_timesteps`` steps (or ``total_episodes`` episodes each).
 
         SB3's ``learn``, as the single agents': it returns the agent; what the call saw is in
@@ -596,9 +629,8 @@ class BatchedQLearningAgent:
         old_budget = old_learn_budget("BatchedHistory", total_steps, total_timesteps)
         if old_budget is not None:
             self.learn(old_budget, total_episodes, record_rewards, progress_bar)
-            return self.history  # type: ignore[return-value]
+            return self.history
         seeds, self._reset_seeds = self._reset_seeds or [None] * self.n_runs, None
-        #: what the last :meth:`learn` call saw (a :class:`BatchedHistory`).
         self.history = self._run(True, total_episodes, total_timesteps, record_rewards, seeds,
                                  progress_bar)
         return self
@@ -615,7 +647,7 @@ class BatchedQLearningAgent:
         """
         if seed is None:
             seeds = self._reset_seeds or [None] * self.n_runs
-        elif isinstance(seed, numbers.Integral):
+        elif isinstance(seed, (int, numbers.Integral)):  # int listed so that mypy narrows seed
             seeds = [int(seed)] * self.n_runs
         else:
             seeds = [int(s) for s in seed]

@@ -204,9 +204,9 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         need = live & (~self._running | (self._start_k != k))
         if need.any():
             has = need & (self._n_opts[k] > 0)
-            values = self._controller_values(g, k) if self._n_o else None
-            if has.any():
-                choice = self._choose(values, epsilon, has, self._n_opts[k])
+            if has.any():  # then there are options (and controller values)
+                choice = self._choose(self._controller_values(g, k), epsilon, has,
+                                      self._n_opts[k])
                 chosen = self._opts[k, np.minimum(choice, self._opts.shape[1] - 1)]
             else:
                 chosen = np.full(self.n_runs, -1, dtype=np.int64)
@@ -219,7 +219,7 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         option = self._option
         plain = option < 0  # no option here: one uniform, a random action
         u = self.streams.peek(2 if epsilon else 1)
-        if self._n_o:
+        if self._pv is not None:  # there are options
             rows = (self._runs * self._n_o + np.maximum(option, 0)) * self.n_ground + g
             values = rows_of(self._pv, rows, self.n_actions, self.dtype)
             greedy, several = pick_ties(values, row_max(values), u[:, 1] if epsilon else u[:, 0])
@@ -241,8 +241,8 @@ class BatchedHRMAgent(BatchedQLearningAgent):
 
     def _learn(self, g, k, a, r, g2, k2, t: VectorTransition, active) -> None:
         live = np.ones(self.n_runs, dtype=bool) if active is None else active
-        if self._n_o:
-            self._learn_options(g, a, g2, t, live)
+        if self._pv is not None:  # there are options
+            self._learn_options(self._pv, g, a, g2, t, live)
         self._last = (np.where(live, g2, self._last[0]), np.where(live, k2, self._last[1]))
         acc = self._acc + self._disc * r
         disc = self._disc * self.discount_factor
@@ -252,7 +252,8 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         if closing.any():
             self._close(closing, g2, k2, t.terminated)
 
-    def _learn_options(self, g, a, g2, t: VectorTransition, live) -> None:
+    def _learn_options(self, pv: np.ndarray, g, a, g2, t: VectorTransition, live) -> None:
+        """Update the option policies (``pv``: their row view) on one transition."""
         labels = t.labels
         start_of = self._start_of
         machine_end = self.machine.edge_terminal[t.edges]
@@ -276,7 +277,7 @@ class BatchedHRMAgent(BatchedQLearningAgent):
             | (real[:, None] == self._start_state[None, :]), self._possible)
         n_a = self.n_actions
         run_o_g = self._run_o_g
-        best = row_max(rows_of(self._pv, run_o_g + g2[:, None], n_a, self.dtype))
+        best = row_max(rows_of(pv, run_o_g + g2[:, None], n_a, self.dtype))
         bootstrap = np.where(ended_o, 0.0, best)
         target = gain + self.discount_factor * bootstrap
         cells = (run_o_g + g[:, None]) * n_a + a[:, None]
