@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from collections.abc import Hashable
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, overload
 
 import gymnasium as gym
 import numpy as np
@@ -321,6 +321,15 @@ class QLearningAgent:
             return int(self.rng.random() * self.n_actions)
         return self._greedy(g, k)
 
+    @overload
+    def predict(self, observation: Any, state: dict, episode_start: Any = None,
+                deterministic: bool = False, *, info: dict | None = None) -> int: ...
+
+    @overload
+    def predict(self, observation: Any, state: tuple[np.ndarray, ...] | None = None,
+                episode_start: Any = None, deterministic: bool = False, *,
+                info: dict | None = None) -> tuple[int, None]: ...
+
     def predict(
         self,
         observation: Any,
@@ -329,7 +338,7 @@ class QLearningAgent:
         deterministic: bool = False,
         *,
         info: dict | None = None,
-    ) -> tuple[int, None]:
+    ) -> tuple[int, None] | int:
         """The action for a cross-product observation, as SB3's ``predict`` gives it.
 
         Args:
@@ -348,7 +357,7 @@ class QLearningAgent:
         """
         old_info = old_predict_info(type(self).__name__, state)
         if old_info is not None:
-            return self._policy_action(observation, old_info, 0.0)  # type: ignore[return-value]
+            return self._policy_action(observation, old_info, 0.0)
         return self._policy_action(observation, info, 0.0 if deterministic else self.epsilon), None
 
     def _policy_action(self, obs: Any, info: dict | None, epsilon: float) -> int:
@@ -461,6 +470,14 @@ class QLearningAgent:
                        np.array(task_returns, dtype=np.float64) if shaped else None,
                        np.array(task_rewards, dtype=np.float64) if shaped else None)
 
+    @overload
+    def learn(self, total_timesteps: None = None, *, total_episodes: int | None = None,
+              progress_bar: bool = False, total_steps: int) -> History: ...
+
+    @overload
+    def learn(self, total_timesteps: int | None = None, *, total_episodes: int | None = None,
+              progress_bar: bool = False, total_steps: None = None) -> QLearningAgent: ...
+
     def learn(
         self,
         total_timesteps: int | None = None,
@@ -468,7 +485,7 @@ class QLearningAgent:
         total_episodes: int | None = None,
         progress_bar: bool = False,
         total_steps: int | None = None,
-    ) -> QLearningAgent:
+    ) -> QLearningAgent | History:
         """Train for ``total_timesteps`` steps and/or ``total_episodes`` episodes (first reached).
 
         SB3's ``learn``: it returns the agent; what the call saw is in :attr:`history`. Each
@@ -491,7 +508,8 @@ class QLearningAgent:
         old_budget = old_learn_budget("History", total_steps, total_timesteps)
         if old_budget is not None:
             self.learn(old_budget, total_episodes=total_episodes, progress_bar=progress_bar)
-            return self.history  # type: ignore[return-value]
+            assert self.history is not None  # that learn call set it
+            return self.history
         self.history = self._run(True, total_episodes, total_timesteps, progress_bar)
         return self
 
