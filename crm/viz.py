@@ -586,6 +586,7 @@ def draw(
             best = chosen
         if target is not None or width(best) <= limit:
             break
+    assert best is not None  # the loop over line widths runs at least once
     pos, final, shared = best["pos"], best["final"], best["shared"]
     radius = best["radius"]
     x0, x1, y0, y1 = best["bounds"]
