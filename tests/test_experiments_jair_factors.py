@@ -44,9 +44,10 @@ def test_our_defaults_are_the_jair_settings():
 
 
 def test_the_jair_command_starts_ql_and_crm_from_q_one():
-    # their qlearning defaults at the commit of their results/: q_init 1.0; HRM 2.0
+    # their qlearning defaults at the commit of their results/: q_init 1.0; HRM 2.0, and
+    # their HRM+RS shapes the options too
     assert JAIR_AGENT_KWARGS == {"ql": {"initial_q": 1.0}, "crm": {"initial_q": 1.0},
-                                 "hrm": {"initial_q": 2.0}}
+                                 "hrm": {"initial_q": 2.0, "shape_options": True}}
     parser = argparse.ArgumentParser()
     JairExperiment("office").add_arguments(parser)
     args = parser.parse_args([])
@@ -55,6 +56,7 @@ def test_the_jair_command_starts_ql_and_crm_from_q_one():
     ours = parser.parse_args(["--initial-q", "2.0"])  # this library's agents' default
     assert {JairExperiment.agent_kwargs(f, ours)["initial_q"] for f in ("ql", "crm", "hrm")} \
         == {2.0}
+    assert JairExperiment.agent_kwargs("hrm", ours)["shape_options"]  # only Q0 is replaced
 
 
 def test_the_jair_office_normalisers_are_not_this_worlds():
