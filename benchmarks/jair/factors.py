@@ -60,6 +60,11 @@ CONFIGS: dict[str, tuple[str, dict, bool]] = {
     "qinit1-ql-rs": ("ql", {"initial_q": 1.0}, False),
     "base-ql-rs": ("ql", {}, False),
     "bug-qinit1-ql-rs": ("ql", {"initial_q": 1.0}, False),
+    # HRM (initial Q 2.0, theirs and ours) on their falls-off-bug tasks
+    "bug-hrm": ("hrm", {}, False),
+    "bug-hrm-rs": ("hrm", {"shape_options": True}, False),
+    "bug-qinit1-crm-rs": ("crm", {"initial_q": 1.0}, False),
+    "hrm-rs": ("hrm", {"shape_options": True}, False),
 }
 
 

@@ -173,6 +173,15 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         self._gain_o = np.ascontiguousarray(self._reward[:, so] + np.where(
             self._reached, self.r_max, np.where(self._left_o, self.r_min, 0.0)))
         self._run_o_g = ((self._runs * n_o)[:, None] + np.arange(n_o)[None, :]) * g
+        # shape_options: each run's shaping term of each option on each label, from the
+        # option's start state (runs x labels x options); after a ground termination, -Phi
+        self._option_terms: np.ndarray | None = None
+        self._option_terms_ended: np.ndarray | None = None
+        if self.shape_options and self._phi is not None:
+            start = self._phi[:, self._start_state[so]]
+            after = self._phi[:, np.maximum(self._next_state[:, so], 0)]
+            self._option_terms = self._phi_gamma[:, None, None] * after - start[:, None, :]
+            self._option_terms_ended = -start
         self._option = np.full(n, -1, dtype=np.int64)
         self._running = np.zeros(n, dtype=bool)
         self._start_k = np.zeros(n, dtype=np.int64)
@@ -274,12 +283,11 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         else:  # the common case: both read from the per-label tables
             ended_o = self._left_o[labels]
             gain = self._gain_o[labels]
-        if self.shape_options and self._phi is not None:  # from each option's own start
-            phi = self._phi
-            after = np.take_along_axis(phi, np.maximum(self._next_state[labels], 0)[:, start_of],
-                                       axis=1)
-            after = np.where(ground_ended[:, None], 0.0, after)
-            gain = gain + self._phi_gamma[:, None] * after - phi[:, self._start_state[start_of]]
+        if self._option_terms is not None:  # shaped from each option's own start
+            terms = self._option_terms[self._runs, labels]
+            if ground_ended.any():
+                terms = np.where(ground_ended[:, None], self._option_terms_ended, terms)
+            gain = gain + terms
         update = self._ok_o[labels] & self._possible[:, start_of] & live[:, None]
         real = t.next_u
         self._possible = np.where(
