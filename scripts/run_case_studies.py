@@ -14,8 +14,12 @@ per finished run):
    ``notebooks/results/tuning/<case>-<algo>.json``.
 2. ``sweep``: 10 seeds of every algorithm of the case at the paper's budget, on the
    ``published`` PuckWorld variant, each tuned algorithm with its own best settings; the
-   runs go to ``notebooks/results/<case>/runs/``.
-3. ``report``: ``curves.csv``, ``summary.md`` and the figures beside them.
+   runs go to ``notebooks/results/sweeps/<case>/runs/`` -- committed as they finish (a
+   session can end at any time; the next one resumes from them), but not where the
+   chapters read the study.
+3. ``report``: once every run of the sweep is there, the sweep is published to
+   ``notebooks/results/<case>/`` (what notebooks 07 and 08 read) with ``curves.csv``,
+   ``summary.md`` and the figures; an unfinished sweep gets its progress printed.
 
 Every worker uses one torch thread; ``--workers`` runs in parallel (default 2).
 """
@@ -25,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -103,11 +108,33 @@ def tuned_overrides(case: int) -> dict[str, dict]:
     return out
 
 
+def sweep_dir(case: int) -> Path:
+    """Where a case's sweep is made (and resumed from)."""
+    return RESULTS / "sweeps" / CASES[case].name
+
+
 def stage_sweep(case: int, workers: int) -> None:
     sweep = Sweep.make(case, seeds=SEEDS, overrides=tuned_overrides(case))
-    report = run_sweep(sweep, RESULTS / CASES[case].name, workers=workers, resume=True)
+    report = run_sweep(sweep, sweep_dir(case), workers=workers, resume=True)
     print(f"case {case}: {len(report.ran)} runs made, {len(report.done)} done, "
           f"{len(report.failed)} failed", flush=True)
+
+
+def stage_report(case: int) -> None:
+    """Publish a finished sweep where the chapters read it, with its report."""
+    made = sweep_dir(case)
+    planned = Sweep.make(case, seeds=SEEDS, overrides=tuned_overrides(case))
+    done = len(list((made / "runs").glob("*/*.json"))) if (made / "runs").exists() else 0
+    total = len(planned.algos) * len(planned.seeds)
+    if done < total:
+        print(f"case {case}: {done}/{total} runs in {made}; published when all are done",
+              flush=True)
+        return
+    target = RESULTS / CASES[case].name
+    shutil.copytree(made, target, dirs_exist_ok=True)
+    files = write_report(target)
+    print(f"case {case}: published to {target}: {', '.join(p.name for p in files.values())}",
+          flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -123,8 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.stage in ("all", "sweep"):
             stage_sweep(case, args.workers)
         if args.stage in ("all", "report", "sweep"):
-            files = write_report(RESULTS / CASES[case].name)
-            print(f"case {case}: wrote {', '.join(p.name for p in files.values())}", flush=True)
+            stage_report(case)
     return 0
 
 
