@@ -1,5 +1,5 @@
 """The fast chapters (notebooks 01-05), re-run: their outputs are not stale, and their checkers
-reject wrong answers even under ``PYTHONOPTIMIZE=1``; so do chapter 06's checkers.
+reject wrong answers even under ``PYTHONOPTIMIZE=1``; so do the checkers of chapters 06-10.
 
 Each notebook runs once, top to bottom, in a fresh ``python3`` kernel started with
 ``PYTHONOPTIMIZE=1`` (``assert`` statements vanish there, so a checker built on them would
@@ -12,9 +12,10 @@ accept anything). Then
   answer given as an instance, where the exercise asks for a class): each wrong answer must
   raise the notebook's ``WrongAnswer``.
 
-Chapter 06 trains agents: its committed outputs come from the full budget and hold timings,
-so it runs at ``CRM_FAST=1`` (its checkers work on any budget) and only its checkers are
-probed, the same way.
+Chapters 06-10 train agents (07 and 08 also load the committed results in
+``notebooks/results/``): their committed outputs come from the full budget and hold timings,
+so they run at ``CRM_FAST=1`` (well under a minute each; their checkers work on any budget)
+and only their checkers are probed, the same way.
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ nbclient = pytest.importorskip("nbclient")
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 FAST = sorted(NOTEBOOKS.glob("0[1-5]_*.ipynb"))
 #: chapters whose checkers are probed but whose outputs are not compared (they train agents)
-PROBED_ONLY = sorted(NOTEBOOKS.glob("06_*.ipynb"))
+PROBED_ONLY = sorted(p for p in NOTEBOOKS.glob("*.ipynb")
+                     if p.name[:2] in ("06", "07", "08", "09", "10"))
 
 _PROBE = '''
 try:
@@ -136,6 +138,71 @@ def _cf_update_no_done(q, g, a, g2, k, k2, r, done, lr, gamma):
         ("a float", "check_shortest_steps(lambda v, gamma: "
          "float(shortest_steps_solution(v, gamma)))", False),
         ("the solution", "check_shortest_steps(shortest_steps_solution)", True),
+    ]),
+    "07": ("", [
+        ("no progress rewards", "check_episode_return(lambda k1, k2, k3, d: "
+         "-(k1 + k2 + k3 - 3) * d)", False),
+        ("the navigation reward on the last step of each leg too",
+         "check_episode_return(lambda k1, k2, k3, d: "
+         "k1 * -(d + 10) + 10 + k2 * -(d + 5) + 10 + k3 * -d + 1000)", False),
+        ("the solution", "check_episode_return(episode_return_solution)", True),
+        ("one row per step for C-DQN too",
+         "check_buffer_rows(standard_rows_solution, standard_rows_solution)", False),
+        ("a row for the terminal state too",
+         "check_buffer_rows(lambda steps: 4 * steps, standard_rows_solution)", False),
+        ("the solution",
+         "check_buffer_rows(buffer_rows_solution, standard_rows_solution)", True),
+    ]),
+    "08": ("", [
+        ("one counter's values only", "check_n_configurations(lambda n: n + 1)", False),
+        ("every pair of counter values", "check_n_configurations(lambda n: (n + 1) ** 2)",
+         False),
+        ("the solution", "check_n_configurations(n_configurations_solution)", True),
+        ("one step per target", "check_shortest(lambda n: 2, lambda n: 20.0)", False),
+        ("the steps right, the return of the two targets only",
+         "check_shortest(shortest_episode_solution, lambda n: 20.0)", False),
+        ("the solution", "check_shortest(shortest_episode_solution, best_return_solution)",
+         True),
+    ]),
+    "09": ("", [
+        ("all zeros", "check_label_values(lambda machine, labels, gamma: "
+         "dict.fromkeys(machine.nonterminal_states, 0.0))", False),
+        ("machine_values, whatever the labels", "check_label_values(lambda machine, labels, "
+         "gamma: {u: v for (u, _), v in machine_values(machine, gamma).items()})", False),
+        ("the solution", "check_label_values(label_values_solution)", True),
+        ("no gamma**T on the last potential", "check_shaping_sum(lambda states, potential, "
+         "gamma: potential(states[-1]) - potential(states[0]))", False),
+        ("the terms, undiscounted", "check_shaping_sum(lambda states, potential, gamma: "
+         "sum(gamma * potential(v) - potential(u) for u, v in zip(states, states[1:])))",
+         False),
+        ("the solution", "check_shaping_sum(shaping_sum_solution)", True),
+        ("every edge to another state, failures included",
+         "check_n_options(lambda machine: sum(edge.target != u for u in "
+         "machine.nonterminal_states for edge in machine.edges[u]))", False),
+        ("the solution", "check_n_options(n_options_solution)", True),
+    ]),
+    "10": ('''
+_ring_iron_first = """0
+[3]
+(0,0,'!f',ConstantRewardFunction(0))
+(0,1,'f',ConstantRewardFunction(0))
+(1,1,'!g',ConstantRewardFunction(0))
+(1,2,'g',ConstantRewardFunction(0))
+(2,2,'!c',ConstantRewardFunction(0))
+(2,3,'c',ConstantRewardFunction(1))
+"""
+''', [
+        ("iron before gold", "check_ring(_ring_iron_first)", False),
+        ("not a task file", 'check_ring("gold, then iron, then the workbench")', False),
+        ("the solution", "check_ring(ring_solution)", True),
+        ("the mean of the tasks' rates", "check_round_robin_rate(lambda returns, lengths: "
+         "float(np.mean(np.array(returns) / np.array(lengths))))", False),
+        ("the solution", "check_round_robin_rate(round_robin_rate_solution)", True),
+        ("event names, not sets", 'check_telling(["WOOD", "IRON", "FACTORY"])', False),
+        ("labels on which both machines agree", 'check_telling([{"WOOD"}, {"IRON"}])', False),
+        ("one label too many", 'check_telling([set(), {"WOOD"}, {"IRON"}, {"FACTORY"}])',
+         False),
+        ("the solution", 'check_telling([{"WOOD"}, {"IRON"}, {"FACTORY"}])', True),
     ]),
 }
 
