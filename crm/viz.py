@@ -346,9 +346,13 @@ def _layout(machine, groups, texts, size, names, name_size, bands):
                 if band > 0 and j == 0:  # the turn from the band above arrives on top
                     side[u] = -1
     bottom = min(p[1] for p in pos.values())
+    apart = 2 * radius + 0.45  # sinks side by side, never on top of each other
     for j, t in enumerate(sinks):
-        x = np.mean([pos[s][0] for s in sources[t]])
-        pos[t] = np.array([x + j * 1.2, bottom - row_h])
+        x = np.mean([pos[s][0] for s in sources[t]]) + j * 1.2
+        placed_xs = [pos[s][0] for s in sinks[:j]]
+        if any(abs(x - p) < apart for p in placed_xs):
+            x = max(placed_xs) + apart
+        pos[t] = np.array([x, bottom - row_h])
 
     # a sink whose incoming edges all carry the same label gets that label once, by the sink
     shared = {}

@@ -98,6 +98,10 @@ def _check_legible(ax):
     names = [t for t in ax.texts if t.get_zorder() == 10]
     labels = [t for t in ax.texts if t.get_zorder() == 7]
     assert len(names) == len(circles) > 0 and labels
+    for i, a in enumerate(circles):
+        for b in circles[i + 1:]:
+            assert np.hypot(*(np.array(a.center) - b.center)) >= a.radius + b.radius, (
+                "two states overlap")
     boxes = [t.get_window_extent(renderer) for t in labels]
     for i, a in enumerate(boxes):
         for b in boxes[i + 1:]:
@@ -168,6 +172,25 @@ def test_a_max_width_breaks_labels_until_a_larger_font_fits():
     labels = [t for t in ax.texts if t.get_zorder() == 7]
     assert all(t.get_fontsize() == 10 for t in labels)
     assert "T_1 / (Z,-)\n| r = 10" in [t.get_text() for t in labels]
+    plt.close("all")
+
+
+def count_up_down(k):
+    """Chapter 04's A^n B C^n recogniser for n <= k: two sinks (accept, reject), fed by
+    different states."""
+    st = {i: {"A": min(i + 1, k), "B": k + i if i else -1, "C": -2, "TRUE": i}
+          for i in range(k + 1)}
+    st |= {k + j: {"C": k + j - 1 if j > 1 else -1, "A": -2, "B": -2, "TRUE": k + j}
+           for j in range(1, k + 1)}
+    rt = {u: {f: 1.0 if v == -1 else 0.0 for f, v in row.items()} for u, row in st.items()}
+    return RewardMachine(state_transitions=st, reward_transitions=rt)
+
+
+def test_sinks_of_a_wrapped_machine_are_side_by_side():
+    """Wrapped into bands, the two sinks of chapter 04's machine once landed on each other."""
+    ax = draw(count_up_down(2), fontsize=8, max_width=6.6)
+    assert ax.figure.get_size_inches()[0] <= 6.6
+    _check_legible(ax)
     plt.close("all")
 
 
