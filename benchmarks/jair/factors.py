@@ -16,7 +16,8 @@ percentile curves). Committed there: base-ql, base-crm, base-hrm, timeout-ql, qi
 qinit1-crm, bug-qinit1-ql, bug-qinit1-crm (run with this script's defaults on the loaded
 2-core VM, 520-1480 s each), and the QL+RS configurations (``-rs``: the runs are shaped
 with the machine's potential) multi- and single-task, with qinit1-ql and bug-qinit1-ql
-single-task (16-26 s each on a less loaded VM); lr01-ql, lr01-crm and timeout-hrm are
+single-task (16-26 s each on a less loaded VM), and bug-hrm, bug-hrm-rs, bug-qinit1-crm-rs
+multi- and single-task (64-200 s each); lr01-ql, lr01-crm and timeout-hrm are
 defined but were not run (JAIR's learning rate is 0.5, ours). The "base"
 configurations use this library's agents' defaults (initial Q 2.0), not ``crm run
 office-jair``'s (:data:`crm.experiments.jair.JAIR_AGENT_KWARGS`).
