@@ -170,3 +170,21 @@ def test_run_office_jair_writes_curves_table_and_plot(tmp_path, capsys):
     assert record["seeds"] == 2 and record["batches"][0]["runs"] == 2
     assert (out / "summary.md").read_text().strip() in text
     assert json.loads((out / "normalisers.json").read_text())["office-single"]["CoffeeMail"] > 0
+
+
+def test_run_office_jair_on_two_workers_gives_the_same_curves(tmp_path):
+    # the batches of a JAIR command run in parallel processes; each is deterministic
+    common = ["run", "office-jair", "--methods", "ql,crm-rs", "--seeds", "2", "--steps",
+              "1500", "--no-progress"]
+    assert cli.main([*common, "--out", str(tmp_path / "one")]) == 0
+    assert cli.main([*common, "--workers", "2", "--out", str(tmp_path / "two")]) == 0
+    names = sorted(p.name for p in (tmp_path / "one").glob("*.txt"))
+    assert len(names) == 4  # two methods x two experiments
+    for name in names:
+        assert (tmp_path / "two" / name).read_text() == (tmp_path / "one" / name).read_text()
+    record = json.loads((tmp_path / "two" / "run.json").read_text())
+    assert sorted((b["experiment"], tuple(b["methods"])) for b in record["batches"]) == [
+        ("office", ("crm-rs",)), ("office", ("ql",)), ("office-single", ("crm-rs",)),
+        ("office-single", ("ql",))]
+    assert all(b["runs"] == 2 for b in record["batches"])
+    assert cli.main([*common, "--workers", "0", "--out", str(tmp_path / "bad")]) == 2

@@ -791,6 +791,60 @@ class _Bands(NamedTuple):
     percentiles: np.ndarray
 
 
+def _task_sets(world: str, multi_task: bool, maps: tuple[int, ...]) -> list[TaskSet]:
+    return [office_task_set(multi_task)] if world == "office" else craft_task_sets(multi_task,
+                                                                                 maps)
+
+
+class _Batch(NamedTuple):
+    """One batch of a JAIR command: one agent family on one experiment's task sets."""
+
+    world: str
+    multi_task: bool
+    maps: tuple[int, ...]
+    methods: tuple[str, ...]
+    seeds: int
+    steps: int
+    window: int
+    agent_kwargs: dict[str, float | bool]
+    n_points: int
+    engine: str
+    progress: bool
+
+
+def _run_batch(job: _Batch, normalisers: dict) -> tuple[dict[str, ProtocolCurves], float]:
+    """Train one batch; ``(curves per method, seconds)``. Module-level: a worker runs it."""
+    sets = _task_sets(job.world, job.multi_task, job.maps)
+    t0 = time.perf_counter()
+    seeds = range(job.seeds)
+    if job.engine == "batched":
+        out = run_batched(sets, list(job.methods), seeds, job.steps, job.window,
+                          agent_kwargs=job.agent_kwargs, n_points=job.n_points,
+                          normalisers=normalisers, progress=job.progress)
+    else:
+        out = {m: run_protocol(sets, m, seeds, job.steps, job.window,
+                               agent_kwargs=job.agent_kwargs, n_points=job.n_points,
+                               engine="single") for m in job.methods}
+    return out, time.perf_counter() - t0
+
+
+def _run_batches(jobs: list[_Batch], normalisers: dict, workers: int):
+    """Yield ``(job, curves, seconds)`` as batches finish: in order in this process, or on
+    ``workers`` processes at once (each batch is deterministic, so the curves are the same)."""
+    if workers == 1 or len(jobs) <= 1:
+        for job in jobs:
+            yield (job, *_run_batch(job, normalisers))
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    context = multiprocessing.get_context("spawn")  # no fork of a process that may hold threads
+    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=context) as pool:
+        futures = {pool.submit(_run_batch, job, normalisers): job for job in jobs}
+        for future in as_completed(futures):
+            yield (futures[future], *future.result())
+
+
 @dataclass(frozen=True)
 class JairExperiment:
     """``crm run office-jair`` / ``crm run craft-jair``: the paper's protocol, both experiments
@@ -850,6 +904,9 @@ class JairExperiment:
         parser.add_argument("--published", type=Path,
                             default=Path("benchmarks") / "jair" / "published",
                             help="folder of the paper's summary curves (for the plot)")
+        parser.add_argument("--workers", type=int, default=1,
+                            help="batches run at once, one process each (default 1; the "
+                                 "curves do not depend on it)")
         parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
     @staticmethod
@@ -872,14 +929,12 @@ class JairExperiment:
 
     def task_sets(self, multi_task: bool, args: argparse.Namespace) -> list[TaskSet]:
         """The task sets of one experiment."""
-        if self.world == "office":
-            return [office_task_set(multi_task)]
-        return craft_task_sets(multi_task, args.maps)
+        return _task_sets(self.world, multi_task, tuple(getattr(args, "maps", ())))
 
     def __call__(self, args: argparse.Namespace) -> int:
-        if args.seeds < 1 or args.steps < 1:
-            print(f"crm run {self.world}-jair: --seeds and --steps must be positive",
-                  file=sys.stderr)
+        if args.seeds < 1 or args.steps < 1 or args.workers < 1:
+            print(f"crm run {self.world}-jair: --seeds, --steps and --workers must be "
+                  "positive", file=sys.stderr)
             return 2
         args.out.mkdir(parents=True, exist_ok=True)
         earlier = []
@@ -901,6 +956,7 @@ class JairExperiment:
         start = time.perf_counter()
         families = [[m for m in args.methods if m.removesuffix("-rs") == f]
                     for f in ("ql", "crm", "hrm")]
+        jobs: list[_Batch] = []
         for kind in args.experiments:
             setting = EXPERIMENTS[self.world if kind == "multi" else f"{self.world}-single"]
             sets = self.task_sets(kind == "multi", args)
@@ -911,29 +967,22 @@ class JairExperiment:
             n_points = max(1, round(setting.n_points * args.steps / setting.steps)) \
                 if args.steps < setting.steps else setting.n_points
             for family in [f for f in families if f]:
-                t0 = time.perf_counter()
-                seeds = range(args.seeds)
-                kwargs = self.agent_kwargs(family[0].removesuffix("-rs"), args)
-                if args.engine == "batched":
-                    out = run_batched(sets, family, seeds, args.steps, setting.window,
-                                      agent_kwargs=kwargs, n_points=n_points,
-                                      normalisers=normalisers, progress=not args.no_progress)
-                else:
-                    out = {m: run_protocol(sets, m, seeds, args.steps, setting.window,
-                                           agent_kwargs=kwargs, n_points=n_points,
-                                           engine="single")
-                           for m in family}
-                seconds = time.perf_counter() - t0
-                record["batches"].append({"experiment": setting.name, "methods": family,
-                                          "runs": len(family) * len(sets) * args.seeds,
-                                          "seconds": round(seconds, 1)})
-                _write_atomic(args.out / "run.json", json.dumps(record, indent=1) + "\n")
-                for method, curves in out.items():
-                    results[setting.name, method] = curves
-                    _write_curve(args.out / f"{setting.name}-{method}.txt", curves)
-                print(f"{setting.name}: {', '.join(family)} "
-                      f"({len(family) * len(sets) * args.seeds} runs x {args.steps:,} steps) "
-                      f"in {seconds:.0f} s", flush=True)
+                jobs.append(_Batch(
+                    self.world, kind == "multi", tuple(getattr(args, "maps", ())),
+                    tuple(family), args.seeds, args.steps, setting.window,
+                    self.agent_kwargs(family[0].removesuffix("-rs"), args), n_points,
+                    args.engine, not args.no_progress and args.workers == 1))
+        for job, out, seconds in _run_batches(jobs, normalisers, args.workers):
+            name = EXPERIMENTS[self.world if job.multi_task else f"{self.world}-single"].name
+            runs = len(job.methods) * len(out[job.methods[0]].runs)
+            record["batches"].append({"experiment": name, "methods": list(job.methods),
+                                      "runs": runs, "seconds": round(seconds, 1)})
+            _write_atomic(args.out / "run.json", json.dumps(record, indent=1) + "\n")
+            for method, curves in out.items():
+                results[name, method] = curves
+                _write_curve(args.out / f"{name}-{method}.txt", curves)
+            print(f"{name}: {', '.join(job.methods)} "
+                  f"({runs} runs x {args.steps:,} steps) in {seconds:.0f} s", flush=True)
         record["seconds"] = round(time.perf_counter() - start, 1)
         _write_atomic(args.out / "run.json", json.dumps(record, indent=1) + "\n")
         # this invocation's curves over those an earlier one wrote (both have steps and bands)
