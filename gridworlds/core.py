@@ -11,6 +11,8 @@ mistake (rule 9 of the style guide; Minigrid's ``minigrid/core`` is the model):
   ``TypeError``, so code written against any world's old errors keeps working);
 * **drawing** -- the 5 x 7 :data:`FONT` with :func:`draw_text`, the 5 x 5
   :data:`TILE_FONT` of the map letters with :func:`stamp_letter`, and :func:`disc_mask`;
+* **grid worlds** -- :class:`GridWorld`, the deterministic four-move world that OfficeWorld
+  and CraftWorld both are (moves through walls, reset, render, the tabular model);
 * **registration** -- :data:`REGISTRATIONS`, one :class:`Registration` row per Gymnasium
   id of the package, and :func:`register`.
 
@@ -26,15 +28,17 @@ from __future__ import annotations
 
 import operator
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, NamedTuple, TypeVar
+from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import gymnasium
 import numpy as np
+from gymnasium import spaces
 
 __all__ = [
     "ENV_IDS",
     "FONT",
     "REGISTRATIONS",
+    "GridWorld",
     "TILE_FONT",
     "InvalidActionError",
     "InvalidStateError",
@@ -451,6 +455,157 @@ def disc_mask(size: int, outer: float, inner: float = 0.0) -> np.ndarray:
     rr, cc = np.mgrid[0:size, 0:size]
     dist = np.hypot(rr - centre, cc - centre)
     return (dist >= size * inner) & (dist <= size * outer)
+
+
+
+# ============================================================================= grid worlds
+
+
+class GridWorld(gymnasium.Env):
+    """A deterministic grid world of four moves: what OfficeWorld and CraftWorld share.
+
+    A subclass says what its grid is (its name, shape, axes, successor table, default start)
+    and how it looks (its text picture, background and agent marker); this class does the
+    rest the same way for both, so the two worlds cannot drift apart: ``reset`` (with a
+    ``{"start": cell}`` option), ``step`` through the successor table (a move into a wall
+    stays put), ``render``'s dispatch, the input checks and the tabular model the exact
+    solvers read (``n_states``, ``obs_to_index``, ``index_to_obs``,
+    ``transition_probabilities``, ``initial_state_distribution``).
+
+    The observation is the agent's cell, an ``int64`` pair in the order of ``_axes``; the
+    ground reward is always 0 and the world never terminates (the tasks do).
+
+    Args:
+        start: the default start cell (:attr:`start`).
+        successors: ``successors[i][a]``, the state index reached by action ``a`` from
+            index ``i``.
+        render_mode: ``None``, ``"ansi"`` or ``"rgb_array"``.
+
+    Raises:
+        ValueError: an unsupported ``render_mode``.
+    """
+
+    n_actions = 4
+    n_states: ClassVar[int]
+    #: the world's name in messages, e.g. ``"OfficeWorld"``.
+    _name: ClassVar[str]
+    #: how many values each coordinate of a cell takes, and the coordinates' names.
+    _shape: ClassVar[tuple[int, int]]
+    _axes: ClassVar[tuple[str, str]]
+    #: the agent's marker: a square mask, one cell's pixels.
+    _agent_mask: ClassVar[np.ndarray]
+    _action_names: ClassVar[tuple[str, ...]] = ("up", "right", "down", "left")
+
+    def __init__(self, start: tuple[int, int], successors: Sequence[Sequence[int]],
+                 render_mode: str | None = None) -> None:
+        self.render_mode = check_render_mode(render_mode, self.metadata, self._name)
+        self.action_space = spaces.Discrete(4)
+        self.observation_space = spaces.Box(
+            low=np.zeros(2, dtype=np.int64), high=np.array(self._shape, dtype=np.int64) - 1,
+            dtype=np.int64,
+        )
+        #: the default start cell (``initial_state_distribution`` always describes it).
+        self.start = start
+        self._next = successors
+        self._pos: tuple[int, int] | None = None
+
+    # -- what a world defines ---------------------------------------------------------------
+
+    def _index(self, cell: tuple[int, int]) -> int:
+        """The state index of a (valid) cell."""
+        raise NotImplementedError
+
+    def _cell(self, i: int) -> tuple[int, int]:
+        """The cell of a (valid) state index."""
+        raise NotImplementedError
+
+    def _ansi(self, pos: tuple[int, int]) -> str:
+        """The text picture with the agent on ``pos``."""
+        raise NotImplementedError
+
+    def _background(self) -> np.ndarray:
+        """The (read-only) picture without the agent."""
+        raise NotImplementedError
+
+    def _top_left(self, pos: tuple[int, int]) -> tuple[int, int]:
+        """The pixel ``(row, column)`` of the top-left corner of ``pos``'s cell."""
+        raise NotImplementedError
+
+    def _check_start(self, cell: tuple[int, int]) -> tuple[int, int]:
+        """``reset``'s ``options["start"]`` once on the grid; a world refuses more here."""
+        return cell
+
+    # -- Gymnasium API ---------------------------------------------------------------------
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        opts = check_reset_options(
+            options, {"start": f"({self._axes[0]}, {self._axes[1]})"}, self._name)
+        start = self.start
+        if "start" in opts:
+            start = self._check_start(self._cell_of(opts["start"], "options['start']"))
+        self._pos = start
+        return self._obs(), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Move one cell (into a wall: stay); the reward is always 0."""
+        pos = require_reset(self._pos, self._name)
+        a = self._check_action(action)
+        self._pos = self._cell(self._next[self._index(pos)][a])
+        return self._obs(), 0.0, False, False, {}
+
+    def render(self) -> str | np.ndarray | None:
+        if self.render_mode is None:
+            warn_no_render_mode(self._name, self.metadata)
+            return None
+        pos = require_reset(self._pos, self._name, "render")
+        if self.render_mode == "ansi":
+            return self._ansi(pos)
+        img = self._background().copy()
+        top, left = self._top_left(pos)
+        mask = self._agent_mask
+        img[top:top + mask.shape[0], left:left + mask.shape[1]][mask] = AGENT_COLOUR
+        return img
+
+    # -- helpers ---------------------------------------------------------------------------
+
+    @property
+    def agent_position(self) -> tuple[int, int] | None:
+        """The agent's cell (None before the first reset)."""
+        return self._pos
+
+    def _obs(self) -> np.ndarray:
+        assert self._pos is not None
+        return np.array(self._pos, dtype=np.int64)
+
+    def _cell_of(self, obs: Any, what: str = "observation") -> tuple[int, int]:
+        return check_cell(obs, self._shape, what, self._axes)
+
+    def _check_action(self, action: Any) -> int:
+        return check_discrete_action(action, 4, self._name, self._action_names)
+
+    def _check_index(self, i: Any) -> int:
+        return check_state_index(i, self.n_states, self._name)
+
+    # -- tabular model (for exact solvers) -------------------------------------------------
+
+    def obs_to_index(self, obs: Any) -> int:
+        """The state index of a ground observation (a cell on the grid)."""
+        return self._index(self._cell_of(obs))
+
+    def index_to_obs(self, i: int) -> np.ndarray:
+        """The observation (the cell) of state index ``i``."""
+        return np.array(self._cell(self._check_index(i)), dtype=np.int64)
+
+    def transition_probabilities(self, i: int, a: int) -> list[tuple[float, int]]:
+        """``[(probability, next index)]`` of action ``a`` from index ``i`` (deterministic)."""
+        return [(1.0, self._next[self._check_index(i)][self._check_action(a)])]
+
+    def initial_state_distribution(self) -> list[tuple[float, int]]:
+        """``[(probability, index)]`` of the default start :attr:`start`."""
+        return [(1.0, self._index(self.start))]
 
 
 # ============================================================================= registration

@@ -10,23 +10,9 @@ from enum import Enum, IntEnum
 from importlib import resources
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
-from gridworlds.core import (
-    AGENT_COLOUR,
-    check_cell,
-    check_discrete_action,
-    check_render_mode,
-    check_reset_options,
-    check_state_index,
-    disc_mask,
-    grid_canvas,
-    require_reset,
-    stamp_letter,
-    warn_no_render_mode,
-)
+from gridworlds.core import GridWorld, disc_mask, grid_canvas, stamp_letter
 
 __all__ = [
     "CELL_PIXELS",
@@ -172,8 +158,11 @@ _AGENT_MASK = disc_mask(CELL_PIXELS, outer=0.32)
 # ----------------------------------------------------------------------------- the world
 
 
-class CraftWorld(gym.Env):
+class CraftWorld(GridWorld):
     """The CraftWorld grid; see :mod:`gridworlds.craft` for the full description.
+
+    A :class:`~gridworlds.core.GridWorld` on cells ``(row, column)``; state index
+    ``row * 41 + column``.
 
     Args:
         map_id: which of the 11 maps, ``0..10``.
@@ -196,105 +185,46 @@ class CraftWorld(gym.Env):
 
     size = SIZE
     n_states = SIZE * SIZE
-    n_actions = 4
+    _name = "CraftWorld"
+    _shape = (SIZE, SIZE)
+    _axes = ("row", "column")
+    _agent_mask = _AGENT_MASK
 
     def __init__(self, map_id: int = 0, render_mode: str | None = None) -> None:
         self.map_id = _check_map_id(map_id)
-        self.render_mode = check_render_mode(render_mode, self.metadata, "CraftWorld")
         self.rows = load_map(self.map_id)
-        self.action_space = spaces.Discrete(4)
-        self.observation_space = spaces.Box(
-            low=np.zeros(2, dtype=np.int64), high=np.full(2, SIZE - 1, dtype=np.int64),
-            dtype=np.int64,
-        )
-        self.start = next((r, row.index("A")) for r, row in enumerate(self.rows) if "A" in row)
-        self._next = _successors(self.map_id)
-        self._pos: tuple[int, int] | None = None
-
-    # -- Gymnasium API -------------------------------------------------------------------
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
-        opts = check_reset_options(options, {"start": "(row, column)"}, "CraftWorld")
-        start = self.start
-        if "start" in opts:
-            start = self._cell_of(opts["start"], "options['start']")
-            if self.rows[start[0]][start[1]] == "X":
-                raise ValueError(f"options['start'] {start} is a wall")
-        self._pos = start
-        return self._obs(), {}
-
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Move one cell (into a wall: stay); the reward is always 0."""
-        r, c = require_reset(self._pos, "CraftWorld")
-        a = self._check_action(action)
-        j = self._next[r * SIZE + c][a]
-        self._pos = divmod(j, SIZE)
-        return self._obs(), 0.0, False, False, {}
-
-    def render(self) -> str | np.ndarray | None:
-        if self.render_mode is None:
-            warn_no_render_mode("CraftWorld", self.metadata)
-            return None
-        r, c = require_reset(self._pos, "CraftWorld", "render")
-        if self.render_mode == "ansi":
-            rows = [row.replace("A", " ") for row in self.rows]
-            rows[r] = rows[r][:c] + "@" + rows[r][c + 1:]
-            obj = self.object_at(self._pos)
-            where = f"agent at ({r}, {c})" + ("" if obj is None else f" on {obj.name}")
-            return "\n".join(rows) + "\n" + where + "\n"
-        img = _background(self.map_id).copy()
-        cs = CELL_PIXELS
-        img[r * cs:(r + 1) * cs, c * cs:(c + 1) * cs][_AGENT_MASK] = AGENT_COLOUR
-        return img
-
-    # -- helpers ---------------------------------------------------------------------------
-
-    @property
-    def agent_position(self) -> tuple[int, int] | None:
-        """The agent's ``(row, column)`` (None before the first reset)."""
-        return self._pos
+        start = next((r, row.index("A")) for r, row in enumerate(self.rows) if "A" in row)
+        super().__init__(start, _successors(self.map_id), render_mode)
 
     def object_at(self, cell: Any) -> CraftEvent | None:
         """The object on a cell (a ``(row, column)`` pair or observation), or None."""
         r, c = self._cell_of(cell, "cell")
         return _BY_LETTER.get(self.rows[r][c])
 
-    def _obs(self) -> np.ndarray:
-        assert self._pos is not None
-        return np.array(self._pos, dtype=np.int64)
+    def _index(self, cell: tuple[int, int]) -> int:
+        return cell[0] * SIZE + cell[1]
 
-    @staticmethod
-    def _cell_of(obs: Any, what: str) -> tuple[int, int]:
-        return check_cell(obs, (SIZE, SIZE), what, axes=("row", "column"))
+    def _cell(self, i: int) -> tuple[int, int]:
+        return divmod(i, SIZE)
 
-    @staticmethod
-    def _check_action(action: Any) -> int:
-        return check_discrete_action(action, 4, "CraftWorld", ("up", "right", "down", "left"))
+    def _check_start(self, cell: tuple[int, int]) -> tuple[int, int]:
+        if self.rows[cell[0]][cell[1]] == "X":
+            raise ValueError(f"options['start'] {cell} is a wall")
+        return cell
 
-    # -- tabular model (for exact solvers) -------------------------------------------------
+    def _ansi(self, pos: tuple[int, int]) -> str:
+        r, c = pos
+        rows = [row.replace("A", " ") for row in self.rows]
+        rows[r] = rows[r][:c] + "@" + rows[r][c + 1:]
+        obj = self.object_at(pos)
+        where = f"agent at ({r}, {c})" + ("" if obj is None else f" on {obj.name}")
+        return "\n".join(rows) + "\n" + where + "\n"
 
-    def obs_to_index(self, obs: Any) -> int:
-        """Index of a ground observation: ``row * 41 + column``."""
-        r, c = self._cell_of(obs, "observation")
-        return r * SIZE + c
+    def _background(self) -> np.ndarray:
+        return _background(self.map_id)
 
-    def index_to_obs(self, i: int) -> np.ndarray:
-        """The observation ``(row, column)`` of state index ``i``."""
-        return np.array(divmod(self._check_index(i), SIZE), dtype=np.int64)
-
-    def transition_probabilities(self, i: int, a: int) -> list[tuple[float, int]]:
-        """``[(probability, next index)]`` of action ``a`` from index ``i`` (deterministic)."""
-        return [(1.0, self._next[self._check_index(i)][self._check_action(a)])]
-
-    def initial_state_distribution(self) -> list[tuple[float, int]]:
-        """``[(probability, index)]`` of the map's start."""
-        return [(1.0, self.start[0] * SIZE + self.start[1])]
-
-    def _check_index(self, i: Any) -> int:
-        return check_state_index(i, self.n_states, "CraftWorld")
+    def _top_left(self, pos: tuple[int, int]) -> tuple[int, int]:
+        return pos[0] * CELL_PIXELS, pos[1] * CELL_PIXELS
 
 
 @functools.cache

@@ -8,25 +8,17 @@ from __future__ import annotations
 from enum import Enum, IntEnum
 from typing import Any
 
-import gymnasium
 import numpy as np
-from gymnasium import spaces
 
 from gridworlds.core import (
-    AGENT_COLOUR,
     FLOOR_COLOUR,
+    GridWorld,
     check_cell,
-    check_discrete_action,
-    check_render_mode,
-    check_reset_options,
-    check_state_index,
     disc_mask,
     draw_text,
     grid_canvas,
-    require_reset,
     stamp_letter,
     text_width,
-    warn_no_render_mode,
 )
 
 __all__ = [
@@ -63,7 +55,6 @@ class OfficeAction(IntEnum):
 
 #: (dx, dy) of each action, indexed by the action.
 _DELTAS = ((0, 1), (1, 0), (0, -1), (-1, 0))
-_ACTION_NAMES = ("up", "right", "down", "left")
 
 
 class OfficeEvent(Enum):
@@ -128,16 +119,17 @@ def _build_blocked() -> np.ndarray:
 BLOCKED = _build_blocked()
 
 
-def _build_next_index() -> np.ndarray:
-    """``next_index[i, a]``: the state index reached by action ``a`` from index ``i``."""
-    table = np.empty((WIDTH * HEIGHT, 4), dtype=np.int64)
-    for y in range(HEIGHT):
-        for x in range(WIDTH):
-            for a, (dx, dy) in enumerate(_DELTAS):
-                nx, ny = (x, y) if BLOCKED[x, y, a] else (x + dx, y + dy)
-                table[y * WIDTH + x, a] = ny * WIDTH + nx
-    table.setflags(write=False)
-    return table
+def _build_next_index() -> tuple[tuple[int, ...], ...]:
+    """``next_index[i][a]``: the state index reached by action ``a`` from index ``i``."""
+    table = []
+    for i in range(WIDTH * HEIGHT):
+        y, x = divmod(i, WIDTH)
+        row = []
+        for a, (dx, dy) in enumerate(_DELTAS):
+            nx, ny = (x, y) if BLOCKED[x, y, a] else (x + dx, y + dy)
+            row.append(ny * WIDTH + nx)
+        table.append(tuple(row))
+    return tuple(table)
 
 
 _NEXT_INDEX = _build_next_index()
@@ -273,103 +265,40 @@ _AGENT_MASK = disc_mask(CELL_PIXELS, outer=0.46, inner=0.36)  # a ring
 # ----------------------------------------------------------------------------- the world
 
 
-class OfficeWorld(gymnasium.Env):
-    """The classic office world; see :mod:`gridworlds.office` for the full description."""
+class OfficeWorld(GridWorld):
+    """The classic office world; see :mod:`gridworlds.office` for the full description.
+
+    A :class:`~gridworlds.core.GridWorld` on cells ``(x, y)``; state index ``y * 12 + x``.
+    """
 
     metadata: dict[str, Any] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
     width = WIDTH
     height = HEIGHT
     n_states = WIDTH * HEIGHT
-    n_actions = 4
+    _name = "OfficeWorld"
+    _shape = (WIDTH, HEIGHT)
+    _axes = ("x", "y")
+    _agent_mask = _AGENT_MASK
 
     def __init__(self, render_mode: str | None = None) -> None:
-        self.render_mode = check_render_mode(render_mode, self.metadata, "OfficeWorld")
-        self.action_space = spaces.Discrete(4)
-        self.observation_space = spaces.Box(
-            low=np.array([0, 0], dtype=np.int64),
-            high=np.array([WIDTH - 1, HEIGHT - 1], dtype=np.int64),
-            dtype=np.int64,
-        )
-        self._pos: tuple[int, int] | None = None
+        super().__init__(START, _NEXT_INDEX, render_mode)
 
-    # -- Gymnasium API -------------------------------------------------------------------
+    def _index(self, cell: tuple[int, int]) -> int:
+        return cell[1] * WIDTH + cell[0]
 
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
-        opts = check_reset_options(options, {"start": "(x, y)"}, "OfficeWorld")
-        start = START
-        if "start" in opts:
-            start = _cell_of(opts["start"], "options['start']")
-        self._pos = start
-        return self._obs(), {}
+    def _cell(self, i: int) -> tuple[int, int]:
+        return i % WIDTH, i // WIDTH
 
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Move one cell (a blocked move stays put); the reward is always 0."""
-        x, y = require_reset(self._pos, "OfficeWorld")
-        a = self._check_action(action)
-        j = int(_NEXT_INDEX[y * WIDTH + x, a])
-        self._pos = (j % WIDTH, j // WIDTH)
-        return self._obs(), 0.0, False, False, {}
+    def _ansi(self, pos: tuple[int, int]) -> str:
+        x, y = pos
+        obj = OBJECTS.get(pos)
+        where = f"agent at ({x}, {y})" + ("" if obj is None else f" on {obj.name}")
+        legend = " ".join(f"{e.value}={e.name}" for e in OfficeEvent)
+        return ascii_map(pos) + "\n" + where + "\n" + legend + "\n"
 
-    def render(self) -> str | np.ndarray | None:
-        if self.render_mode is None:
-            warn_no_render_mode("OfficeWorld", self.metadata)
-            return None
-        pos = require_reset(self._pos, "OfficeWorld", "render")
-        if self.render_mode == "ansi":
-            x, y = pos
-            obj = OBJECTS.get(pos)
-            where = f"agent at ({x}, {y})" + ("" if obj is None else f" on {obj.name}")
-            legend = " ".join(f"{e.value}={e.name}" for e in OfficeEvent)
-            return ascii_map(pos) + "\n" + where + "\n" + legend + "\n"
-        return self._rgb()
+    def _background(self) -> np.ndarray:
+        return _background()
 
-    # -- helpers ---------------------------------------------------------------------------
-
-    @property
-    def agent_position(self) -> tuple[int, int] | None:
-        """The agent's cell (None before the first reset)."""
-        return self._pos
-
-    def _obs(self) -> np.ndarray:
-        assert self._pos is not None
-        return np.array(self._pos, dtype=np.int64)
-
-    def _check_action(self, action: Any) -> int:
-        return check_discrete_action(action, 4, "OfficeWorld", _ACTION_NAMES)
-
-    def _rgb(self) -> np.ndarray:
-        assert self._pos is not None
-        img = _background().copy()
-        cs = CELL_PIXELS
-        x, y = self._pos
-        top, left = (HEIGHT - 1 - y) * cs, x * cs
-        img[top : top + cs, left : left + cs][_AGENT_MASK] = AGENT_COLOUR
-        return img
-
-    # -- tabular model (for exact solvers) -------------------------------------------------
-
-    def obs_to_index(self, obs: Any) -> int:
-        """Index of a ground observation: ``y * 12 + x``."""
-        x, y = _cell_of(obs)
-        return y * WIDTH + x
-
-    def index_to_obs(self, i: int) -> np.ndarray:
-        """The observation ``(x, y)`` of state index ``i``."""
-        i = self._check_index(i)
-        return np.array((i % WIDTH, i // WIDTH), dtype=np.int64)
-
-    def transition_probabilities(self, i: int, a: int) -> list[tuple[float, int]]:
-        """``[(probability, next index)]`` of action ``a`` from index ``i`` (deterministic)."""
-        i = self._check_index(i)
-        return [(1.0, int(_NEXT_INDEX[i, self._check_action(a)]))]
-
-    def initial_state_distribution(self) -> list[tuple[float, int]]:
-        """``[(probability, index)]`` of the default start (2, 1)."""
-        return [(1.0, START[1] * WIDTH + START[0])]
-
-    def _check_index(self, i: Any) -> int:
-        return check_state_index(i, self.n_states, "OfficeWorld")
+    def _top_left(self, pos: tuple[int, int]) -> tuple[int, int]:
+        return (HEIGHT - 1 - pos[1]) * CELL_PIXELS, pos[0] * CELL_PIXELS
