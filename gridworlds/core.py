@@ -14,7 +14,7 @@ mistake (rule 9 of the style guide; Minigrid's ``minigrid/core`` is the model):
 * **grid worlds** -- :class:`GridWorld`, the deterministic four-move world that OfficeWorld
   and CraftWorld both are (moves through walls, reset, render, the tabular model);
 * **registration** -- :data:`REGISTRATIONS`, one :class:`Registration` row per Gymnasium
-  id of the package, and :func:`register`.
+  id of the package, :func:`register`, and :func:`registrar` for each world's ``register``.
 
 >>> check_render_mode("ansi", {"render_modes": ["ansi", "rgb_array"]}, "MyWorld")
 'ansi'
@@ -27,7 +27,7 @@ mistake (rule 9 of the style guide; Minigrid's ``minigrid/core`` is the model):
 from __future__ import annotations
 
 import operator
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import gymnasium
@@ -57,6 +57,7 @@ __all__ = [
     "glyph",
     "ids_of",
     "register",
+    "registrar",
     "require_reset",
     "stamp_letter",
     "text_width",
@@ -698,3 +699,27 @@ def register(world: str | None = None) -> None:
             id=r.id, entry_point=r.entry_point, kwargs=dict(r.kwargs),
             max_episode_steps=r.max_episode_steps, vector_entry_point=r.vector_entry_point,
         )
+
+
+def registrar(world: str) -> Callable[[], None]:
+    """The ``register()`` of one world's package: it registers that world's rows only.
+
+    Every world package exposes one, made here so that the worlds' ``register`` functions
+    cannot differ.
+
+    Example:
+        >>> office_register = registrar("office")
+        >>> office_register.__module__, office_register.__name__
+        ('gridworlds.office', 'register')
+        >>> office_register()                      # already registered: nothing happens
+    """
+    def world_register() -> None:
+        register(world)
+
+    world_register.__name__ = world_register.__qualname__ = "register"
+    world_register.__module__ = f"gridworlds.{world}"
+    world_register.__doc__ = (
+        f"Register :data:`ENV_IDS`, the {world} rows of :data:`gridworlds.core.REGISTRATIONS`,"
+        " with Gymnasium (idempotent; ``import gridworlds`` does it)."
+    )
+    return world_register

@@ -97,53 +97,16 @@ Every id takes ``map_id=0..10`` (default 0) and ``render_mode`` (``"ansi"`` or
 """
 
 from gridworlds import core
-from gridworlds.craft.tasks import (
-    CraftLF,
-    CraftTask,
-    make_craft_multitask,
-    make_craft_task,
-    task_machine,
-)
-from gridworlds.craft.world import (
-    CELL_PIXELS,
-    COLOURS,
-    MAP_IDS,
-    SIZE,
-    TASKS,
-    TIME_LIMIT,
-    CraftAction,
-    CraftEvent,
-    CraftWorld,
-    load_map,
-)
+from gridworlds.craft import tasks, world
+from gridworlds.craft.tasks import *  # noqa: F403  (the package is its two modules)
+from gridworlds.craft.world import *  # noqa: F403
 
 #: every id of this world in :data:`gridworlds.core.REGISTRATIONS`.
 ENV_IDS: tuple[str, ...] = core.ids_of("craft")
 BARE_ID = ENV_IDS[0]
 MULTITASK_ID = "gridworlds/Craft-MultiTask-v0"
+register = core.registrar("craft")
 
 
-def register() -> None:
-    """Register :data:`ENV_IDS` with Gymnasium (idempotent; ``import gridworlds`` does it)."""
-    core.register("craft")
-
-
-__all__ = [
-    "CELL_PIXELS",
-    "COLOURS",
-    "ENV_IDS",
-    "MAP_IDS",
-    "SIZE",
-    "TASKS",
-    "TIME_LIMIT",
-    "CraftAction",
-    "CraftEvent",
-    "CraftLF",
-    "CraftTask",
-    "CraftWorld",
-    "load_map",
-    "make_craft_multitask",
-    "make_craft_task",
-    "register",
-    "task_machine",
-]
+#: what the world and its tasks export (each module's ``__all__``), and the registration.
+__all__ = ["ENV_IDS", "register", *world.__all__, *tasks.__all__]

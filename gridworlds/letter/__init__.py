@@ -70,37 +70,15 @@ task ids also accept ``max_steps``.
 """
 
 from gridworlds import core
-from gridworlds.letter.tasks import (
-    TASKS,
-    LetterBCTask,
-    LetterCountTask,
-    LetterEvent,
-    LetterLF,
-    LetterSequenceTask,
-    make_letter_task,
-)
-from gridworlds.letter.world import GLYPHS, LetterWorld
+from gridworlds.letter import tasks, world
+from gridworlds.letter.tasks import *  # noqa: F403  (the package is its two modules)
+from gridworlds.letter.world import *  # noqa: F403
 
 #: every id of this world in :data:`gridworlds.core.REGISTRATIONS`.
 ENV_IDS: tuple[str, ...] = core.ids_of("letter")
 BARE_ID = ENV_IDS[0]
+register = core.registrar("letter")
 
 
-def register() -> None:
-    """Register :data:`ENV_IDS` with Gymnasium (idempotent; ``import gridworlds`` does it)."""
-    core.register("letter")
-
-
-__all__ = [
-    "ENV_IDS",
-    "GLYPHS",
-    "TASKS",
-    "LetterBCTask",
-    "LetterCountTask",
-    "LetterEvent",
-    "LetterLF",
-    "LetterSequenceTask",
-    "LetterWorld",
-    "make_letter_task",
-    "register",
-]
+#: what the world and its tasks export (each module's ``__all__``), and the registration.
+__all__ = ["ENV_IDS", "register", *world.__all__, *tasks.__all__]

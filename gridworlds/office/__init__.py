@@ -107,70 +107,15 @@ Registered ids
 """
 
 from gridworlds import core
-from gridworlds.office.tasks import (
-    FAILURE,
-    SUCCESS,
-    TASKS,
-    CoffeeMailTask,
-    CoffeeTask,
-    MailTask,
-    OfficeLF,
-    OfficeTask,
-    PatrolTask,
-    make_office_task,
-)
-from gridworlds.office.world import (
-    BLOCKED,
-    CELL_PIXELS,
-    COLOURS,
-    HEIGHT,
-    LEGEND,
-    OBJECTS,
-    START,
-    TIME_LIMIT,
-    WIDTH,
-    OfficeAction,
-    OfficeEvent,
-    OfficeWorld,
-    ascii_map,
-    object_at,
-)
+from gridworlds.office import tasks, world
+from gridworlds.office.tasks import *  # noqa: F403  (the package is its two modules)
+from gridworlds.office.world import *  # noqa: F403
 
 #: every id of this world in :data:`gridworlds.core.REGISTRATIONS`.
 ENV_IDS: tuple[str, ...] = core.ids_of("office")
 BARE_ID = ENV_IDS[0]
+register = core.registrar("office")
 
 
-def register() -> None:
-    """Register :data:`ENV_IDS` with Gymnasium (idempotent; ``import gridworlds`` does it)."""
-    core.register("office")
-
-
-__all__ = [
-    "BLOCKED",
-    "CELL_PIXELS",
-    "COLOURS",
-    "ENV_IDS",
-    "FAILURE",
-    "HEIGHT",
-    "LEGEND",
-    "OBJECTS",
-    "START",
-    "SUCCESS",
-    "TASKS",
-    "TIME_LIMIT",
-    "WIDTH",
-    "CoffeeMailTask",
-    "CoffeeTask",
-    "MailTask",
-    "OfficeAction",
-    "OfficeEvent",
-    "OfficeLF",
-    "OfficeTask",
-    "OfficeWorld",
-    "PatrolTask",
-    "ascii_map",
-    "make_office_task",
-    "object_at",
-    "register",
-]
+#: what the world and its tasks export (each module's ``__all__``), and the registration.
+__all__ = ["ENV_IDS", "register", *world.__all__, *tasks.__all__]

@@ -193,81 +193,14 @@ counting task).
 """
 
 from gridworlds import core
-from gridworlds.puck.tasks import (
-    PuckCountCRM,
-    PuckEvent,
-    PuckSequenceRM,
-    PuckWorldEvent,
-    PuckWorldLF,
-    make_count_env,
-    make_sequence_env,
-)
-from gridworlds.puck.world import (
-    ADVERSARY_DISTANCE,
-    ADVERSARY_START,
-    AGENT_START,
-    ARENA,
-    BODY_RADIUS,
-    N_TARGETS,
-    OBS_ADVERSARY,
-    OBS_AGENT,
-    OBS_DIM,
-    OBS_ROW,
-    OBS_TARGETS,
-    PHYSICS_SUBSTEPS,
-    STEP_DT,
-    TARGET_STARTS,
-    TRACKING_DISTANCE,
-    VARIANTS,
-    InvalidActionError,
-    PuckConfig,
-    PuckObs,
-    PuckWorld,
-    animate,
-    puck_config,
-    unpack_obs,
-)
+from gridworlds.puck import tasks, world
+from gridworlds.puck.tasks import *  # noqa: F403  (the package is its two modules)
+from gridworlds.puck.world import *  # noqa: F403
 
 #: every id of this world in :data:`gridworlds.core.REGISTRATIONS`.
 ENV_IDS: tuple[str, ...] = core.ids_of("puck")
+register = core.registrar("puck")
 
 
-def register() -> None:
-    """Register :data:`ENV_IDS` with Gymnasium (idempotent; ``import gridworlds`` does it)."""
-    core.register("puck")
-
-
-__all__ = [
-    "ADVERSARY_DISTANCE",
-    "ADVERSARY_START",
-    "AGENT_START",
-    "ARENA",
-    "BODY_RADIUS",
-    "ENV_IDS",
-    "N_TARGETS",
-    "OBS_ADVERSARY",
-    "OBS_AGENT",
-    "OBS_DIM",
-    "OBS_ROW",
-    "OBS_TARGETS",
-    "PHYSICS_SUBSTEPS",
-    "STEP_DT",
-    "TARGET_STARTS",
-    "TRACKING_DISTANCE",
-    "VARIANTS",
-    "InvalidActionError",
-    "PuckConfig",
-    "PuckCountCRM",
-    "PuckEvent",
-    "PuckObs",
-    "PuckSequenceRM",
-    "PuckWorld",
-    "PuckWorldEvent",
-    "PuckWorldLF",
-    "animate",
-    "make_count_env",
-    "make_sequence_env",
-    "puck_config",
-    "register",
-    "unpack_obs",
-]
+#: what the world and its tasks export (each module's ``__all__``), and the registration.
+__all__ = ["ENV_IDS", "register", *world.__all__, *tasks.__all__]
