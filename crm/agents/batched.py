@@ -667,6 +667,24 @@ class BatchedQLearningAgent:
         """
         return int(self.q[0].nbytes + self.streams._buf[0].nbytes)
 
+    def _callable_rewards(self, rewards: np.ndarray, fn: np.ndarray,
+                          t: VectorTransition) -> np.ndarray:
+        """``rewards`` (copies x rows) with every row whose reward is callable evaluated.
+
+        ``fn[i, j]`` is the index in ``machine.reward_fns`` of row ``j``'s reward in copy
+        ``i`` (``-1``: the constant in ``rewards`` stands); each function is called once,
+        on the copies that need it. The counterfactual rows and HRM's option rows both
+        come here.
+        """
+        rewards = rewards.copy()
+        observe = self.world.observe
+        for k in np.unique(fn[fn >= 0]).tolist():
+            copies = np.flatnonzero((fn == k).any(axis=1))
+            values = evaluate_reward(self.machine.reward_fns[k], observe(t.states[copies]),
+                                     t.actions[copies], observe(t.next_states[copies]))
+            rewards[copies] = np.where(fn[copies] == k, values[:, None], rewards[copies])
+        return rewards
+
 
 def _safe(space: ConfigurationSpace, u: np.ndarray, c: np.ndarray) -> np.ndarray:
     ids = space.ids(u, c)
@@ -738,7 +756,7 @@ class BatchedCounterfactualQLearningAgent(BatchedQLearningAgent):
         else:
             rewards = rows_of(self._cf_rewards_view, labels, m)
             if self._cf_callables:
-                rewards = self._callable_rows(rewards, labels, t)
+                rewards = self._callable_rewards(rewards, self._cf.callables[labels], t)
             if self._phi is not None:
                 after = self._phi[self._runs[:, None], self._cf_next_phi_ids[labels]]
                 if any_g_term:
@@ -773,14 +791,3 @@ class BatchedCounterfactualQLearningAgent(BatchedQLearningAgent):
             new = np.where(active[:, None], new, old)
         qf.put(cells, new)
 
-    def _callable_rows(self, rewards: np.ndarray, labels: np.ndarray,
-                       t: VectorTransition) -> np.ndarray:
-        fn = self._cf.callables[labels]
-        rewards = rewards.copy()
-        observe = self.world.observe
-        for k in np.unique(fn[fn >= 0]).tolist():
-            copies = np.flatnonzero((fn == k).any(axis=1))
-            values = evaluate_reward(self.machine.reward_fns[k], observe(t.states[copies]),
-                                     t.actions[copies], observe(t.next_states[copies]))
-            rewards[copies] = np.where(fn[copies] == k, values[:, None], rewards[copies])
-        return rewards

@@ -31,7 +31,7 @@ import numpy as np
 
 from crm.agents.batched import BatchedQLearningAgent, pick_ties, row_max, row_view, rows_of
 from crm.agents.hrm import Option
-from crm.vector.crossproduct import VectorCrossProduct, VectorTransition, evaluate_reward
+from crm.vector.crossproduct import VectorCrossProduct, VectorTransition
 
 __all__ = ["BatchedHRMAgent"]
 
@@ -265,7 +265,7 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         if self._has_fn or ground_ended.any():
             rewards = self._reward[labels]
             if self._has_fn:
-                rewards = self._callable_rewards(rewards, labels, t)
+                rewards = self._callable_rewards(rewards, self._fn[labels], t)
             ended = self._left[labels] | ground_ended[:, None]
             reached = self._reached[labels]
             ended_o = ended[:, start_of]
@@ -294,18 +294,6 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         old = self._pf.take(cells)
         new = old + self.learning_rate * (target - old)
         self._pf.put(cells, np.where(update, new, old))
-
-    def _callable_rewards(self, rewards: np.ndarray, labels: np.ndarray,
-                          t: VectorTransition) -> np.ndarray:
-        fn = self._fn[labels]
-        rewards = rewards.copy()
-        observe = self.world.observe
-        for k in np.unique(fn[fn >= 0]).tolist():
-            copies = np.flatnonzero((fn == k).any(axis=1))
-            values = evaluate_reward(self.machine.reward_fns[k], observe(t.states[copies]),
-                                     t.actions[copies], observe(t.next_states[copies]))
-            rewards[copies] = np.where(fn[copies] == k, values[:, None], rewards[copies])
-        return rewards
 
     def _close(self, closing: np.ndarray, g2: np.ndarray, k2: np.ndarray,
                terminated: np.ndarray) -> None:
