@@ -152,7 +152,7 @@ def test_evaluation_episodes_are_held_out_and_the_same_for_every_algorithm():
     c = runs.evaluate_greedy(FixedPolicy(1), 1, seed=5, episodes=2, max_steps=30)
     assert a == b and a != c
     train_seeds = {s * 1000 + i for s in range(100) for i in range(16)}
-    assert not {runs._eval_seed(s, j) for s in range(100) for j in range(100)} & train_seeds
+    assert not {runs.eval_seed(s, j) for s in range(100) for j in range(100)} & train_seeds
 
 
 def test_reward_scale_scales_real_and_counterfactual_rewards_alike():
@@ -293,7 +293,7 @@ def test_iqm_and_improvement_are_rliables_definitions():
         assert stats.iqm(x, axis=0)[0] == pytest.approx(metrics.aggregate_iqm(x))
         y = rng.integers(0, 3, size=(n + 2, 1)).astype(float)
         z = rng.integers(0, 3, size=(n, 1)).astype(float)
-        assert stats._improvement(z, y, axis=0)[0] == pytest.approx(
+        assert stats.improvement_statistic(z, y, axis=0)[0] == pytest.approx(
             metrics.probability_of_improvement(z, y))
 
 

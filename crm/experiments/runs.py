@@ -35,6 +35,7 @@ __all__ = [
     "LearningCurveCallback",
     "RunResult",
     "RunSpec",
+    "eval_seed",
     "evaluate_greedy",
     "train_run",
 ]
@@ -165,8 +166,17 @@ class RunResult:
                    cpu_seconds=float(data["cpu_seconds"]), info=dict(data.get("info", {})))
 
 
-def _eval_seed(seed: int, episode: int) -> int:
-    # disjoint from the training envs' seeds (seed * 1000 + i) for any seed < 10**6
+def eval_seed(seed: int, episode: int) -> int:
+    """The reset seed of held-out evaluation episode ``episode`` of the run seeded ``seed``.
+
+    Disjoint from the training envs' seeds (``seed * 1000 + i``, see
+    :func:`crm.experiments.agents.make_training_envs`) for any seed below ``10**6``, so an
+    evaluation never replays a training episode's start.
+
+    Example:
+        >>> eval_seed(3, 0), eval_seed(3, 1)
+        (1000003000, 1000003001)
+    """
     return 10**9 + seed * 1000 + episode
 
 
@@ -198,7 +208,7 @@ def evaluate_greedy(model, case: int | str | CaseStudy, seed: int, episodes: int
     limit = c.episode_steps if max_steps is None else min(int(max_steps), c.episode_steps)
     if envs is None:
         envs = [c.make_env() for _ in range(episodes)]
-    obs = np.stack([env.reset(seed=_eval_seed(seed, j))[0] for j, env in enumerate(envs)])
+    obs = np.stack([env.reset(seed=eval_seed(seed, j))[0] for j, env in enumerate(envs)])
     machine = envs[0].unwrapped.machine
     returns = np.zeros(episodes)
     lengths = np.zeros(episodes, dtype=np.int64)

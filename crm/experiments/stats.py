@@ -34,6 +34,7 @@ __all__ = [
     "bootstrap_ci",
     "counterfactual_pairs",
     "curve_iqm",
+    "improvement_statistic",
     "interval_estimate",
     "interval_estimates",
     "iqm",
@@ -81,9 +82,15 @@ def iqm(x: np.ndarray, axis: int = -1) -> np.ndarray:
     return np.take(a, range(k, n - k), axis=axis).mean(axis=axis)
 
 
-def _improvement(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+def improvement_statistic(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
     """P(x > y) + P(x = y) / 2 over all pairs of runs along ``axis`` (the Mann-Whitney U
-    statistic over ``len(x) * len(y)``: rliable's ``probability_of_improvement``)."""
+    statistic over ``len(x) * len(y)``: rliable's ``probability_of_improvement``), the point
+    value :func:`probability_of_improvement` bootstraps.
+
+    Example:
+        >>> float(improvement_statistic(np.array([2.0, 3.0]), np.array([1.0, 2.0])))
+        0.875
+    """
     a = np.moveaxis(np.asarray(x, dtype=np.float64), axis, -1)[..., :, None]
     b = np.moveaxis(np.asarray(y, dtype=np.float64), axis, -1)[..., None, :]
     return (a > b).mean(axis=(-1, -2)) + 0.5 * (a == b).mean(axis=(-1, -2))
@@ -173,7 +180,7 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, reps: int = REPS,
         >>> round(p[0].value, 4)  # 13 of 16 pairs higher, 2 ties
         0.875
     """
-    value, low, high = bootstrap_ci([x, y], _improvement, reps, seed)
+    value, low, high = bootstrap_ci([x, y], improvement_statistic, reps, seed)
     return [Estimate(float(v), float(lo), float(hi)) for v, lo, hi in zip(value, low, high)]
 
 
