@@ -665,7 +665,7 @@ class BatchedQLearningAgent:
             >>> BatchedQLearningAgent(make_office_vector(2, "Coffee")).memory_per_run()
             17920
         """
-        return int(self.q[0].nbytes + self.streams._buf[0].nbytes)
+        return int(self.q[0].nbytes + self.streams.bytes_per_copy)
 
     def _callable_rewards(self, rewards: np.ndarray, fn: np.ndarray,
                           t: VectorTransition) -> np.ndarray:

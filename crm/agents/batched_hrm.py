@@ -191,7 +191,7 @@ class BatchedHRMAgent(BatchedQLearningAgent):
             12736
         """
         return int(self.controller[0].nbytes + self.policies[0].nbytes
-                   + self.streams._buf[0].nbytes)
+                   + self.streams.bytes_per_copy)
 
     # ------------------------------------------------------------------ acting
 

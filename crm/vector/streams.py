@@ -76,6 +76,16 @@ class CopyStreams:
     def __len__(self) -> int:
         return len(self.generators)
 
+    @property
+    def bytes_per_copy(self) -> int:
+        """Bytes of one copy's buffered uniforms (for the agents' memory estimates).
+
+        Example:
+            >>> CopyStreams.from_seeds([0, 1], buffer=16).bytes_per_copy
+            128
+        """
+        return self.size * self._buf.itemsize
+
     def reseed(self, copies: np.ndarray, seeds: Sequence[int | None]) -> None:
         """Give ``copies`` fresh Gymnasium-seeded Generators (``None``: keep the stream).
 
