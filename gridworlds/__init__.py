@@ -4,7 +4,9 @@
 Each world is a package of two modules: ``world`` (the ground env) and ``tasks`` (its
 events, labelling function, machines and the cross-product factory -- the file to copy for
 a task of your own); the package re-exports both. What the worlds share -- input checks,
-drawing helpers and the one registration table -- is :mod:`gridworlds.core`.
+drawing helpers, the grid world OfficeWorld and CraftWorld are both made from
+(:class:`~gridworlds.core.GridWorld`) and the one registration table -- is
+:mod:`gridworlds.core`.
 
 Importing the package registers every world, and every task's cross-product, with Gymnasium
 under the ``gridworlds/`` namespace, e.g. ``gymnasium.make("gridworlds/Office-v0")``.
