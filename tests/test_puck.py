@@ -71,8 +71,9 @@ def test_observations_stay_in_space_over_long_random_rollouts(continuous):
         obs, reward, terminated, truncated, info = env.step(action)
         assert space.contains(obs), (t, obs)
         # the unclipped simulator state: the walls really keep every body inside the arena
-        raw = np.asarray(env._raw)  # internal: the observation is clipped, this is not
-        assert np.abs(raw.reshape(5, 4)[:, :2]).max() < 1.0 - puck.BODY_RADIUS / 4
+        parts = unpack_obs(env.state)  # the observation is clipped, the state is not
+        positions = np.vstack([parts.agent_pos, parts.target_pos, parts.adversary_pos])
+        assert np.abs(positions).max() < 1.0 - puck.BODY_RADIUS / 4
         assert reward == 0.0 and truncated is False and isinstance(terminated, bool)
         if terminated:
             resets += 1
@@ -97,8 +98,9 @@ def test_fast_agent_hammering_a_wall_stays_inside():
     for _ in range(300):
         obs, *_ = env.step(np.array([1.0, 0.3], dtype=np.float32))
         assert env.observation_space.contains(obs)
-        assert max(abs(env._raw[0]), abs(env._raw[1])) < 1.0 - puck.BODY_RADIUS / 4
-        xs.append(env._raw[0])
+        x, y = unpack_obs(env.state).agent_pos  # unclipped: the walls alone keep it inside
+        assert max(abs(x), abs(y)) < 1.0 - puck.BODY_RADIUS / 4
+        xs.append(x)
     assert max(xs) > 0.95  # it did hit the right wall, again and again
     assert env.physics_substeps > puck.PHYSICS_SUBSTEPS  # more physics steps for a fast agent
 
@@ -169,15 +171,17 @@ def test_same_seed_same_trajectory(continuous):
     assert not np.array_equal(a[0], c[0])
 
 
-def test_batch_reader_matches_property_reader():
+def test_batch_reads_match_property_reads():
+    pytest.importorskip("pymunk.batch")
     rng = np.random.default_rng(2)
     actions = rng.integers(5, size=500).tolist()
     fast = PuckWorld(respawn_targets=True)
-    slow = PuckWorld(respawn_targets=True)
-    slow._use_batch = False  # internal: the two readers of the simulator, compared
+    slow = PuckWorld(respawn_targets=True, batch_reads=False)
     a, b = rollout(fast, 3, actions), rollout(slow, 3, actions)
-    assert slow._sim.reader is None
-    assert np.array_equal(a, b)
+    assert fast.batch_reads and not slow.batch_reads  # the two readers really were compared
+    assert np.array_equal(a, b) and np.array_equal(fast.state, slow.state)
+    with pytest.raises(TypeError, match="batch_reads"):
+        PuckWorld(batch_reads=0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -292,7 +296,7 @@ def test_labelling_function_listing_1_interface():
                                           "on_adversary")
     env = PuckWorld()
     s, _ = env.reset(seed=0)
-    agent_pos, t1_pos, t2_pos, t3_pos = lf._unpack_obs(s)
+    agent_pos, t1_pos, t2_pos, t3_pos = lf._unpack_obs(s)  # Listing 1's name: API, not internal
     assert np.array_equal(t2_pos, s[8:10]) and np.array_equal(agent_pos, s[:2])
     near = s.copy()
     near[0:2] = t3_pos + np.float32(0.1)  # 0.141 away: inside 0.15
@@ -450,6 +454,8 @@ def test_constructor_and_reset_errors():
     env = PuckWorld()
     with pytest.raises(RuntimeError, match="before reset"):
         env.step(0)
+    with pytest.raises(RuntimeError, match="before reset"):
+        _ = env.state
     with pytest.raises(ValueError, match="unknown PuckWorld reset option"):
         env.reset(options={"agent_position": (0, 0)})
     with pytest.raises(ValueError, match="within"):

@@ -126,7 +126,7 @@ class _Simulation(NamedTuple):
     agent: pymunk.Body
     targets: tuple[pymunk.Body, ...]
     adversary: pymunk.Body
-    reader: _BatchReader | None  # None without the batch API (or with _use_batch off)
+    reader: _BatchReader | None  # None without the batch API (or with batch_reads=False)
 
 
 def unpack_obs(obs: np.ndarray) -> PuckObs:
@@ -318,6 +318,9 @@ class PuckWorld(gym.Env):
             ``"paper"``; see :data:`VARIANTS`).
         config: a :class:`PuckConfig` to use instead of a named variant.
         render_size: pixels per side of a rendered frame.
+        batch_reads: read the simulator with pymunk's batch API where the installed pymunk
+            has it (about 5x faster than per-body property reads; the values are the same);
+            ``False`` always uses property reads (see :attr:`batch_reads`).
         **overrides: :class:`PuckConfig` fields replacing the variant's (``max_speed``,
             ``thrust``, ``drag``, ``velocity_noise``, ``respawn_targets``, ...). Every field
             is also readable as an attribute of the env (``env.max_speed`` is
@@ -342,6 +345,7 @@ class PuckWorld(gym.Env):
         variant: str = "arena",
         config: PuckConfig | None = None,
         render_size: int = 400,
+        batch_reads: bool = True,
         **overrides: Any,
     ) -> None:
         if not _HAVE_PYMUNK:
@@ -403,7 +407,9 @@ class PuckWorld(gym.Env):
         self._sim: _Simulation | None = None  # None until the first reset
         self._target_speeds = [0.0] * N_TARGETS
         self._raw: list[float] = []
-        self._use_batch = True  # tests switch this off to compare with the fallback
+        if not isinstance(batch_reads, bool):
+            raise TypeError(f"batch_reads must be a bool, got {type(batch_reads).__name__}")
+        self._use_batch = batch_reads
         self._pending_respawn: list[int] = []
         self._renderer: _Renderer | None = None
         self._last_obs: np.ndarray | None = None
@@ -411,6 +417,33 @@ class PuckWorld(gym.Env):
     def __repr__(self) -> str:
         kind = "continuous" if self.continuous else "discrete"
         return f"PuckWorld({kind}, variant={self.variant!r})"
+
+    @property
+    def state(self) -> np.ndarray:
+        """The simulator's state after the last reset or step, unclipped (a float64 copy in the
+        observation's layout, for :func:`unpack_obs`): the observation is this clipped to the
+        observation space and cast to float32.
+
+        Raises:
+            ResetNeeded: before the first reset.
+
+        Example:
+            >>> env = PuckWorld()
+            >>> obs, _ = env.reset(seed=0, options={"agent_pos": (0.5, -0.25)})
+            >>> env.state.dtype, unpack_obs(env.state).agent_pos.tolist()
+            (dtype('float64'), [0.5, -0.25])
+        """
+        require_reset(self._sim, "PuckWorld", "state")
+        return np.array(self._raw, dtype=np.float64)
+
+    @property
+    def batch_reads(self) -> bool:
+        """Whether the simulator is read with pymunk's batch API (``batch_reads`` asked for it
+        and the installed pymunk has it; the current episode's simulation after a reset).
+        """
+        if self._sim is not None:
+            return self._sim.reader is not None
+        return self._use_batch and _HAVE_BATCH
 
     # -- the configuration's fields, readable as attributes of the env ---------------------------
 
