@@ -45,12 +45,11 @@ def corridor_env():
 
 
 def drive(agent, env, actions):
-    """Run ``actions`` through the agent's acting and learning hooks, as learn() does."""
+    """Run ``actions`` through the agent's acting and learning, as learn() does (the agent's
+    own actions are ignored: acting is where HRM picks and tracks its option)."""
     obs, info = env.reset(seed=0)
-    agent._running = None  # internal: no option runs at an episode's start (as learn() sets)
-    for a in actions:
-        # internal: acting is where HRM picks and tracks its option; predict has no such side
-        agent._act(*agent.q_index(obs, info), 0.0)
+    for t, a in enumerate(actions):
+        agent.act(obs, info, deterministic=True, episode_start=t == 0)
         obs2, r, term, _, info2 = env.step(a)
         agent.learn_transition(obs, a, r, obs2, term, info2, info)
         obs, info = obs2, info2
@@ -69,6 +68,16 @@ def test_every_option_of_the_configuration_is_updated_off_policy():
     assert agent.option_values(to_left, [3]).tolist() == [-0.1, 0.0, 0.0]
     # the controller: the discounted sum of the three rewards, then gamma^3 max Q in state 1
     expected = -0.1 + 0.9 * -0.1 + 0.81 * 0.5 + 0.9 ** 3 * 0.0
+    assert agent.controller_values([3], 0) == {to_left: pytest.approx(expected)}
+
+
+def test_act_starts_a_new_option_at_an_episode_start():
+    env = corridor_env()
+    agent = HRMAgent(env, learning_rate=1.0, initial_q=0.0, r_max=10.0, r_min=-10.0, seed=0)
+    (to_left,) = agent.options_at(0)
+    drive(agent, env, [1])  # one step right: the option to the left end is still running
+    drive(agent, env, [0, 0, 0])  # a new episode: a new option, from the new start
+    expected = -0.1 + 0.9 * -0.1 + 0.81 * 0.5  # this episode's three rewards only
     assert agent.controller_values([3], 0) == {to_left: pytest.approx(expected)}
 
 

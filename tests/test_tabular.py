@@ -128,6 +128,9 @@ def test_predict_explores_unless_deterministic():
     agent.q[:] = np.arange(4.0)  # action 3 is greedy everywhere
     assert {agent.predict(obs)[0] for _ in range(50)} == {0, 1, 2, 3}  # epsilon = 1: uniform
     assert {agent.predict(obs, deterministic=True)[0] for _ in range(50)} == {3}
+    # act: the action learn() takes, for a loop of one's own (the same policy here)
+    assert {agent.act(obs) for _ in range(50)} == {0, 1, 2, 3}
+    assert {agent.act(obs, deterministic=True, episode_start=True) for _ in range(50)} == {3}
 
 
 def row_ids(agent, infos):
@@ -210,8 +213,14 @@ def test_ground_observations_without_a_model_are_numbered_on_first_sight():
     env = CrossProduct(Corridor(slip=0.0), LeftThenRight(), CorridorLF(), max_steps=30)
     agent = CounterfactualQLearningAgent(env, seed=0)
     agent.learn(total_timesteps=3000)
-    # an internal invariant (no public view of the numbering): 7 cells, dense ids
-    assert sorted(agent._ground_ids.values()) == list(range(7))
+    def g_of(x):
+        return agent.q_index(env._get_obs(np.array([x]), 0, ()))[0]
+
+    # a new observation gets the next id: learning numbered exactly the 7 cells...
+    assert g_of(7) == 7
+    # ...with dense ids, the start's first
+    ids = [g_of(x) for x in range(7)]
+    assert ids[3] == 0 and sorted(ids) == list(range(7))
     assert agent.q.shape[0] >= 7
 
 

@@ -436,11 +436,15 @@ class HRMAgent(QLearningAgent):
         g, o = running["g"], running["option"]
         self._controller[g, o] += self.learning_rate * (target - self._controller[g, o])
 
-    def _episode(self, learn: bool, budget: int | None, rewards: list,
-                 task_rewards: list) -> tuple[float, int, bool]:
+    def _start_episode(self) -> None:
+        """No option runs at an episode's start."""
         self._running = None
         self._last_next = None
         self._possible = None
+
+    def _episode(self, learn: bool, budget: int | None, rewards: list,
+                 task_rewards: list) -> tuple[float, int, bool]:
+        self._start_episode()
         out = super()._episode(learn, budget, rewards, task_rewards)
         if learn and self._running is not None and self._last_next is not None:
             self._close_option(*self._last_next, False)  # cut off by a time limit: bootstrap

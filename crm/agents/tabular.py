@@ -321,6 +321,24 @@ class QLearningAgent:
             return int(self.rng.random() * self.n_actions)
         return self._greedy(g, k)
 
+    def act(self, observation: Any, info: dict | None = None, *, deterministic: bool = False,
+            episode_start: bool = False) -> int:
+        """The action :meth:`learn` takes here, for a loop of your own with
+        :meth:`learn_transition`: epsilon-greedy (greedy if ``deterministic``), in the env's
+        action space.
+
+        For Q-learning this is :meth:`predict`'s action; an :class:`~crm.agents.hrm.HRMAgent`
+        keeps running its option from call to call (its controller learns from the options
+        run), so pass ``episode_start=True`` at each episode's first step.
+        """
+        if episode_start:
+            self._start_episode()
+        _, g, k = self._indices(observation, info)
+        return self._act(g, k, 0.0 if deterministic else self.epsilon) + self._action_start
+
+    def _start_episode(self) -> None:
+        """Forget what the last episode left (nothing here; HRM's running option)."""
+
     @overload
     def predict(self, observation: Any, state: dict, episode_start: Any = None,
                 deterministic: bool = False, *, info: dict | None = None) -> int: ...
@@ -389,8 +407,9 @@ class QLearningAgent:
     ) -> None:
         """Learn from one step of the env, exactly as :meth:`learn` does after each step.
 
-        For a loop of your own: ``reset``, then for each step ``predict``, ``env.step`` and
-        this call (a counterfactual agent updates every configuration's row here).
+        For a loop of your own: ``reset``, then for each step :meth:`act` (with
+        ``episode_start=True`` after a reset), ``env.step`` and this call (a counterfactual
+        agent updates every configuration's row here).
 
         Args:
             observation: the observation the action was taken in.
