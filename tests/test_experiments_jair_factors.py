@@ -74,7 +74,7 @@ def test_the_jair_office_normalisers_are_not_this_worlds():
 
 def test_the_factor_study_runs_and_a_timeout_is_terminal_when_asked():
     factors = _factors()
-    env = factors._timeout_terminal(office_task_set().make_vector(2, [None, None]))
+    env = factors.make_timeout_terminal(office_task_set().make_vector(2, [None, None]))
     env.reset(seed=[0, 1])
     for _ in range(1000):
         t = env.advance(np.zeros(2, dtype=np.int64))  # up into a wall from (2, 1): no event

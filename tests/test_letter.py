@@ -559,7 +559,7 @@ def test_render_rgb_array_shows_letters_and_agent():
     np.testing.assert_array_equal(glyph_of_cell(img, *C_CELL), GLYPHS["C"])
     assert not glyph_of_cell(img, 0, 0).any()
     # the agent's disc is drawn in its cell and nowhere else
-    agent = np.all(img == LetterWorld._AGENT, axis=2)
+    agent = np.all(img == LetterWorld.AGENT_COLOUR, axis=2)
     rows, cols = np.nonzero(agent)
     assert rows.min() // px == rows.max() // px == 1
     assert cols.min() // px == cols.max() // px == 3
@@ -567,7 +567,7 @@ def test_render_rgb_array_shows_letters_and_agent():
     env.reset(options={"state": obs_of(1, 1, 1)})
     img = env.render()
     np.testing.assert_array_equal(glyph_of_cell(img, *A_CELL), GLYPHS["B"])
-    assert np.all(img == LetterWorld._AGENT, axis=2)[px : 2 * px, px : 2 * px].sum() > 100
+    assert np.all(img == LetterWorld.AGENT_COLOUR, axis=2)[px : 2 * px, px : 2 * px].sum() > 100
     # the glyphs themselves differ
     assert not np.array_equal(GLYPHS["A"], GLYPHS["B"])
 

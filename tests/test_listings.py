@@ -30,14 +30,14 @@ class TinyPuck(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         self.agent = np.array([self.np_random.uniform(-0.2, 0.2), 0], dtype=np.float32)
-        return self._obs(), {}
+        return self.observation(), {}
 
-    def _obs(self):
+    def observation(self):
         return np.concatenate([self.agent, self.targets.ravel()]).astype(np.float32)
 
     def step(self, action):
         self.agent[0] = np.clip(self.agent[0] + (-0.1, 0.0, 0.1)[int(action)], -1, 1)
-        return self._obs(), 0.0, False, False, {}
+        return self.observation(), 0.0, False, False, {}
 
 
 # 1. Define high-level events
@@ -194,5 +194,5 @@ def test_listing_3_crm_counts_tracked_steps():
 
 
 def _transition(env):
-    s = env.ground_env._obs()
+    s = env.ground_env.observation()
     return s, 1, s

@@ -492,7 +492,7 @@ def test_rgb_render():
         assert tile_of(img, x, y)[5, 5].tolist() == list(office.COLOURS[obj]), obj
     assert len(set(office.COLOURS.values())) == len(OfficeEvent)
     # a wall is drawn between (2,2) and (3,2), an opening between (2,1) and (3,1)
-    wall = list(office.world._WALL)
+    wall = list(office.WALL_COLOUR)
     assert img[(8 - 2) * cs + cs // 2, 3 * cs].tolist() == wall
     assert img[(8 - 1) * cs + cs // 2, 3 * cs].tolist() != wall
     # the agent is drawn, and moves with the agent
@@ -511,7 +511,7 @@ def test_rgb_legend_names_every_event_as_formulas_write_it():
     from gridworlds.core import glyph
 
     legend = env_at((2, 1), render_mode="rgb_array").render()[9 * office.CELL_PIXELS:]
-    ink = np.all(legend == office.world._GLYPH_INK, axis=2)
+    ink = np.all(legend == office.INK_COLOUR, axis=2)
     shown = set()
     for obj in OfficeEvent:
         colour = np.all(legend == office.COLOURS[obj], axis=2)

@@ -91,7 +91,7 @@ def falls_off_bug_tasks(multi_task: bool = True) -> list:
     return [bug(TASKS[n])() for n in names]
 
 
-def _timeout_terminal(env):
+def make_timeout_terminal(env):
     """The env as JAIR's QL sees it through gym's TimeLimit: a time-out is a terminal
     transition for the update (no bootstrap). Episodes and logs are unchanged; ``env`` (a
     :class:`~crm.vector.VectorCrossProduct`) is changed in place and returned."""
@@ -126,7 +126,7 @@ def run(name: str, seeds: int, steps: int, multi_task: bool = True) -> dict:
         env = ts.make_vector(seeds, [None] * seeds)
     ours = ts.normalisers()
     if timeout_terminal:
-        env = _timeout_terminal(env)
+        env = make_timeout_terminal(env)
     cls = {"ql": batched.BatchedQLearningAgent,
            "crm": batched.BatchedCounterfactualQLearningAgent,
            "hrm": batched_hrm.BatchedHRMAgent}[family]

@@ -225,7 +225,8 @@ class LetterWorld(gym.Env):
         "C": (180, 225, 160),
     }
     _INK = np.array([20, 20, 20], dtype=np.uint8)
-    _AGENT = np.array([210, 40, 40], dtype=np.uint8)
+    #: colour of the agent's disc in an rgb frame (to find the agent in one)
+    AGENT_COLOUR: ClassVar[np.ndarray] = np.array([210, 40, 40], dtype=np.uint8)
     _INK_ON_AGENT = np.array([255, 255, 255], dtype=np.uint8)
 
     def _render_rgb(self) -> np.ndarray:
@@ -245,7 +246,7 @@ class LetterWorld(gym.Env):
                     cell[:] = self._CELL_COLOURS[letter]
                 on_agent = (r, c) == self.agent_position
                 if on_agent:
-                    cell[disc] = self._AGENT
+                    cell[disc] = self.AGENT_COLOUR
                 if letter is not None:
                     glyph = np.kron(GLYPHS[letter], np.ones((scale, scale), dtype=bool))
                     gh, gw = glyph.shape

@@ -26,10 +26,12 @@ __all__ = [
     "CELL_PIXELS",
     "COLOURS",
     "HEIGHT",
+    "INK_COLOUR",
     "LEGEND",
     "OBJECTS",
     "START",
     "TIME_LIMIT",
+    "WALL_COLOUR",
     "WIDTH",
     "OfficeAction",
     "OfficeEvent",
@@ -174,8 +176,8 @@ def ascii_map(agent: tuple[int, int] | None = None) -> str:
 CELL_PIXELS = 32
 _WALL_HALF = 2
 _GRID = (214, 214, 208)
-_WALL = (45, 45, 52)
-_GLYPH_INK = (20, 20, 20)
+WALL_COLOUR = (45, 45, 52)  #: colour of the walls in an rgb frame (to find them in one)
+INK_COLOUR = (20, 20, 20)  #: colour of the letters and the legend's text in an rgb frame
 #: fill colour of each object's tile.
 COLOURS: dict[OfficeEvent, tuple[int, int, int]] = {
     OfficeEvent.A: (255, 183, 77),
@@ -194,7 +196,7 @@ def _stamp_glyph(img: np.ndarray, top: int, left: int, tile: int, obj: OfficeEve
     """An object's tile: its colour and its letter, in a ``tile`` x ``tile`` square."""
     region = img[top : top + tile, left : left + tile]
     region[:] = COLOURS[obj]
-    stamp_letter(region, obj.value, _GLYPH_INK, _GLYPH_SCALE)
+    stamp_letter(region, obj.value, INK_COLOUR, _GLYPH_SCALE)
 
 
 #: the legend under the map: each object's tile next to the event name formulas use.
@@ -215,7 +217,7 @@ def _draw_legend(width: int) -> np.ndarray:
             _stamp_glyph(img, top, left, _LEGEND_TILE, obj)
             text_left = left + _LEGEND_TILE + 8
             assert text_left + text_width(obj.name, 2) <= (c + 1) * column
-            draw_text(img, obj.name, top + (_LEGEND_TILE - 14) // 2, text_left, _GLYPH_INK, 2)
+            draw_text(img, obj.name, top + (_LEGEND_TILE - 14) // 2, text_left, INK_COLOUR, 2)
     return img
 
 
@@ -233,16 +235,16 @@ def _draw_background() -> np.ndarray:
         for x in range(WIDTH):
             top, left = (HEIGHT - 1 - y) * cs, x * cs
             if BLOCKED[x, y, OfficeAction.UP]:
-                img[max(top - hw, 0) : top + hw, max(left - hw, 0) : left + cs + hw] = _WALL
+                img[max(top - hw, 0) : top + hw, max(left - hw, 0) : left + cs + hw] = WALL_COLOUR
             if BLOCKED[x, y, OfficeAction.DOWN]:
                 img[top + cs - hw : min(top + cs + hw, h), max(left - hw, 0) : left + cs + hw] = (
-                    _WALL
+                    WALL_COLOUR
                 )
             if BLOCKED[x, y, OfficeAction.LEFT]:
-                img[max(top - hw, 0) : top + cs + hw, max(left - hw, 0) : left + hw] = _WALL
+                img[max(top - hw, 0) : top + cs + hw, max(left - hw, 0) : left + hw] = WALL_COLOUR
             if BLOCKED[x, y, OfficeAction.RIGHT]:
                 img[max(top - hw, 0) : top + cs + hw, left + cs - hw : min(left + cs + hw, w)] = (
-                    _WALL
+                    WALL_COLOUR
                 )
     img = np.concatenate([img, _draw_legend(img.shape[1])])
     img.setflags(write=False)
