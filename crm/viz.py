@@ -463,6 +463,90 @@ def _layout(machine, groups, texts, size, names, name_size, bands):
             "side": side}
 
 
+_KEY_TAG = 0.28  # width (inches, at 8 points) kept for a tag before its label in the key
+_KEY_GAP = 0.3  # space between the key's columns, inches
+
+
+def _tag(i: int) -> str:
+    """``a`` ... ``z``, then ``aa``, ``ab``, ...: the ``i``-th edge tag."""
+    letters = ""
+    i += 1
+    while i:
+        i, r = divmod(i - 1, 26)
+        letters = chr(ord("a") + r) + letters
+    return letters
+
+
+def _edge_tags(machine, groups) -> dict[tuple[int, int], str]:
+    """A tag per group of parallel edges; groups with one label into a terminal share it
+    (so a failure sink's shared label stays one note).
+    """
+    tags: dict[tuple[int, int], str] = {}
+    seen: dict[Any, str] = {}
+    for (u, v), es in groups.items():
+        full = "\n".join(edge_label(e) for e in es)
+        name = full if machine.is_terminal(v) else (u, v)
+        if name not in seen:
+            seen[name] = _tag(len(seen))
+        tags[(u, v)] = seen[name]
+    return tags
+
+
+def _with_key(machine, groups, tags, layout, fontsize, limit):
+    """The layout of a tagged drawing with its key beneath: the new layout (its bounds
+    grown to hold the key, at most ``limit`` inches wide or the diagram's width, its sink
+    notes reduced to their tags) and the key's entries ``(x, y, tag, text)``, placed
+    top-left in inches.
+    """
+    entries: dict[str, list[str]] = {}
+    sources: dict[str, set[int]] = defaultdict(set)
+    for key, tag in tags.items():
+        if tag not in entries:
+            entries[tag] = [edge_label(e) for e in groups[key]]
+        if key[0] != key[1]:
+            sources[tag].add(key[0])
+    every = len(machine.nonterminal_states)
+    for tag in layout["shared"].values():
+        if len(sources[tag]) == every and every > 1:
+            entries[tag][-1] += " (from every state)"
+    final = [d._replace(text=d.text.split("\n")[0]) if d.kind == "note" else d
+             for d in layout["final"]]
+    x0, x1, y0, y1 = layout["bounds"]
+    tag_w = _KEY_TAG * fontsize / 8
+    one_line = {tag: "\n".join(lines) for tag, lines in entries.items()}
+    natural = max(w for w, _ in _measure(set(one_line.values()), fontsize).values()) + tag_w
+    n_entries = len(entries)
+    # as many columns of unbroken labels as the widest allowed figure holds; else the
+    # labels break, in as many columns as the figure (the diagram's width) holds
+    inner = max(x1 - x0, limit) - 0.3
+    columns = range(min(4, n_entries), 0, -1)
+    unbroken = [n for n in columns if n * natural + (n - 1) * _KEY_GAP <= inner]
+    if unbroken:
+        inner = max(x1 - x0 - 0.3, unbroken[0] * natural + (unbroken[0] - 1) * _KEY_GAP)
+    for n_cols in columns:
+        col_w = (inner - (n_cols - 1) * _KEY_GAP) / n_cols
+        wrapped = {tag: "\n".join(_wrap_label(line, fontsize, col_w - tag_w) for line in lines)
+                   for tag, lines in entries.items()}
+        sizes = _measure(set(wrapped.values()), fontsize)
+        if n_cols == 1 or all(sizes[t][0] <= col_w - tag_w for t in wrapped.values()):
+            break
+    grow = (inner + 0.3 - (x1 - x0)) / 2
+    x0, x1 = x0 - grow, x1 + grow
+    per_col = -(-n_entries // n_cols)
+    top = y0 + 0.1
+    bottom = top
+    placed = []
+    for i, (tag, text) in enumerate(wrapped.items()):
+        col, row = divmod(i, per_col)
+        if row == 0:
+            y = top
+        x = x0 + 0.15 + col * (col_w + _KEY_GAP)
+        placed.append((x, y, tag, text))
+        y -= sizes[text][1] + 0.03
+        bottom = min(bottom, y)
+    return {**layout, "final": final, "bounds": (x0, x1, bottom - 0.1, y1)}, placed
+
+
 def _axes_inches(ax) -> tuple[float, float]:
     box = ax.get_position()
     width, height = ax.figure.get_size_inches()
@@ -476,6 +560,7 @@ def draw(
     title: str | None = None,
     highlight: int | None = None,
     max_width: float | None = None,
+    edge_key: bool | None = None,
 ) -> Any:
     """Draw the machine with matplotlib and return the ``Axes``.
 
@@ -496,6 +581,15 @@ def draw(
     ``AND``/``OR``/``|``, until the picture fits (or the labels can break no further): a
     larger ``fontsize`` then fits a page instead of being shrunk with the picture.
 
+    Where even that is too wide (labels such as ``COFFEE AND NOT DECORATION`` cannot break
+    further), the drawing switches to an *edge key*: each arrow (one per group of parallel
+    edges) carries a short tag -- ``a``, ``b``, ... -- where its label would be, and the
+    full labels are listed beneath the diagram (``a  COFFEE AND NOT DECORATION | r = 0``),
+    in as many columns as fit and wrapped to the figure's width, at ``fontsize``.
+    ``edge_key=True`` asks for the key whatever the width; ``edge_key=False`` never uses
+    it. The automatic switch happens only with a ``max_width`` and without an ``ax``, so a
+    drawing made without either is unchanged.
+
     Args:
         machine: the machine to draw.
         ax: the ``Axes`` to draw in; by default a new figure sized to the machine.
@@ -507,6 +601,9 @@ def draw(
             688-pixel column takes 6.6 inches at 100 dpi, with the inline backend's
             padding). By default :data:`MAX_WIDTH`, with label lines broken only where
             wider than 1.5 inches.
+        edge_key: tag the arrows and list their labels in a key beneath the diagram
+            (``True``), never (``False``), or only where a ``max_width`` is not met
+            otherwise (``None``, the default).
 
     Returns:
         the matplotlib ``Axes``.
@@ -534,6 +631,9 @@ def draw(
         >>> ax = draw(wide, fontsize=12, max_width=4)   # a larger font, 4 inches at most
         >>> bool(ax.figure.get_size_inches()[0] <= 4), [t.get_text() for t in ax.texts][1:3]
         (True, ['A AND B\\n| r = 1', 'NOT A\\nOR NOT B\\n| r = 0'])
+        >>> ax = draw(wide, max_width=1.5)   # too narrow for any label: tags and a key
+        >>> [t.get_text() for t in ax.texts if t.get_gid() == "edge-key"]
+        ['a', 'A AND B | r = 1', 'b', 'NOT A\\nOR NOT B\\n| r = 0']
         >>> plt.close("all")
     """
     import matplotlib.pyplot as plt
@@ -560,17 +660,7 @@ def draw(
         x0, x1, _, _ = layout["bounds"]
         return x1 - x0
 
-    target = None if ax is None else _axes_inches(ax)
-    limit = MAX_WIDTH if max_width is None else max_width
-    most = max(1, n_cols // 2) if n_cols >= 5 else 1  # only long machines wrap
-    # on its own figure a drawing must fit a page's width: long labels break over lines,
-    # at narrower widths in turn where a max_width asks for it
-    line_widths = (_LABEL_WIDTH,) + (() if max_width is None else _NARROWER_LABELS)
-    best = None
-    for line_width in line_widths if ax is None else (None,):
-        wrap = (lambda s: s) if line_width is None else (
-            lambda s, w=line_width: _wrap_label(s, fontsize, w))
-        texts = {k: "\n".join(wrap(edge_label(e)) for e in es) for k, es in groups.items()}
+    def choose(texts):
         size = _measure(set(texts.values()), fontsize)
         layouts = {}
         chosen = None
@@ -584,13 +674,34 @@ def draw(
                 continue
             if chosen is None or fit(layout, target) > fit(chosen, target) * 1.25:
                 chosen = layout
-        if chosen is None:
-            chosen = layouts[1]
+        return layouts[1] if chosen is None else chosen
+
+    target = None if ax is None else _axes_inches(ax)
+    limit = MAX_WIDTH if max_width is None else max_width
+    most = max(1, n_cols // 2) if n_cols >= 5 else 1  # only long machines wrap
+    # on its own figure a drawing must fit a page's width: long labels break over lines,
+    # at narrower widths in turn where a max_width asks for it
+    line_widths = (_LABEL_WIDTH,) + (() if max_width is None else _NARROWER_LABELS)
+    best = None
+    for line_width in line_widths if ax is None else (None,):
+        wrap = (lambda s: s) if line_width is None else (
+            lambda s, w=line_width: _wrap_label(s, fontsize, w))
+        texts = {k: "\n".join(wrap(edge_label(e)) for e in es) for k, es in groups.items()}
+        chosen = choose(texts)
         if best is None or width(chosen) < width(best):
             best = chosen
         if target is not None or width(best) <= limit:
             break
     assert best is not None  # the loop over line widths runs at least once
+    keyed = edge_key or (edge_key is None and ax is None and max_width is not None
+                         and width(best) > limit)
+    key: list[tuple[float, float, str, str]] = []
+    if keyed:
+        tags = _edge_tags(machine, groups)
+        best = choose(tags)
+        # the key may be as wide as a max_width allows; else as wide as the diagram
+        best, key = _with_key(machine, groups, tags, best, fontsize,
+                              0.0 if max_width is None else max_width)
     pos, final, shared = best["pos"], best["final"], best["shared"]
     radius = best["radius"]
     x0, x1, y0, y1 = best["bounds"]
@@ -619,6 +730,12 @@ def draw(
         ax.text(*anchor, s, ha="center", va="center", fontsize=fontsize * k, color=color,
                 bbox=label_box, zorder=7)
 
+    for x, y, tag, text in key:
+        ax.text(x, y, tag, ha="left", va="top", fontsize=fontsize * k, color="#274e13",
+                fontweight="bold", zorder=6, gid="edge-key")
+        ax.text(x + _KEY_TAG * fontsize / 8, y, text, ha="left", va="top",
+                fontsize=fontsize * k, color="#274e13", zorder=6, gid="edge-key",
+                multialignment="left")
     for kind, u, v, rad, anchor, s in final:
         if kind == "note":
             edge_text(anchor, s, "#990000")

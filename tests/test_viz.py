@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import io
 import re
+import struct
 
 import matplotlib
 
@@ -14,7 +16,7 @@ import pytest  # noqa: E402
 from helpers import BounceCount, LeftThenRight  # noqa: E402
 
 from crm.automaton import RewardMachine  # noqa: E402
-from crm.viz import MAX_WIDTH, dot_quote, draw, to_dot  # noqa: E402
+from crm.viz import MAX_WIDTH, dot_quote, draw, edge_label, to_dot  # noqa: E402
 from gridworlds.letter import LetterCountTask  # noqa: E402
 from gridworlds.office import TASKS  # noqa: E402
 
@@ -97,17 +99,23 @@ def _check_legible(ax):
     circles = [p for p in ax.patches if type(p).__name__ == "Circle" and p.get_zorder() == 8]
     names = [t for t in ax.texts if t.get_zorder() == 10]
     labels = [t for t in ax.texts if t.get_zorder() == 7]
+    key = [t for t in ax.texts if t.get_gid() == "edge-key"]
     assert len(names) == len(circles) > 0 and labels
     for i, a in enumerate(circles):
         for b in circles[i + 1:]:
             assert np.hypot(*(np.array(a.center) - b.center)) >= a.radius + b.radius, (
                 "two states overlap")
-    boxes = [t.get_window_extent(renderer) for t in labels]
+    boxes = [t.get_window_extent(renderer) for t in labels + key + ax.texts[:1]]
     for i, a in enumerate(boxes):
         for b in boxes[i + 1:]:
             overlap_w = min(a.x1, b.x1) - max(a.x0, b.x0)
             overlap_h = min(a.y1, b.y1) - max(a.y0, b.y0)
-            assert overlap_w <= 0.5 or overlap_h <= 0.5, "two edge labels overlap"
+            assert overlap_w <= 0.5 or overlap_h <= 0.5, (
+                "two edge labels (or key entries, or the title) overlap")
+    figure = fig.bbox
+    for box in boxes:  # nothing runs off the figure
+        assert box.x0 >= figure.x0 - 0.5 and box.x1 <= figure.x1 + 0.5
+        assert box.y0 >= figure.y0 - 0.5 and box.y1 <= figure.y1 + 0.5
     for text in names:
         box = text.get_window_extent(renderer)
         centre = ax.transData.transform(text.get_position())
@@ -206,3 +214,61 @@ def test_a_max_width_that_fits_changes_nothing_and_any_max_width_stays_legible(n
     unlimited = draw(MACHINES[name](), fontsize=10)
     assert narrow.figure.get_size_inches()[0] <= unlimited.figure.get_size_inches()[0]
     plt.close("all")
+
+
+def _check_key(machine, ax):
+    """Every arrow is tagged, the key lists every tag once, with every edge's label."""
+    tags = [t.get_text() for t in ax.texts if t.get_zorder() == 7]
+    key = [t for t in ax.texts if t.get_gid() == "edge-key"]
+    listed = [t.get_text() for t in key if t.get_fontweight() == "bold"]
+    entries = [" ".join(t.get_text().split()) for t in key if t.get_fontweight() != "bold"]
+    assert len(listed) == len(set(listed)) == len(entries), "a tag is listed twice"
+    assert set(listed) == set(tags), "a tag on the diagram is not in the key, or vice versa"
+    assert all(len(tag) <= 2 for tag in tags)
+    arrows = [p for p in ax.patches if type(p).__name__ == "FancyArrowPatch"]
+    shared = sum(1 for t in ax.texts if t.get_zorder() == 7 and t.get_color() == "#990000")
+    assert len(tags) >= len(arrows) - 1 - len(machine.nonterminal_states) * shared, (
+        "an arrow without a tag")  # arrows into a sink share its note; the entry arrow
+    text = " ".join(entries)
+    for u in machine.nonterminal_states:
+        for e in machine.edges[u]:
+            assert edge_label(e) in text, f"{edge_label(e)!r} is not in the key"
+
+
+@pytest.mark.parametrize("name", list(MACHINES))
+def test_an_edge_key_fits_the_book_column_at_a_readable_size(name):
+    """Tags on the arrows, labels in a key beneath: 688 px at 100 dpi, text >= 10 px."""
+    machine = MACHINES[name]()
+    ax = draw(machine, fontsize=8, max_width=6.6, edge_key=True)
+    fig = ax.figure
+    assert fig.get_size_inches()[0] <= 6.6
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100, bbox_inches="tight")  # as the inline backend
+    assert struct.unpack(">I", buffer.getvalue()[16:20])[0] <= 688
+    assert all(t.get_fontsize() * 100 / 72 >= 10 for t in ax.texts)
+    _check_legible(ax)
+    _check_key(machine, ax)
+    plt.close("all")
+
+
+@pytest.mark.parametrize("name", list(TASKS))
+def test_a_max_width_no_label_breaking_meets_falls_back_to_an_edge_key(name):
+    """The office tasks' labels cannot break enough for 6.6 inches: the key is automatic."""
+    machine = TASKS[name]()
+    assert draw(machine, fontsize=8, max_width=6.6, edge_key=False).figure.get_size_inches()[
+        0] > 6.6
+    ax = draw(machine, fontsize=8, max_width=6.6)
+    assert ax.figure.get_size_inches()[0] <= 6.6
+    _check_key(machine, ax)
+    plain = draw(machine, fontsize=8)
+    assert not [t for t in plain.texts if t.get_gid() == "edge-key"]  # only when asked for
+    plt.close("all")
+
+
+@pytest.mark.parametrize("name", ["CoffeeMail", "LetterCount"])
+def test_an_edge_key_in_a_small_axes_stays_legible(name):
+    fig, ax = plt.subplots(figsize=(4, 3))
+    draw(MACHINES[name](), ax=ax, edge_key=True)
+    _check_legible(ax)
+    _check_key(MACHINES[name](), ax)
+    plt.close(fig)
