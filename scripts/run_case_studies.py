@@ -42,7 +42,7 @@ RESULTS = ROOT / "notebooks" / "results"
 from crm.experiments import tune  # noqa: E402
 from crm.experiments.cases import ALGORITHMS, CASES, Evaluation  # noqa: E402
 from crm.experiments.report import write_report  # noqa: E402
-from crm.experiments.sweep import Sweep, run_sweep  # noqa: E402
+from crm.experiments.sweep import RunStore, Sweep, run_sweep  # noqa: E402
 
 #: the tuning protocol per case: the same for every tuned algorithm of the case
 TUNING = {
@@ -123,9 +123,11 @@ def stage_sweep(case: int, workers: int) -> None:
 def stage_report(case: int) -> None:
     """Publish a finished sweep where the chapters read it, with its report."""
     made = sweep_dir(case)
-    planned = Sweep.make(case, seeds=SEEDS, overrides=tuned_overrides(case))
-    done = len(list((made / "runs").glob("*/*.json"))) if (made / "runs").exists() else 0
-    total = len(planned.algos) * len(planned.seeds)
+    # the run store says which of the planned runs are finished (a stray file or a run of
+    # other settings does not count)
+    specs = Sweep.make(case, seeds=SEEDS, overrides=tuned_overrides(case)).specs()
+    store = RunStore(made)
+    done, total = sum(store.load(spec) is not None for spec in specs), len(specs)
     if done < total:
         print(f"case {case}: {done}/{total} runs in {made}; published when all are done",
               flush=True)
