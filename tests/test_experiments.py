@@ -328,6 +328,26 @@ def test_probability_of_improvement_and_profiles():
     assert prof[0].tolist() == [1.0, 0.5]
 
 
+
+def test_steps_to_success_are_censored_not_dropped():
+    """A seed that never reaches the level counts as beyond the budget: dropping it would
+    make an algorithm that rarely learns look fast."""
+    def run(seed, success):
+        m = {k: np.zeros(4) for k in runs.METRICS}
+        m["success_rate"] = np.array(success, dtype=float)
+        spec = runs.RunSpec.make(2, "SAC", seed=seed, steps=300,
+                                 evaluation=Evaluation(every=100, episodes=1, last=1))
+        return runs.RunResult(spec, np.array([0, 100, 200, 300]), m, np.zeros(4), 1.0)
+
+    curves = results.stack_runs([run(0, [0, 1, 1, 1]), run(1, [0, 0, 0, 0.5]),
+                                 run(2, [0, 0, 0.9, 0])])["SAC"]
+    assert curves.first_reach("success_rate", 0.9).tolist() == [100, np.inf, 200]
+    table = stats.summary_table({"SAC": curves}, ["success_rate"], reps=200, solved_at=0.9)
+    assert "| 1/3 | 200 (2/3) |" in table  # median of 100, 200, never
+    curves = results.stack_runs([run(0, [0, 1, 1, 1]), run(1, [0] * 4), run(2, [0] * 4)])
+    table = stats.summary_table(curves, ["success_rate"], reps=200, solved_at=0.9)
+    assert "| 1/3 | never (1/3) |" in table
+
 # ------------------------------------------------------------------------------------- report
 
 

@@ -37,6 +37,8 @@ class Curves:
         ((0, 1), [0, 50, 100], (2, 3))
         >>> curves.final("success_rate", last=2).tolist()  # mean of the last two points
         [0.25, 1.0]
+        >>> curves.first_reach("success_rate", 0.9).tolist()  # seed 0 never gets there
+        [inf, 50.0]
     """
 
     algo: str
@@ -63,6 +65,13 @@ class Curves:
         span = x[-1] - x[0]
         y = self.metrics[metric]
         return np.trapezoid(y, x, axis=1) / span if span > 0 else y[:, -1]
+
+    def first_reach(self, metric: str, level: float) -> np.ndarray:
+        """Per seed: the first evaluation step at which ``metric`` is at least ``level``
+        (``inf`` for a seed that never gets there: censored, not dropped)."""
+        hit = self.metrics[metric] >= level
+        first = self.steps[np.argmax(hit, axis=1)].astype(np.float64)
+        return np.where(hit.any(axis=1), first, np.inf)
 
 
 def stack_runs(results: Iterable[RunResult]) -> dict[str, Curves]:

@@ -246,7 +246,10 @@ def summary_table(curves: Mapping[str, Curves], metrics: Sequence[str], reps: in
         metrics: the metrics to report (first = the primary one, used for the improvement
             probabilities).
         reps: bootstrap replications.
-        solved_at: also count the seeds whose final success rate is at least this.
+        solved_at: also count the seeds whose final success rate is at least this, and give
+            the median step at which the success rate first reaches it (a seed that never
+            does counts as beyond the budget: the median is censored, not biased by dropping
+            it).
 
     Example:
         >>> from crm.experiments.cases import Evaluation
@@ -262,7 +265,7 @@ def summary_table(curves: Mapping[str, Curves], metrics: Sequence[str], reps: in
         ...         ("CounterfactualSAC", [0.8, 0.9, 1.0])) for k, v in enumerate(vals)]
         >>> table = summary_table(stack_runs(runs), ["success_rate"], reps=500, solved_at=0.9)
         >>> print(table.splitlines()[4])  # doctest: +NORMALIZE_WHITESPACE
-        | SAC | 3 | 0.10 [0.02, 0.20] | 0.10 ± 0.08 | 0.07 [0.01, 0.15] | 0/3 |
+        | SAC | 3 | 0.10 [0.02, 0.20] | 0.10 ± 0.08 | 0.07 [0.01, 0.15] | 0/3 | never (0/3) |
         >>> table.splitlines()[-1].startswith("| C-SAC > SAC | 1.00")
         True
     """
@@ -279,7 +282,8 @@ def summary_table(curves: Mapping[str, Curves], metrics: Sequence[str], reps: in
         head = ["algorithm", "seeds", f"final {n}: IQM [95% CI]", "mean ± std",
                 f"{n} AUC: IQM [95% CI]"]
         if solved_at is not None and k == 0:
-            head.append(f"solved (final success ≥ {solved_at:g})")
+            head += [f"solved (final success ≥ {solved_at:g})",
+                     f"first success ≥ {solved_at:g}: median step (seeds that get there)"]
         lines += [f"**{n}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for algo, c in curves.items():
             columns, e = estimates[algo]
@@ -287,7 +291,11 @@ def summary_table(curves: Mapping[str, Curves], metrics: Sequence[str], reps: in
             row = [algorithm_label(algo), str(len(c.seeds)), e[2 * k].format(f),
                    f"{final.mean():{f}} ± {final.std():{f}}", e[2 * k + 1].format(f)]
             if solved_at is not None and k == 0:
-                row.append(f"{int((c.final('success_rate') >= solved_at).sum())}/{len(c.seeds)}")
+                first = c.first_reach("success_rate", solved_at)
+                median = float(np.median(first))
+                row += [f"{int((c.final('success_rate') >= solved_at).sum())}/{len(c.seeds)}",
+                        f"{'never' if np.isinf(median) else f'{median:,.0f}'} "
+                        f"({int(np.isfinite(first).sum())}/{len(c.seeds)})"]
             lines.append("| " + " | ".join(row) + " |")
         lines.append("")
     pairs = counterfactual_pairs(list(curves))
