@@ -82,20 +82,16 @@ def stage_tune(case: int, workers: int) -> None:
     settings = TUNING[case]
     for algo in tuned_algos(case):
         path = record_path(case, algo)
-        # the committed record is the result; the SQLite study is a local cache that a fresh
-        # checkout does not have, so a finished record is never tuned again
+        # the committed record is the result, rewritten after every finished trial; the
+        # SQLite study is a local cache that a fresh checkout does not have, so a finished
+        # record is never tuned again and a partial one is resumed from its trials
         if finished_trials(path) >= settings["trials"]:
             print(f"case {case} {algo}: tuned already ({path.name})", flush=True)
             continue
         study = tune.tune(case, algo, settings["trials"], steps=settings["steps"],
                           evaluation=settings["evaluation"], metric=settings["metric"],
-                          storage=storage(case), workers=workers)
-        record = dict(tune.describe(study))
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
-        tmp.replace(path)
-        print(f"case {case} {algo}: best {record['best']}", flush=True)
+                          storage=storage(case), workers=workers, record=path)
+        print(f"case {case} {algo}: best {tune.describe(study)['best']}", flush=True)
 
 
 def tuned_overrides(case: int) -> dict[str, dict]:

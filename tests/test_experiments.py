@@ -397,6 +397,50 @@ def test_two_processes_share_one_sqlite_study(tmp_path):
     assert resumed.trials[stale.number].state == optuna.trial.TrialState.FAIL
 
 
+def test_a_study_resumes_from_its_committed_record_without_the_sqlite_cache(tmp_path,
+                                                                          monkeypatch):
+    """A session that ends mid-study keeps every finished trial in the JSON record (what is
+    committed); a fresh checkout, without the SQLite study, restores them from it and runs
+    only the missing trials."""
+    pytest.importorskip("optuna")
+    from crm.experiments import tune
+
+    objective, ran = tune._objective, []
+
+    def interrupted(*args, stop_at=2):
+        inner = objective(*args)
+
+        def run(trial):
+            if trial.number == stop_at:
+                raise KeyboardInterrupt  # the session ends during the third trial
+            ran.append(trial.number)
+            return inner(trial)
+        return run
+
+    record = tmp_path / "record.json"
+    kw = dict(steps=32, evaluation=TINY, record=record)
+    monkeypatch.setattr(tune, "_objective", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        tune.tune("puck-crm", "CounterfactualTD3", trials=4,
+                  storage=f"sqlite:///{tmp_path / 'a.db'}", **kw)
+    kept = json.loads(record.read_text())["trials"]
+    assert [t["number"] for t in kept] == [0, 1]  # written after each finished trial
+    monkeypatch.setattr(tune, "_objective", lambda *args: interrupted(*args, stop_at=-1))
+    ran.clear()
+    resumed = tune.tune("puck-crm", "CounterfactualTD3", trials=4,
+                        storage=f"sqlite:///{tmp_path / 'fresh.db'}", **kw)
+    monkeypatch.undo()
+    assert len(resumed.trials) == 4 and ran == [2, 3]  # two restored, two run
+    for old, new in zip(kept, resumed.trials[:2]):
+        assert (new.params, new.value, new.state.name) == (old["params"], old["value"],
+                                                            old["state"])
+        assert {str(k): v for k, v in new.intermediate_values.items()} == old["intermediate"]
+    assert len(json.loads(record.read_text())["trials"]) == 4
+    with pytest.raises(ValueError, match="records another search .*steps"):
+        tune.tune("puck-crm", "CounterfactualTD3", trials=4, steps=64, evaluation=TINY,
+                  storage=f"sqlite:///{tmp_path / 'other.db'}", record=record)
+
+
 @pytest.mark.xdist_group("ray")  # one local Ray runtime at a time on a small machine
 def test_ray_tune_works_on_the_same_sqlite_study(tmp_path):
     pytest.importorskip("ray")

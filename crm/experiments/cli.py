@@ -258,7 +258,9 @@ def _tune_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=positive_int, default=1,
                         help="parallel trials (processes sharing the study)")
     parser.add_argument("--record", type=Path, default=None,
-                        help="also write the study (trials, best settings) to this JSON file")
+                        help="keep the study (trials, best settings) in this JSON file, "
+                             "rewritten after every trial; a storage without the study "
+                             "resumes from it")
 
 
 def _tune(args: argparse.Namespace) -> int:
@@ -282,7 +284,7 @@ def _tune(args: argparse.Namespace) -> int:
                           seeds=args.seeds or tune.TUNING_SEEDS[:1], variant=args.variant,
                           evaluation=evaluation, metric=args.metric,
                           storage=args.storage, name=args.study_name, backend=args.backend,
-                          workers=args.workers)
+                          workers=args.workers, record=args.record)
     except ValueError as exc:
         print(f"crm tune: {exc}", file=sys.stderr)
         return 2
@@ -291,9 +293,6 @@ def _tune(args: argparse.Namespace) -> int:
     print(f"study {study.study_name}: {len(finished)} trials; best #{best.number} "
           f"value {best.value:.4g}: {json.dumps(tune.best_overrides(study))}")
     if args.record is not None:
-        args.record.parent.mkdir(parents=True, exist_ok=True)
-        args.record.write_text(json.dumps(tune.describe(study), indent=1) + "\n",
-                               encoding="utf-8")
         print(f"wrote {args.record}")
     return 0
 

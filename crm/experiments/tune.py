@@ -22,6 +22,7 @@ over exactly its counterpart's space.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 from collections.abc import Callable, Mapping, Sequence
@@ -34,7 +35,8 @@ from crm.experiments.agents import AgentConfig, agent_config
 from crm.experiments.cases import ALGORITHMS, CaseStudy, Evaluation, get_case
 from crm.experiments.runs import RunSpec, train_run
 
-__all__ = ["SEARCH_SPACES", "TUNING_SEEDS", "best_overrides", "study_name", "suggest", "tune"]
+__all__ = ["SEARCH_SPACES", "TUNING_SEEDS", "best_overrides", "describe", "study_name",
+           "suggest", "tune", "write_record"]
 
 #: the seeds tuning trials run on (the final sweeps use 0 .. 99)
 TUNING_SEEDS: tuple[int, ...] = (1000, 1001, 1002)
@@ -176,16 +178,19 @@ def _tune_worker(args: dict[str, Any]) -> None:
     stop = optuna.study.MaxTrialsCallback(
         args["trials"], states=(optuna.trial.TrialState.COMPLETE,
                                 optuna.trial.TrialState.PRUNED))
+    callbacks: list[Callable] = [stop]
+    if args.get("record"):
+        callbacks.append(lambda study, trial: write_record(study, args["record"]))
     study.optimize(_objective(case, args["algo"], args["steps"], args["seeds"],
                               Evaluation(**args["evaluation"]), args["metric"], args["variant"]),
-                   n_trials=args["trials"], callbacks=[stop], catch=())
+                   n_trials=args["trials"], callbacks=callbacks, catch=())
 
 
 def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | None = None,
          seeds: Sequence[int] = TUNING_SEEDS[:1], evaluation: Evaluation | None = None,
          metric: str | None = None, variant: str | None = None,
          storage: str | None = None, name: str | None = None, backend: str = "local",
-         workers: int = 1, seed: int = 0):
+         workers: int = 1, seed: int = 0, record: str | Path | None = None):
     """Tune ``algo`` on ``case`` until the study holds ``trials`` finished (or pruned) trials.
 
     Args:
@@ -204,6 +209,10 @@ def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | No
         backend: ``"local"`` (``workers`` processes) or ``"ray"`` (Ray Tune).
         workers: parallel trials.
         seed: the sampler's seed.
+        record: a JSON file that keeps the study as plain data (:func:`describe`), rewritten
+            atomically after every finished trial. It is what a project commits: a storage
+            without this study (a fresh checkout has no SQLite cache) is first filled with
+            the record's finished trials, so a resumed study only runs what is missing.
 
     Returns:
         The ``optuna.Study`` (loaded from the storage after the last trial).
@@ -241,14 +250,14 @@ def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | No
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(study_name=name, storage=_storage(storage), direction="maximize",
                                 load_if_exists=True)
+    attrs: dict[str, Any] = {"metric": metric, "steps": steps, "seeds": list(seeds),
+             "evaluation": dataclasses.asdict(evaluation), "algo": algo, "variant": variant}
     if not study.trials:
-        study.enqueue_trial(_params_of(agent_config(c, algo), algo))
-        study.set_user_attr("metric", metric)
-        study.set_user_attr("steps", steps)
-        study.set_user_attr("seeds", list(seeds))
-        study.set_user_attr("evaluation", dataclasses.asdict(evaluation))
-        study.set_user_attr("algo", algo)
-        study.set_user_attr("variant", variant)
+        for key, attr in attrs.items():
+            study.set_user_attr(key, attr)
+        restored = _restore(study, Path(record), algo) if record is not None else 0
+        if not restored:
+            study.enqueue_trial(_params_of(agent_config(c, algo), algo))
     # a study resumed after an interruption: trials left RUNNING by a killed process never
     # finish (they would count as work in flight forever), and a finished study must not get
     # extra trials (every algorithm gets the same tuning budget)
@@ -257,11 +266,14 @@ def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | No
     finished = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,
                                                              optuna.trial.TrialState.PRUNED)))
     if finished >= trials:
+        if record is not None:
+            write_record(study, record)
         return study
     workers = max(1, min(workers, trials - finished))
     args = dict(case=c.name, algo=algo, steps=steps, seeds=list(seeds), trials=trials,
                 evaluation=dataclasses.asdict(evaluation), metric=metric, variant=variant,
-                storage=storage, name=name, seed=seed)
+                storage=storage, name=name, seed=seed,
+                record=None if record is None else str(record))
     if backend == "ray":
         _tune_ray(args, workers)
     elif backend == "local":
@@ -287,7 +299,59 @@ def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | No
                 raise RuntimeError(f"{len(bad)} tuning process(es) failed (exit codes {bad})")
     else:
         raise ValueError(f"unknown backend {backend!r}; choose from local, ray")
-    return optuna.load_study(study_name=name, storage=_storage(storage))
+    study = optuna.load_study(study_name=name, storage=_storage(storage))
+    if record is not None:
+        write_record(study, record)
+    return study
+
+
+def write_record(study, path: str | Path) -> None:
+    """Write :func:`describe` of ``study`` to ``path`` atomically (a unique temporary file,
+    then a rename: a reader, or a second worker writing at the same time, never sees half a
+    file). Nothing is written before the study has a finished trial."""
+    import optuna
+
+    finished = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+    if not study.get_trials(deepcopy=False, states=finished):
+        return
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(dict(describe(study)), indent=1) + "\n", encoding="utf-8")
+    tmp.replace(path)
+
+
+def _restore(study, path: Path, algo: str) -> int:
+    """Add the finished trials of the record at ``path`` to the empty ``study``; return how
+    many. The record must be of the same search (algorithm and every setting)."""
+    import optuna
+
+    if not path.exists():
+        return 0
+    data = json.loads(path.read_text(encoding="utf-8"))
+    theirs, ours = data.get("attrs", {}), dict(study.user_attrs)
+    differ = sorted(k for k in ours if theirs.get(k) != ours[k])
+    if differ:
+        raise ValueError(f"{path} records another search ({', '.join(differ)} differ: "
+                         f"{ {k: theirs.get(k) for k in differ} } there, "
+                         f"{ {k: ours[k] for k in differ} } asked); move it away to start anew")
+    n = 0
+    for t in data["trials"]:
+        if t["state"] not in ("COMPLETE", "PRUNED"):
+            continue
+        # the distributions are not in the record: asking the search space with the trial's
+        # own values enqueued gives them back
+        scratch = optuna.create_study(direction="maximize")
+        scratch.enqueue_trial(t["params"])
+        probe = scratch.ask()
+        suggest(probe, algo)
+        study.add_trial(optuna.trial.create_trial(
+            params=t["params"], distributions=probe.distributions,
+            value=t["value"] if t["state"] == "COMPLETE" else None,
+            intermediate_values={int(k): v for k, v in t["intermediate"].items()},
+            state=optuna.trial.TrialState[t["state"]]))
+        n += 1
+    return n
 
 
 @dataclasses.dataclass(frozen=True)
