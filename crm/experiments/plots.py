@@ -1,10 +1,14 @@
 """Figures of a sweep: learning curves (IQM over seeds with a 95% CI band), final-performance
 intervals and performance profiles. Pyplot-free (each function makes its own ``Figure``), so
-nothing leaks into a notebook's state; legends sit outside the plotting area."""
+nothing leaks into a notebook's state. Every figure is :data:`WIDTH` inches wide (the book's
+688 px text width at the notebooks' 100 dpi, so it is shown at full size), its legend sits
+below the plotting area and its title is wrapped to that width."""
 
 from __future__ import annotations
 
+import math
 import os
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -14,7 +18,10 @@ from crm.experiments.cases import ALGORITHMS, algorithm_label
 from crm.experiments.results import Curves
 from crm.experiments.stats import CURVE_REPS, curve_iqm, interval_estimate, performance_profile
 
-__all__ = ["TITLES", "plot_curves", "plot_final", "plot_profiles"]
+__all__ = ["TITLES", "WIDTH", "plot_curves", "plot_final", "plot_profiles"]
+
+#: width of every figure, inches: 660 px at 100 dpi, within the book's 688 px text width
+WIDTH = 6.6
 
 #: axis titles of the curve metrics
 TITLES = {"success_rate": "task success rate", "progress": "task progress",
@@ -38,6 +45,25 @@ def _figure(width: float, height: float, dpi: float):
     fig = Figure(figsize=(width, height), dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
+
+
+def _legend(fig, handles, labels):
+    """The legend below the panels: at most four entries a row (two rows for eight)."""
+    ncol = len(labels) if len(labels) <= 4 else math.ceil(len(labels) / 2)
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(4, ncol), fontsize=10,
+               frameon=False, handlelength=1.8, columnspacing=1.2)
+
+
+def _wrap(title: str | None) -> str:
+    """A title's lines wrapped to the figure's width (12 pt: about 66 characters a line)."""
+    if not title:
+        return ""
+    return "\n".join(textwrap.fill(line, 66) for line in title.splitlines())
+
+
+def _title_height(title: str | None) -> float:
+    """Inches a figure grows by to hold its (wrapped) title."""
+    return 0.22 * (_wrap(title).count("\n") + 1) + 0.1 if title else 0.0
 
 
 def _save(fig, path: str | os.PathLike | None):
@@ -70,8 +96,11 @@ def plot_curves(curves: Mapping[str, Curves], metrics: Sequence[str] = ("success
         >>> fig.axes[0].get_title(), [t.get_text() for t in fig.legends[0].get_texts()]
         ('task success rate', ['DQN (n=2)', 'C-DQN (n=2)'])
     """
-    fig = _figure(8.0, 3.4 * len(metrics) + 0.8, dpi)
-    axes = fig.subplots(len(metrics), 1, squeeze=False)[:, 0]
+    if title:
+        title = f"{title}\nIQM over seeds, shaded: 95% stratified-bootstrap CI"
+    rows = 1 if len(curves) <= 4 else 2
+    fig = _figure(WIDTH, 2.4 * len(metrics) + 0.55 + 0.25 * rows + _title_height(title), dpi)
+    axes = fig.subplots(len(metrics), 1, squeeze=False, sharex=True)[:, 0]
     for ax, metric in zip(axes, metrics):
         for algo, c in curves.items():
             iqm, low, high = curve_iqm(c, metric, reps=reps)
@@ -80,18 +109,15 @@ def plot_curves(curves: Mapping[str, Curves], metrics: Sequence[str] = ("success
             style = _style(algo)
             ax.plot(c.steps, iqm, label=f"{algorithm_label(algo)} (n={len(c.seeds)})", **style)
             ax.fill_between(c.steps, low, high, color=style["color"], alpha=0.15, lw=0)
-        ax.set_title(TITLES.get(metric, metric), fontsize=12)
-        ax.set_xlabel("environment steps", fontsize=11)
+        ax.set_title(TITLES.get(metric, metric), fontsize=11)
         ax.tick_params(labelsize=10)
         ax.grid(alpha=0.3)
         if metric in ("success_rate", "progress"):
             ax.set_ylim(-0.03, 1.03)
-    handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)),
-               fontsize=11, frameon=False)
+    axes[-1].set_xlabel("environment steps", fontsize=11)
+    _legend(fig, *axes[0].get_legend_handles_labels())
     if title:
-        fig.suptitle(f"{title}\nIQM over seeds, shaded: 95% stratified-bootstrap CI",
-                     fontsize=12)
+        fig.suptitle(_wrap(title), fontsize=12)
     return _save(fig, path)
 
 
@@ -109,7 +135,7 @@ def plot_final(curves: Mapping[str, Curves], metric: str, title: str | None = No
         >>> plot_final(stack_runs(runs), "success_rate", reps=100).axes[0].get_xlabel()
         'final task success rate (IQM, 95% CI; dots: seeds)'
     """
-    fig = _figure(7.0, 0.55 * len(curves) + 1.4, dpi)
+    fig = _figure(WIDTH, 0.45 * len(curves) + 1.2 + _title_height(title), dpi)
     ax = fig.subplots()
     names = list(curves)
     for i, algo in enumerate(names):
@@ -123,9 +149,10 @@ def plot_final(curves: Mapping[str, Curves], metric: str, title: str | None = No
     ax.set_yticks(range(len(names)), [algorithm_label(a) for a in names], fontsize=11)
     ax.invert_yaxis()
     ax.set_xlabel(f"final {TITLES.get(metric, metric)} (IQM, 95% CI; dots: seeds)", fontsize=11)
+    ax.tick_params(axis="x", labelsize=10)
     ax.grid(axis="x", alpha=0.3)
     if title:
-        ax.set_title(title, fontsize=12)
+        fig.suptitle(_wrap(title), fontsize=12)
     return _save(fig, path)
 
 
@@ -151,7 +178,8 @@ def plot_profiles(curves: Mapping[str, Curves], metric: str, title: str | None =
         lo, hi = 0.0, 1.0
     taus = np.linspace(lo - 1e-9, hi, 101)
     profiles = performance_profile(finals, taus, reps=reps)
-    fig = _figure(7.0, 4.6, dpi)
+    rows = 1 if len(curves) <= 4 else 2
+    fig = _figure(WIDTH, 4.2 + 0.25 * rows + _title_height(title), dpi)
     ax = fig.subplots()
     for algo, (point, low, high) in profiles.items():
         style = _style(algo)
@@ -160,9 +188,9 @@ def plot_profiles(curves: Mapping[str, Curves], metric: str, title: str | None =
     ax.set_xlabel(f"final {TITLES.get(metric, metric)} τ", fontsize=11)
     ax.set_ylabel("fraction of runs with score > τ", fontsize=11)
     ax.set_ylim(-0.03, 1.03)
+    ax.tick_params(labelsize=10)
     ax.grid(alpha=0.3)
-    fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=10,
-               frameon=False)
+    _legend(fig, *ax.get_legend_handles_labels())
     if title:
-        ax.set_title(title, fontsize=12)
+        fig.suptitle(_wrap(title), fontsize=12)
     return _save(fig, path)
