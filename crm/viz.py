@@ -367,6 +367,22 @@ def _layout(machine, groups, texts, size, names, name_size, bands):
             x = max(placed_xs) + apart
         pos[t] = np.array([x, bottom - row_h])
 
+    # a self-loop moves to the other side of its state where fewer arrows leave or enter
+    # there steeply (within 50 degrees of the vertical): not below a state whose edge drops
+    # to a failure sink, where the arrow would cross the loop and its label
+    def steep(u, up):
+        cost = 0.0
+        for a, b in groups:
+            if a != b and u in (a, b):
+                d = pos[b if a == u else a] - pos[u]
+                cosine = up * d[1] / np.hypot(*d)
+                cost += cosine if cosine > np.cos(np.radians(50)) else 0.0
+        return cost
+
+    for u in pos:
+        if (u, u) in texts and steep(u, -side[u]) < steep(u, side[u]):
+            side[u] = -side[u]
+
     # a sink whose incoming edges all carry the same label gets that label once, by the sink
     shared = {}
     for t in sinks:
@@ -378,15 +394,19 @@ def _layout(machine, groups, texts, size, names, name_size, bands):
     placed = []  # label boxes (x0, y0, x1, y1)
     loop_boxes = {}
     drawn: list[_Drawn] = []
+    # the self-loops first: every edge's arc then knows every loop label it must avoid
+    loop_anchors = {}
     for (u, v), s in texts.items():
-        w, h = size[s]
         if u == v:
-            anchor = pos[u] + np.array([0, side[u] * (radius + 0.32 + h / 2)])
-            drawn.append(_Drawn("loop", u, v, None, anchor, s))
+            w, h = size[s]
+            anchor = loop_anchors[u] = pos[u] + np.array([0, side[u] * (radius + 0.32 + h / 2)])
             placed.append(
                 (anchor[0] - w / 2, anchor[1] - h / 2, anchor[0] + w / 2, anchor[1] + h / 2)
             )
             loop_boxes[u] = placed[-1]
+    for (u, v), s in texts.items():
+        if u == v:
+            drawn.append(_Drawn("loop", u, v, None, loop_anchors[u], s))
             continue
         p0, p2 = pos[u], pos[v]
         others = [pos[x] for x in pos if x not in (u, v)]
@@ -394,7 +414,7 @@ def _layout(machine, groups, texts, size, names, name_size, bands):
         choices = ([0.12, 0.25] if back else [0.0]) + [
             r * sgn for r in (0.15, 0.25, 0.35, 0.5) for sgn in (1, -1)
         ]
-        loops = [b for x, b in loop_boxes.items() if x not in (u, v)]
+        loops = list(loop_boxes.values())  # its own states' loops too
 
         def clear(r, boxes, p0=p0, p2=p2, others=others, back=back):
             return (not back or r > 0) and _clear(p0, _control(p0, p2, r), p2, others, 0.15,

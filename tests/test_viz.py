@@ -272,3 +272,33 @@ def test_an_edge_key_in_a_small_axes_stays_legible(name):
     _check_legible(ax)
     _check_key(MACHINES[name](), ax)
     plt.close(fig)
+
+
+def _arrows_through_loop_labels(ax) -> list[str]:
+    """The loop labels (or tags) that an arrow between two states runs through."""
+    fig = ax.figure
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    loop_labels = [t for t in ax.texts if t.get_zorder() == 7 and t.get_color() == "#7f3f00"]
+    edges = [p for p in ax.patches if type(p).__name__ == "FancyArrowPatch"
+             and matplotlib.colors.to_hex(p.get_edgecolor()) in ("#38761d", "#cc4125")]
+    crossed = []
+    for text in loop_labels:
+        box = text.get_window_extent(renderer)
+        for arrow in edges:
+            points = arrow.get_transform().transform(
+                arrow.get_path().interpolated(50).vertices)
+            if any(box.x0 < x < box.x1 and box.y0 < y < box.y1 for x, y in points):
+                crossed.append(text.get_text())
+    return crossed
+
+
+@pytest.mark.parametrize("name", list(MACHINES))
+@pytest.mark.parametrize("edge_key", [False, True])
+def test_no_arrow_runs_through_a_self_loop_label(name, edge_key):
+    """A state with an edge down to a failure sink keeps its self-loop above (CoffeeMail's
+    u_2 once had its loop below, its tag on the arrow to the sink)."""
+    ax = draw(MACHINES[name](), fontsize=8, max_width=6.6 if edge_key else None,
+              edge_key=edge_key)
+    assert not _arrows_through_loop_labels(ax)
+    plt.close("all")
