@@ -12,7 +12,7 @@ digraph RewardMachine {
 
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import Counter, defaultdict
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -606,9 +606,11 @@ def draw(
     edges) carries a short tag -- ``a``, ``b``, ... -- where its label would be, and the
     full labels are listed beneath the diagram (``a  COFFEE AND NOT DECORATION | r = 0``),
     in as many columns as fit and wrapped to the figure's width, at ``fontsize``.
-    ``edge_key=True`` asks for the key whatever the width; ``edge_key=False`` never uses
-    it. The automatic switch happens only with a ``max_width`` and without an ``ax``, so a
-    drawing made without either is unchanged.
+    A chain of four columns (one state in each) that is too wide even with a key, at a
+    large ``fontsize`` or with long state names, wraps into two rows of two columns
+    instead, its labels on the arrows. ``edge_key=True`` asks for the key whatever the
+    width; ``edge_key=False`` never uses it. The automatic switch happens only with a
+    ``max_width`` and without an ``ax``, so a drawing made without either is unchanged.
 
     Args:
         machine: the machine to draw.
@@ -680,7 +682,7 @@ def draw(
         x0, x1, _, _ = layout["bounds"]
         return x1 - x0
 
-    def choose(texts):
+    def choose(texts, most):
         size = _measure(set(texts.values()), fontsize)
         layouts = {}
         chosen = None
@@ -696,32 +698,45 @@ def draw(
                 chosen = layout
         return layouts[1] if chosen is None else chosen
 
+    def labelled(most):
+        """The narrowest layout with the labels on the edges, broken at narrower widths
+        in turn until it fits (on its own figure: a page's width).
+        """
+        best = None
+        for line_width in line_widths if ax is None else (None,):
+            wrap = (lambda s: s) if line_width is None else (
+                lambda s, w=line_width: _wrap_label(s, fontsize, w))
+            texts = {k: "\n".join(wrap(edge_label(e)) for e in es) for k, es in groups.items()}
+            chosen = choose(texts, most)
+            if best is None or width(chosen) < width(best):
+                best = chosen
+            if target is not None or width(best) <= limit:
+                break
+        return best
+
     target = None if ax is None else _axes_inches(ax)
     limit = MAX_WIDTH if max_width is None else max_width
     most = max(1, n_cols // 2) if n_cols >= 5 else 1  # only long machines wrap
-    # on its own figure a drawing must fit a page's width: long labels break over lines,
-    # at narrower widths in turn where a max_width asks for it
     line_widths = (_LABEL_WIDTH,) + (() if max_width is None else _NARROWER_LABELS)
-    best = None
-    for line_width in line_widths if ax is None else (None,):
-        wrap = (lambda s: s) if line_width is None else (
-            lambda s, w=line_width: _wrap_label(s, fontsize, w))
-        texts = {k: "\n".join(wrap(edge_label(e)) for e in es) for k, es in groups.items()}
-        chosen = choose(texts)
-        if best is None or width(chosen) < width(best):
-            best = chosen
-        if target is not None or width(best) <= limit:
-            break
-    assert best is not None  # the loop over line widths runs at least once
+    best = labelled(most)
     keyed = edge_key or (edge_key is None and ax is None and max_width is not None
                          and width(best) > limit)
     key: list[tuple[float, float, str, str]] = []
     if keyed:
         tags = _edge_tags(machine, groups)
-        best = choose(tags)
         # the key may be as wide as a max_width allows; else as wide as the diagram
-        best, key = _with_key(machine, groups, tags, best, fontsize,
-                              0.0 if max_width is None else max_width)
+        with_key = _with_key(machine, groups, tags, choose(tags, most), fontsize,
+                             0.0 if max_width is None else max_width)
+        snake = None
+        if (edge_key is None and width(with_key[0]) > limit and n_cols == 4
+                and max(Counter(_depths(machine).values()).values()) == 1):
+            # a chain of four columns, one state in each, too wide even with a key (large
+            # fonts, long state names): two columns to a row (its snake reads in order)
+            snake = labelled(2)
+        if snake is not None and width(snake) <= limit:
+            best = snake
+        else:
+            best, key = with_key
     pos, final, shared = best["pos"], best["final"], best["shared"]
     radius = best["radius"]
     x0, x1, y0, y1 = best["bounds"]

@@ -302,3 +302,33 @@ def test_no_arrow_runs_through_a_self_loop_label(name, edge_key):
               edge_key=edge_key)
     assert not _arrows_through_loop_labels(ax)
     plt.close("all")
+
+
+class KeyDoorGoal(RewardMachine):
+    """Chapter 11's MiniGrid DoorKey task: a chain of four columns with long state names."""
+
+    state_names = {0: "no key", 1: "key", 2: "door open", -1: "done"}
+
+    def _get_state_transitions(self):
+        return {0: {"KEY": 1, "NOT KEY": 0}, 1: {"DOOR": 2, "NOT DOOR": 1},
+                2: {"GOAL": -1, "NOT GOAL": 2}}
+
+    def _get_reward_transitions(self):
+        return {0: {"KEY": 0, "NOT KEY": 0}, 1: {"DOOR": 0, "NOT DOOR": 0},
+                2: {"GOAL": 1, "NOT GOAL": 0}}
+
+
+def test_a_chain_too_wide_even_with_a_key_wraps_into_two_rows():
+    """At 9 points its tagged drawing is 7.4 inches wide: two rows, the labels on the arrows."""
+    assert draw(KeyDoorGoal(), fontsize=9, max_width=6.6,
+                edge_key=True).figure.get_size_inches()[0] > 6.6
+    ax = draw(KeyDoorGoal(), fontsize=9, max_width=6.6)
+    assert ax.figure.get_size_inches()[0] <= 6.6
+    assert not [t for t in ax.texts if t.get_gid() == "edge-key"]
+    assert "NOT DOOR | r = 0" in [t.get_text() for t in ax.texts]
+    ys = {round(p.center[1], 3) for p in ax.patches if type(p).__name__ == "Circle"}
+    assert len(ys) >= 2  # states on two rows
+    _check_legible(ax)
+    small = draw(KeyDoorGoal(), fontsize=7.5, max_width=6.6)  # the key fits: it stays
+    assert [t for t in small.texts if t.get_gid() == "edge-key"]
+    plt.close("all")
