@@ -183,8 +183,8 @@ def test_run_office_jair_on_two_workers_gives_the_same_curves(tmp_path):
     for name in names:
         assert (tmp_path / "two" / name).read_text() == (tmp_path / "one" / name).read_text()
     record = json.loads((tmp_path / "two" / "run.json").read_text())
-    assert sorted((b["experiment"], tuple(b["methods"])) for b in record["batches"]) == [
-        ("office", ("crm-rs",)), ("office", ("ql",)), ("office-single", ("crm-rs",)),
-        ("office-single", ("ql",))]
-    assert all(b["runs"] == 2 for b in record["batches"])
+    # one batch per family, both experiments in it
+    assert sorted((tuple(b["experiments"]), tuple(b["methods"])) for b in record["batches"]) \
+        == [(("office", "office-single"), ("crm-rs",)), (("office", "office-single"), ("ql",))]
+    assert all(b["runs"] == 4 for b in record["batches"])
     assert cli.main([*common, "--workers", "0", "--out", str(tmp_path / "bad")]) == 2

@@ -170,5 +170,5 @@ def test_craft_maps_share_one_batch():
 def test_experiments_are_the_papers():
     assert EXPERIMENTS["office"].steps == 100_000 and EXPERIMENTS["office"].seeds == 60
     assert EXPERIMENTS["craft"].steps == 2_000_000 and EXPERIMENTS["craft-single"].seeds == 6
-    assert [ts.layout for ts in craft_task_sets()] == list(range(1, 11))
+    assert [ts.layout.map_id for ts in craft_task_sets()] == list(range(1, 11))
     assert office_task_set(False).names == ("CoffeeMail",)  # the paper's single task, t3

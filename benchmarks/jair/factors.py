@@ -123,7 +123,7 @@ def run(name: str, seeds: int, steps: int, multi_task: bool = True) -> dict:
                else VectorCrossProduct(BatchedOfficeWorld(seeds), tasks()[0],
                                        office_labelling(), max_steps=1000))
     else:
-        env = ts.make_vector(seeds, [None] * seeds)
+        env = ts.make_vector(seeds, [ts.layout] * seeds)
     ours = ts.normalisers()
     if timeout_terminal:
         env = make_timeout_terminal(env)

@@ -84,6 +84,7 @@ from crm.crossproduct import CrossProduct
 __all__ = [
     "EXPERIMENTS",
     "JAIR_AGENT_KWARGS",
+    "BatchLayout",
     "METHODS",
     "WINDOWS",
     "JairExperiment",
@@ -118,6 +119,22 @@ WINDOWS = {("office", True): 400, ("office", False): 100,
            ("craft", True): 1000, ("craft", False): 100}
 
 
+class BatchLayout(NamedTuple):
+    """What sets the copies of one JAIR task set apart in a shared batch.
+
+    Attributes:
+        tasks: the copy's tasks, in round-robin order (one: a single-task run).
+        map_id: its CraftWorld map (``None`` for the office).
+
+    Example:
+        >>> office_task_set(multi_task=False).layout
+        BatchLayout(tasks=('CoffeeMail',), map_id=None)
+    """
+
+    tasks: tuple[str, ...]
+    map_id: int | None = None
+
+
 @dataclass(frozen=True)
 class TaskSet:
     """The tasks of one experiment over one ground world (one run's environment).
@@ -132,8 +149,9 @@ class TaskSet:
         make_vector: builds the batched env of the batched engine, called as
             ``make_vector(num_envs, layouts)`` with one :attr:`layout` per copy (task sets
             with the same ``make_vector`` share one batch); ``None``: single engine only.
-        layout: what tells this task set's copies apart in a shared batch (a CraftWorld
-            map id).
+        layout: what tells this task set's copies apart in a shared batch (the JAIR sets':
+            a :class:`BatchLayout`, their tasks and CraftWorld map, so that the multi-task
+            and single-task experiments share a batch).
 
     Example:
         >>> from gridworlds.office import PatrolTask, OfficeLF, OfficeWorld
@@ -568,18 +586,48 @@ def run_batched(
         >>> sorted(curves), curves["ql-rs"].runs.shape
         (['ql', 'ql-rs'], (2, 4))
     """
+    sets = [task_sets] if isinstance(task_sets, TaskSet) else list(task_sets)
+    return _run_batched_parts([_Part(sets, window, n_points)], methods, seeds, total_steps,
+                              discount_factor=discount_factor, agent_kwargs=agent_kwargs,
+                              normaliser=normaliser, normalisers=normalisers,
+                              progress=progress)[0]
+
+
+class _Part(NamedTuple):
+    """Task sets of one experiment in a batch, with the experiment's curve settings."""
+
+    task_sets: list[TaskSet]
+    window: int
+    n_points: int
+
+
+def _run_batched_parts(
+    parts: Sequence[_Part],
+    methods: Sequence[str],
+    seeds: Sequence[int],
+    total_steps: int,
+    *,
+    discount_factor: float = 0.9,
+    agent_kwargs: dict | None = None,
+    normaliser: str = "episode",
+    normalisers: dict[str, dict[str, float]] | None = None,
+    progress: bool = False,
+) -> list[dict[str, ProtocolCurves]]:
+    """:func:`run_batched` for the task sets of several experiments in one batch (one step
+    loop for all their runs): ``{method: ProtocolCurves}`` per part."""
     from crm.agents import batched, batched_hrm
     from crm.shaping import PotentialShaping
 
     methods = list(methods)
-    for method in methods:
-        _check(method, total_steps, window)
+    for part in parts:
+        for method in methods:
+            _check(method, total_steps, part.window)
     family = {m.removesuffix("-rs") for m in methods}
     if len(family) != 1:
         raise ValueError(f"one batch runs one agent family; got {methods}")
-    sets = [task_sets] if isinstance(task_sets, TaskSet) else list(task_sets)
+    sets = [ts for part in parts for ts in part.task_sets]
     seeds = tuple(int(s) for s in seeds)
-    if not seeds or not sets:
+    if not seeds or not sets or not all(part.task_sets for part in parts):
         raise ValueError("give at least one seed and one task set")
     make_vector = sets[0].make_vector
     if make_vector is None or not _batchable(sets):
@@ -589,57 +637,83 @@ def run_batched(
         if ts.name not in normalisers:
             normalisers[ts.name] = ts.normalisers(discount_factor=discount_factor,
                                                   statistic=normaliser)
-    runs = [(m, ts, seed) for m in methods for ts in sets for seed in seeds]
-    env = make_vector(len(runs), [ts.layout for _, ts, _ in runs])
+    # parts outermost, then methods, task sets and seeds (a part alone: run_batched's order)
+    runs = [(p, m, ts, seed) for p, part in enumerate(parts) for m in methods
+            for ts in part.task_sets for seed in seeds]
+    env = make_vector(len(runs), [ts.layout for _, _, ts, _ in runs])
     shaping = None
     if any(m.endswith("-rs") for m in methods):
         potential = PotentialShaping.from_machine(env.machine, discount_factor)
-        shaping = [potential if m.endswith("-rs") else None for m, _, _ in runs]
+        shaping = [potential if m.endswith("-rs") else None for _, m, _, _ in runs]
     family_name = family.pop()
     module = batched_hrm if family_name == "hrm" else batched
     agent = getattr(module, _AGENT_OF[family_name])(
-        env, discount_factor=discount_factor, seeds=[seed for _, _, seed in runs],
+        env, discount_factor=discount_factor, seeds=[seed for *_, seed in runs],
         shaping=shaping, **dict(agent_kwargs or {}))
     history = agent.learn(total_timesteps=int(total_steps), record_rewards=False,
                           progress_bar=progress).history
     order = np.argsort(history.episode_run, kind="stable")
     run_of = history.episode_run[order]
     bounds = np.searchsorted(run_of, np.arange(len(runs) + 1))
-    out: dict[str, ProtocolCurves] = {}
-    curves: dict[str, list[np.ndarray]] = {m: [] for m in methods}
-    steps = None
-    for r, (method, ts, _) in enumerate(runs):
+    # the env's task indices (a batch shared by several experiments numbers the tasks of
+    # all of them), else the task set's own
+    env_tasks = getattr(env, "task_names", None)
+    curves: list[dict[str, list[np.ndarray]]] = [{m: [] for m in methods} for _ in parts]
+    steps: list[np.ndarray | None] = [None] * len(parts)
+    for r, (p, method, ts, _) in enumerate(runs):
         mine = order[bounds[r]:bounds[r + 1]]
-        names = ts.names
-        norm = np.array([normalisers[ts.name][n] for n in names])
+        own = normalisers[ts.name]
+        if env_tasks is not None and set(ts.names) <= set(env_tasks):  # by name
+            norm = np.array([own.get(n, np.nan) for n in env_tasks])
+        else:  # by position
+            norm = np.array([own[n] for n in ts.names])
         tasks = (history.episode_task[mine] if history.episode_task is not None
                  else np.zeros(len(mine), dtype=np.int64))
         rates = history.episode_unshaped_return[mine] / history.episode_length[mine] / norm[tasks]
-        steps, values = normalised_curve(history.episode_end[mine], rates, int(total_steps),
-                                         int(window), n_points)
-        curves[method].append(values)
-    norms = {f"{ts.name}/{t}": v for ts in sets for t, v in normalisers[ts.name].items()}
-    assert steps is not None  # set by the first run; there is at least one (checked above)
-    for method in methods:
-        out[method] = ProtocolCurves(method, tuple(ts.name for ts in sets), seeds, steps,
-                                     np.array(curves[method]), norms)
+        steps[p], values = normalised_curve(history.episode_end[mine], rates, int(total_steps),
+                                            int(parts[p].window), parts[p].n_points)
+        curves[p][method].append(values)
+    out = []
+    for p, part in enumerate(parts):
+        norms = {f"{ts.name}/{t}": v for ts in part.task_sets
+                 for t, v in normalisers[ts.name].items()}
+        at = steps[p]
+        assert at is not None  # set by the part's first run; it has one (checked above)
+        out.append({method: ProtocolCurves(method, tuple(ts.name for ts in part.task_sets),
+                                           seeds, at, np.array(curves[p][method]), norms)
+                    for method in methods})
     return out
 
 
 # ----------------------------------------------------------------------------- the experiments
 
 
-def _office_vector(num_envs: int, layouts: list, multi_task: bool) -> Any:
+def _task_vector(world: Any, lf: Any, make_machine: Callable[[str], Machine],
+                 order: Sequence[str], tasks: list[tuple[str, ...]]) -> Any:
+    """The batch of copies running ``tasks`` (per copy) on ``world``: one task's
+    cross-product or one multi-task env when every copy runs the same tasks, else the
+    multi-task env of every task named (in ``order``), each copy on its own round-robin."""
     from crm.vector import VectorCrossProduct, VectorMultiTaskCrossProduct
+
+    first = tasks[0] if tasks else tuple(order)
+    if all(t == first for t in tasks):
+        if len(first) == 1:
+            return VectorCrossProduct(world, make_machine(first[0]), lf, max_steps=1000)
+        return VectorMultiTaskCrossProduct(world, [make_machine(n) for n in first], lf,
+                                           max_steps=1000, names=list(first))
+    names = [n for n in order if any(n in t for t in tasks)]
+    return VectorMultiTaskCrossProduct(world, [make_machine(n) for n in names], lf,
+                                       max_steps=1000, names=names, rounds=tasks)
+
+
+def _office_vector(num_envs: int, layouts: list) -> Any:
+    """The office task sets' batch (a ``None`` layout: the four tasks)."""
     from gridworlds.batched import BatchedOfficeWorld, office_labelling
     from gridworlds.office import TASKS
 
-    if multi_task:
-        return VectorMultiTaskCrossProduct(BatchedOfficeWorld(num_envs),
-                                           [cls() for cls in TASKS.values()], office_labelling(),
-                                           max_steps=1000, names=list(TASKS))
-    return VectorCrossProduct(BatchedOfficeWorld(num_envs), TASKS["CoffeeMail"](),
-                              office_labelling(), max_steps=1000)
+    tasks = [tuple(TASKS) if lay is None else tuple(lay.tasks) for lay in layouts]
+    return _task_vector(BatchedOfficeWorld(num_envs), office_labelling(),
+                        lambda name: TASKS[name](), tuple(TASKS), tasks)
 
 
 def _office_machines(multi_task: bool) -> list:
@@ -661,15 +735,17 @@ def office_task_set(multi_task: bool = True) -> TaskSet:
     names = tuple(TASKS) if multi_task else ("CoffeeMail",)
     return TaskSet("office" if multi_task else "office-single", OfficeWorld,
                    functools.partial(_office_machines, multi_task), OfficeLF, task_names=names,
-                   make_vector=functools.partial(_office_vector, multi_task=multi_task))
+                   make_vector=_office_vector, layout=BatchLayout(names))
 
 
-def _craft_vector(num_envs: int, layouts: list, multi_task: bool) -> Any:
-    from gridworlds.batched import make_craft_multitask_vector, make_craft_vector
+def _craft_vector(num_envs: int, layouts: list) -> Any:
+    """The craft task sets' batch (each copy on its layout's map)."""
+    from gridworlds.batched import BatchedCraftWorld, craft_labelling
+    from gridworlds.craft import TASKS, task_machine
 
-    if multi_task:
-        return make_craft_multitask_vector(num_envs, map_id=list(layouts))
-    return make_craft_vector(num_envs, "Gem", map_id=list(layouts))
+    world = BatchedCraftWorld(num_envs, map_id=[lay.map_id for lay in layouts])
+    return _task_vector(world, craft_labelling(world), task_machine, tuple(TASKS),
+                        [tuple(lay.tasks) for lay in layouts])
 
 
 def _craft_machines(multi_task: bool) -> list:
@@ -685,18 +761,17 @@ def craft_task_sets(multi_task: bool = True, maps: Sequence[int] = range(1, 11)
 
     Example:
         >>> sets = craft_task_sets(False, maps=[1, 2])
-        >>> [ts.name for ts in sets], sets[0].names, sets[1].layout
+        >>> [ts.name for ts in sets], sets[0].names, sets[1].layout.map_id
         (['craft-single-M1', 'craft-single-M2'], ('Gem',), 2)
     """
     from gridworlds.craft import TASKS, CraftLF, CraftWorld
 
     names = tuple(TASKS) if multi_task else ("Gem",)
-    make_vector = functools.partial(_craft_vector, multi_task=multi_task)
     prefix = "craft" if multi_task else "craft-single"
     return [TaskSet(f"{prefix}-M{m}", functools.partial(CraftWorld, m),
                     functools.partial(_craft_machines, multi_task),
-                    functools.partial(CraftLF, m), task_names=names, make_vector=make_vector,
-                    layout=int(m)) for m in maps]
+                    functools.partial(CraftLF, m), task_names=names, make_vector=_craft_vector,
+                    layout=BatchLayout(names, int(m))) for m in maps]
 
 
 @dataclass(frozen=True)
@@ -796,35 +871,49 @@ def _task_sets(world: str, multi_task: bool, maps: tuple[int, ...]) -> list[Task
                                                                                  maps)
 
 
+class _Experiment(NamedTuple):
+    """One experiment of a batch: multi-task or single-task, with its curve settings."""
+
+    multi_task: bool
+    window: int
+    n_points: int
+
+
 class _Batch(NamedTuple):
-    """One batch of a JAIR command: one agent family on one experiment's task sets."""
+    """One batch of a JAIR command: one agent family on the task sets of its experiments
+    (all of them in one step loop)."""
 
     world: str
-    multi_task: bool
+    experiments: tuple[_Experiment, ...]
     maps: tuple[int, ...]
     methods: tuple[str, ...]
     seeds: int
     steps: int
-    window: int
     agent_kwargs: dict[str, float | bool]
-    n_points: int
     engine: str
     progress: bool
 
 
-def _run_batch(job: _Batch, normalisers: dict) -> tuple[dict[str, ProtocolCurves], float]:
-    """Train one batch; ``(curves per method, seconds)``. Module-level: a worker runs it."""
-    sets = _task_sets(job.world, job.multi_task, job.maps)
+#: the relative cost of a batch step of each family (the longest batches start first).
+_FAMILY_COST = {"hrm": 3, "crm": 2, "ql": 1}
+
+
+def _run_batch(job: _Batch, normalisers: dict
+               ) -> tuple[list[dict[str, ProtocolCurves]], float]:
+    """Train one batch; ``(curves per method for each experiment, seconds)``. Module-level:
+    a worker runs it."""
+    parts = [_Part(_task_sets(job.world, e.multi_task, job.maps), e.window, e.n_points)
+             for e in job.experiments]
     t0 = time.perf_counter()
     seeds = range(job.seeds)
     if job.engine == "batched":
-        out = run_batched(sets, list(job.methods), seeds, job.steps, job.window,
-                          agent_kwargs=job.agent_kwargs, n_points=job.n_points,
-                          normalisers=normalisers, progress=job.progress)
+        out = _run_batched_parts(parts, list(job.methods), seeds, job.steps,
+                                 agent_kwargs=job.agent_kwargs, normalisers=normalisers,
+                                 progress=job.progress)
     else:
-        out = {m: run_protocol(sets, m, seeds, job.steps, job.window,
-                               agent_kwargs=job.agent_kwargs, n_points=job.n_points,
-                               engine="single") for m in job.methods}
+        out = [{m: run_protocol(part.task_sets, m, seeds, job.steps, part.window,
+                                agent_kwargs=job.agent_kwargs, n_points=part.n_points,
+                                engine="single") for m in job.methods} for part in parts]
     return out, time.perf_counter() - t0
 
 
@@ -957,6 +1046,7 @@ class JairExperiment:
         families = [[m for m in args.methods if m.removesuffix("-rs") == f]
                     for f in ("ql", "crm", "hrm")]
         jobs: list[_Batch] = []
+        experiments = []
         for kind in args.experiments:
             setting = EXPERIMENTS[self.world if kind == "multi" else f"{self.world}-single"]
             sets = self.task_sets(kind == "multi", args)
@@ -966,22 +1056,28 @@ class JairExperiment:
             _write_atomic(norm_path, json.dumps(normalisers, indent=1) + "\n")
             n_points = max(1, round(setting.n_points * args.steps / setting.steps)) \
                 if args.steps < setting.steps else setting.n_points
-            for family in [f for f in families if f]:
-                jobs.append(_Batch(
-                    self.world, kind == "multi", tuple(getattr(args, "maps", ())),
-                    tuple(family), args.seeds, args.steps, setting.window,
-                    self.agent_kwargs(family[0].removesuffix("-rs"), args), n_points,
-                    args.engine, not args.no_progress and args.workers == 1))
+            experiments.append(_Experiment(kind == "multi", setting.window, n_points))
+        # one batch per family, both experiments in it (a batch step costs about the same
+        # for twice the runs); the costliest first, so that two workers finish together
+        for family in sorted([f for f in families if f],
+                             key=lambda f: -_FAMILY_COST[f[0].removesuffix("-rs")]):
+            jobs.append(_Batch(
+                self.world, tuple(experiments), tuple(getattr(args, "maps", ())),
+                tuple(family), args.seeds, args.steps,
+                self.agent_kwargs(family[0].removesuffix("-rs"), args),
+                args.engine, not args.no_progress and args.workers == 1))
         for job, out, seconds in _run_batches(jobs, normalisers, args.workers):
-            name = EXPERIMENTS[self.world if job.multi_task else f"{self.world}-single"].name
-            runs = len(job.methods) * len(out[job.methods[0]].runs)
-            record["batches"].append({"experiment": name, "methods": list(job.methods),
+            names = [EXPERIMENTS[self.world if e.multi_task else f"{self.world}-single"].name
+                     for e in job.experiments]
+            runs = sum(len(job.methods) * len(part[job.methods[0]].runs) for part in out)
+            record["batches"].append({"experiments": names, "methods": list(job.methods),
                                       "runs": runs, "seconds": round(seconds, 1)})
             _write_atomic(args.out / "run.json", json.dumps(record, indent=1) + "\n")
-            for method, curves in out.items():
-                results[name, method] = curves
-                _write_curve(args.out / f"{name}-{method}.txt", curves)
-            print(f"{name}: {', '.join(job.methods)} "
+            for name, part in zip(names, out):
+                for method, curves in part.items():
+                    results[name, method] = curves
+                    _write_curve(args.out / f"{name}-{method}.txt", curves)
+            print(f"{' + '.join(names)}: {', '.join(job.methods)} "
                   f"({runs} runs x {args.steps:,} steps) in {seconds:.0f} s", flush=True)
         record["seconds"] = round(time.perf_counter() - start, 1)
         _write_atomic(args.out / "run.json", json.dumps(record, indent=1) + "\n")

@@ -820,9 +820,10 @@ class VectorMultiTaskCrossProduct(VectorCrossProduct):
 
     The batched :class:`~crm.multitask.MultiTaskCrossProduct`: the machine is the
     :class:`~crm.multitask.TaskUnion` of ``machines``; each copy starts each episode in its
-    next task (round-robin); a seeded reset restarts the round-robin of the copies it seeds
-    at task 0; ``reset(options={"task": i})`` (an index or a name) starts that task in every
-    reset copy. ``info["task"]`` holds each copy's task index (names: :attr:`task_names`).
+    next task (round-robin, over every task or over the copy's own ``rounds``); a seeded
+    reset restarts the round-robin of the copies it seeds at their first task;
+    ``reset(options={"task": i})`` (an index or a name) starts that task in every reset copy.
+    ``info["task"]`` holds each copy's task index (names: :attr:`task_names`).
 
     Args:
         world: the batched world.
@@ -831,6 +832,12 @@ class VectorMultiTaskCrossProduct(VectorCrossProduct):
         max_steps: the episode time limit.
         names: the task names.
         autoreset_mode: as :class:`VectorCrossProduct`.
+        rounds: each copy's round-robin, a sequence of task indices or names per copy
+            (default: every task, in order). A copy whose round is one task runs that task
+            alone, so that single-task and multi-task runs can share one batch.
+
+    Raises:
+        ValueError: ``rounds`` does not give each copy a non-empty list of known tasks.
 
     Example:
         >>> from gridworlds.batched import BatchedOfficeWorld, office_labelling
@@ -843,11 +850,17 @@ class VectorMultiTaskCrossProduct(VectorCrossProduct):
         >>> _, info = env.reset()                  # the next task of each copy
         >>> info["task"].tolist(), env.machine_state.tolist()
         ([1, 1], [2, 2])
+        >>> env = VectorMultiTaskCrossProduct(BatchedOfficeWorld(2), [CoffeeTask(), MailTask()],
+        ...                                   office_labelling(), names=["coffee", "mail"],
+        ...                                   rounds=[[0, 1], ["mail"]])   # copy 1: mail only
+        >>> [env.reset(seed=0 if i == 0 else None)[1]["task"].tolist() for i in range(3)]
+        [[0, 1], [1, 1], [0, 1]]
     """
 
     def __init__(self, world: Any, machines: Sequence[Machine], lf: Any,
                  max_steps: int | None = None, names: Sequence[str] | None = None,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP) -> None:
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 rounds: Sequence[Sequence[int | str]] | None = None) -> None:
         from crm.multitask import TaskUnion
 
         union = TaskUnion.of(machines, names)
@@ -862,9 +875,48 @@ class VectorMultiTaskCrossProduct(VectorCrossProduct):
         self._task_u0 = np.array([u for u, _ in starts], dtype=np.int64)
         self._task_c0 = np.array([c for _, c in starts], dtype=np.int64).reshape(
             len(starts), self._nc)
-        self._task_next_of = (np.arange(len(starts), dtype=np.int64) + 1) % len(starts)
-        self._task = np.zeros(self.num_envs, dtype=np.int64)
-        self._next_task = np.zeros(self.num_envs, dtype=np.int64)
+        n_tasks = len(starts)
+        #: ``_task_next_of[task]`` (every copy's round-robin) or ``[copy * n_tasks + task]``
+        #: (the copies' own ``rounds``): the task after ``task``.
+        self._task_next_of = (np.arange(n_tasks, dtype=np.int64) + 1) % n_tasks
+        self._copy_rows: np.ndarray | None = None
+        self._first_task: np.ndarray | int = 0
+        if rounds is not None:
+            self._set_rounds(rounds)
+        self._task = np.zeros(self.num_envs, dtype=np.int64) + self._first_task
+        self._next_task = self._task.copy()
+
+    def _set_rounds(self, rounds: Sequence[Sequence[int | str]]) -> None:
+        n, n_tasks = self.num_envs, len(self.task_names)
+        rounds = list(rounds)
+        if len(rounds) != n:
+            raise ValueError(f"rounds must give one round-robin per copy: {len(rounds)} for "
+                             f"{n} copies")
+        next_of = np.empty((n, n_tasks), dtype=np.int64)
+        first = np.empty(n, dtype=np.int64)
+        for i, tasks in enumerate(rounds):
+            ids = [self._task_id(t) for t in tasks]
+            if not ids:
+                raise ValueError(f"copy {i}: its round-robin has no task")
+            first[i] = ids[0]
+            next_of[i] = ids[0]  # a task outside the round (options={"task": ...}): restart
+            for j, t in enumerate(ids):
+                next_of[i, t] = ids[(j + 1) % len(ids)]
+        self._task_next_of = next_of.reshape(-1)
+        self._copy_rows = np.arange(n, dtype=np.int64) * n_tasks
+        self._first_task = first
+
+    def _task_id(self, task: Any) -> int:
+        """A task's index, from its index or name (``ValueError`` for neither)."""
+        if isinstance(task, str):
+            if task not in self.task_names:
+                raise ValueError(f"unknown task {task!r}; tasks are {self.task_names}")
+            return self.task_names.index(task)
+        if isinstance(task, bool) or not isinstance(task, numbers.Integral) or not (
+                0 <= int(task) < len(self.task_names)):
+            raise ValueError(f"task must be a name or an index in "
+                             f"0..{len(self.task_names) - 1}, got {task!r}")
+        return int(task)
 
     def _tasks(self) -> np.ndarray:
         return self._task
@@ -873,23 +925,15 @@ class VectorMultiTaskCrossProduct(VectorCrossProduct):
                  options: dict | None) -> tuple[Any, Any, dict | None]:
         task = np.where(mask, self._next_task, self._task)
         if seeded is not None:
-            task = np.where(seeded, 0, task)
+            task = np.where(seeded, self._first_task, task)
         if options is not None and "task" in options:
             options = dict(options)
-            chosen = options.pop("task")
-            if isinstance(chosen, str):
-                if chosen not in self.task_names:
-                    raise ValueError(f"unknown task {chosen!r}; tasks are {self.task_names}")
-                chosen = self.task_names.index(chosen)
-            if isinstance(chosen, bool) or not isinstance(chosen, numbers.Integral) or not (
-                    0 <= int(chosen) < len(self.task_names)):
-                raise ValueError(f"task must be a name or an index in "
-                                 f"0..{len(self.task_names) - 1}, got {chosen!r}")
-            task = np.where(mask, int(chosen), task)
+            task = np.where(mask, self._task_id(options.pop("task")), task)
             options = options or None
         # a new array (a VectorTransition handed out holds the old one)
         self._task = task
-        self._next_task = np.where(mask, self._task_next_of[task], self._next_task)
+        after = self._task_next_of[task if self._copy_rows is None else self._copy_rows + task]
+        self._next_task = np.where(mask, after, self._next_task)
         return self._task_u0[task], self._task_c0[task], options
 
 
