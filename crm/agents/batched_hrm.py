@@ -36,6 +36,13 @@ from crm.vector.crossproduct import VectorCrossProduct, VectorTransition
 __all__ = ["BatchedHRMAgent"]
 
 
+def _rows(table: np.ndarray) -> np.ndarray:
+    """:func:`~crm.agents.batched.row_view` of a table, or an empty array when its rows are
+    empty (no options: never read).
+    """
+    return row_view(table) if table.shape[-1] else np.zeros(0)
+
+
 class BatchedHRMAgent(BatchedQLearningAgent):
     """Tabular HRM, one independent run per copy of a vector env (see the module docstring).
 
@@ -177,11 +184,32 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         # option's start state (runs x labels x options); after a ground termination, -Phi
         self._option_terms: np.ndarray | None = None
         self._option_terms_ended: np.ndarray | None = None
+        # the per-label tables as row views (a step reads them with one 1-D take each)
+        self._ok_all = bool(self._ok_o.all())
+        self._ok_o_view = _rows(self._ok_o)
+        self._left_o_view = _rows(self._left_o)
+        self._gain_rows = np.zeros(n, dtype=np.int64)  # each run's first row of _gain_view
+        self._gain_view = _rows(self._gain_o)
         if self.shape_options and self._phi is not None:
             start = self._phi[:, self._start_state[so]]
             after = self._phi[:, np.maximum(self._next_state[:, so], 0)]
             self._option_terms = self._phi_gamma[:, None, None] * after - start[:, None, :]
             self._option_terms_ended = -start
+            # the gains plus each run's terms, per kind of run (runs with the same terms
+            # share one): the step's sum, done once here
+            kinds, kind_of = np.unique(self._option_terms.reshape(n, -1), axis=0,
+                                       return_inverse=True)
+            shaped = self._gain_o[None] + kinds.reshape(len(kinds), n_labels, n_o)
+            self._gain_view = _rows(np.ascontiguousarray(shaped))
+            self._gain_rows = kind_of.reshape(-1).astype(np.int64) * n_labels
+        # the start states possible after a step: those a label can lead to from a start
+        # state, and the machine's new state itself, per (label, new state)
+        n_states = len(machine.states)
+        is_start = np.arange(n_states)[:, None] == self._start_state[None, :]
+        self._possible_next = _rows(np.ascontiguousarray(
+            self._possible_after[:, None, :] | is_start[None, :, :]))
+        self._n_states = n_states
+        self._run_o_g_a = self._run_o_g * self.n_actions
         self._option = np.full(n, -1, dtype=np.int64)
         self._running = np.zeros(n, dtype=bool)
         self._start_k = np.zeros(n, dtype=np.int64)
@@ -208,18 +236,19 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         """``controller[run, g, options of k]``, padded with ``-inf``."""
         opts = self._opts[k]
         cells = (self._runs_g + g)[:, None] * self._n_o + opts
-        values = self._cf_flat[cells].astype(np.float64)
+        values = self._cf_flat.take(cells).astype(np.float64, copy=False)
         return np.where(self._pad[k], -np.inf, values)
 
     def _act(self, g: np.ndarray, k: np.ndarray, epsilon: float,
              active: np.ndarray | None) -> np.ndarray:
-        live = np.ones(self.n_runs, dtype=bool) if active is None else active
-        need = live & (~self._running | (self._start_k != k))
+        need = ~self._running | (self._start_k != k)
+        if active is not None:
+            need &= active
         if need.any():
-            has = need & (self._n_opts[k] > 0)
+            n_opts = self._n_opts[k]
+            has = need & (n_opts > 0)
             if has.any():  # then there are options (and controller values)
-                choice = self._choose(self._controller_values(g, k), epsilon, has,
-                                      self._n_opts[k])
+                choice = self._choose(self._controller_values(g, k), epsilon, has, n_opts)
                 chosen = self._opts[k, np.minimum(choice, self._opts.shape[1] - 1)]
             else:
                 chosen = np.full(self.n_runs, -1, dtype=np.int64)
@@ -245,33 +274,50 @@ class BatchedHRMAgent(BatchedQLearningAgent):
             used = 1 + (explore | several)
         else:
             action, used = greedy, several.astype(np.int64)
-        action = np.where(plain, (u[:, 0] * self.n_actions).astype(np.int64), action)
-        used = np.where(plain, 1, used)
-        self.streams.advance(np.where(live, used, 0))
+        if plain.any():
+            action = np.where(plain, (u[:, 0] * self.n_actions).astype(np.int64), action)
+            used = np.where(plain, 1, used)
+        self.streams.advance(used if active is None else np.where(active, used, 0))
         return action
 
     # ------------------------------------------------------------------ learning
 
     def _learn(self, g, k, a, r, g2, k2, t: VectorTransition, active) -> None:
-        live = np.ones(self.n_runs, dtype=bool) if active is None else active
         if self._pv is not None:  # there are options
-            self._learn_options(self._pv, g, a, g2, t, live)
-        self._last = (np.where(live, g2, self._last[0]), np.where(live, k2, self._last[1]))
+            self._learn_options(self._pv, g, a, g2, t, active)
+        if active is None:
+            self._last = (g2, k2)
+            running = self._running
+        else:
+            self._last = (np.where(active, g2, self._last[0]),
+                          np.where(active, k2, self._last[1]))
+            running = active & self._running
         acc = self._acc + self._disc * r
         disc = self._disc * self.discount_factor
-        self._acc = np.where(live & self._running, acc, self._acc)
-        self._disc = np.where(live & self._running, disc, self._disc)
-        closing = live & self._running & ((k2 != k) | t.terminated)
+        self._acc = np.where(running, acc, self._acc)
+        self._disc = np.where(running, disc, self._disc)
+        closing = running & ((k2 != k) | t.terminated)
         if closing.any():
             self._close(closing, g2, k2, t.terminated)
 
-    def _learn_options(self, pv: np.ndarray, g, a, g2, t: VectorTransition, live) -> None:
-        """Update the option policies (``pv``: their row view) on one transition."""
+    def _learn_options(self, pv: np.ndarray, g, a, g2, t: VectorTransition,
+                       active: np.ndarray | None) -> None:
+        """Update the option policies (``pv``: their row view) on one transition (of the
+        runs in ``active``; all when ``None``).
+        """
         labels = t.labels
         start_of = self._start_of
-        machine_end = self.machine.edge_terminal[t.edges]
-        ground_ended = t.terminated & ~machine_end
-        if self._has_fn or ground_ended.any():
+        n_o = self._n_o
+        if t.ground_terminated.any():
+            machine_end = self.machine.edge_terminal[t.edges]
+            ground_ended = t.terminated & ~machine_end
+            any_ground_ended = bool(ground_ended.any())
+        else:  # terminated by the machine only (or not at all)
+            ground_ended = None
+            any_ground_ended = False
+        if self._has_fn or any_ground_ended:
+            if ground_ended is None:
+                ground_ended = np.zeros(self.n_runs, dtype=bool)
             rewards = self._reward[labels]
             if self._has_fn:
                 rewards = self._callable_rewards(rewards, self._fn[labels], t)
@@ -280,25 +326,29 @@ class BatchedHRMAgent(BatchedQLearningAgent):
             ended_o = ended[:, start_of]
             bonus = np.where(reached, self.r_max, np.where(ended_o, self.r_min, 0.0))
             gain = rewards[:, start_of] + bonus
-        else:  # the common case: both read from the per-label tables
-            ended_o = self._left_o[labels]
-            gain = self._gain_o[labels]
-        if self._option_terms is not None:  # shaped from each option's own start
-            terms = self._option_terms[self._runs, labels]
-            if ground_ended.any():
-                terms = np.where(ground_ended[:, None], self._option_terms_ended, terms)
-            gain = gain + terms
-        update = self._ok_o[labels] & self._possible[:, start_of] & live[:, None]
-        real = t.next_u
-        self._possible = np.where(
-            live[:, None], self._possible_after[labels]
-            | (real[:, None] == self._start_state[None, :]), self._possible)
+            if self._option_terms is not None:  # shaped from each option's own start
+                terms = self._option_terms[self._runs, labels]
+                if any_ground_ended:
+                    terms = np.where(ground_ended[:, None], self._option_terms_ended, terms)
+                gain = gain + terms
+        else:  # the common case: both read from the per-label tables (gains shaped per run)
+            ended_o = rows_of(self._left_o_view, labels, n_o, np.bool_)
+            gain = rows_of(self._gain_view, self._gain_rows + labels, n_o)
+        update = self._possible[:, start_of]
+        if not self._ok_all:
+            update = update & rows_of(self._ok_o_view, labels, n_o, np.bool_)
+        possible = rows_of(self._possible_next, labels * self._n_states + t.next_u,
+                           len(self._start_state), np.bool_)
+        if active is None:
+            self._possible = possible
+        else:
+            update = update & active[:, None]
+            self._possible = np.where(active[:, None], possible, self._possible)
         n_a = self.n_actions
-        run_o_g = self._run_o_g
-        best = row_max(rows_of(pv, run_o_g + g2[:, None], n_a, self.dtype))
+        best = row_max(rows_of(pv, self._run_o_g + g2[:, None], n_a, self.dtype))
         bootstrap = np.where(ended_o, 0.0, best)
         target = gain + self.discount_factor * bootstrap
-        cells = (run_o_g + g[:, None]) * n_a + a[:, None]
+        cells = self._run_o_g_a + (g * n_a + a)[:, None]
         old = self._pf.take(cells)
         new = old + self.learning_rate * (target - old)
         self._pf.put(cells, np.where(update, new, old))
