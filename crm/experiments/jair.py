@@ -896,6 +896,14 @@ class _Batch(NamedTuple):
 
 #: the relative cost of a batch step of each family (the longest batches start first).
 _FAMILY_COST = {"hrm": 3, "crm": 2, "ql": 1}
+#: the families whose multi-task and single-task runs share one batch, per world. A shared
+#: batch is the multi-task env of every task, so a single-task copy does the multi-task
+#: copies' work per step: CRM updates every task's counterfactual rows, HRM every task's
+#: options. On the office (12 rows, 14 options) a step of twice the runs still costs about
+#: what one of the separate batches does; on craft (40 rows, 49 options, against 7 and 9
+#: for the single task) the shared CRM and HRM batches cost more than the two separate ones
+#: together, so there only Q-learning (whose work per copy is the same) shares.
+_SHARED_FAMILIES = {"office": ("ql", "crm", "hrm"), "craft": ("ql",)}
 
 
 def _run_batch(job: _Batch, normalisers: dict
@@ -1057,15 +1065,19 @@ class JairExperiment:
             n_points = max(1, round(setting.n_points * args.steps / setting.steps)) \
                 if args.steps < setting.steps else setting.n_points
             experiments.append(_Experiment(kind == "multi", setting.window, n_points))
-        # one batch per family, both experiments in it (a batch step costs about the same
-        # for twice the runs); the costliest first, so that two workers finish together
-        for family in sorted([f for f in families if f],
-                             key=lambda f: -_FAMILY_COST[f[0].removesuffix("-rs")]):
-            jobs.append(_Batch(
-                self.world, tuple(experiments), tuple(getattr(args, "maps", ())),
-                tuple(family), args.seeds, args.steps,
-                self.agent_kwargs(family[0].removesuffix("-rs"), args),
-                args.engine, not args.no_progress and args.workers == 1))
+        # one batch per family and experiment, or per family with both experiments in it
+        # (_SHARED_FAMILIES); the costliest first, so that the workers finish together
+        for family in [f for f in families if f]:
+            name = family[0].removesuffix("-rs")
+            groups = ([tuple(experiments)] if name in _SHARED_FAMILIES[self.world]
+                      else [(e,) for e in experiments])
+            for group in groups:
+                jobs.append(_Batch(
+                    self.world, group, tuple(getattr(args, "maps", ())), tuple(family),
+                    args.seeds, args.steps, self.agent_kwargs(name, args), args.engine,
+                    not args.no_progress and args.workers == 1))
+        jobs.sort(key=lambda job: -_FAMILY_COST[job.methods[0].removesuffix("-rs")]
+                  * (1 + (len(job.experiments) - 1) / 2))
         for job, out, seconds in _run_batches(jobs, normalisers, args.workers):
             names = [EXPERIMENTS[self.world if e.multi_task else f"{self.world}-single"].name
                      for e in job.experiments]
