@@ -172,3 +172,18 @@ def test_experiments_are_the_papers():
     assert EXPERIMENTS["craft"].steps == 2_000_000 and EXPERIMENTS["craft-single"].seeds == 6
     assert [ts.layout.map_id for ts in craft_task_sets()] == list(range(1, 11))
     assert office_task_set(False).names == ("CoffeeMail",)  # the paper's single task, t3
+
+
+@pytest.mark.parametrize("methods", [("crm", "crm-rs"), ("hrm", "hrm-rs")])
+def test_both_experiments_in_one_batch_give_the_separate_batches_curves(methods):
+    # the single-task copies run their task alone inside the multi-task union
+    from crm.experiments.jair import _Part, _run_batched_parts
+
+    parts = [_Part([office_task_set(multi)], window, 30) for multi, window in ((True, 40),
+                                                                              (False, 10))]
+    shared = _run_batched_parts(parts, methods, [0, 3], 12_000)
+    for part, curves in zip(parts, shared):
+        alone = run_batched(part.task_sets, methods, [0, 3], 12_000, part.window, n_points=30)
+        for method in methods:
+            assert np.array_equal(curves[method].runs, alone[method].runs)
+        assert any(curves[m].runs.any() for m in methods)  # not trivially equal
