@@ -444,6 +444,35 @@ def run_learn(side: Side, steps: int, seed: int, profile: cProfile.Profile | Non
     return Run(wall, cpu, stored / steps)
 
 
+def run_interleaved(sides: list[Side], steps: int, seed: int, chunk: int) -> list[Run]:
+    """Train every side's model ``chunk`` steps at a time, taking turns (the order reversing
+    each chunk), and sum each side's time over its chunks. A change of machine load then
+    lands on every side alike instead of on whichever run it happened to coincide with."""
+    models = [s.make_model(seed) for s in sides]
+    wall, cpu = [0.0] * len(sides), [0.0] * len(sides)
+    gc.collect()
+    gc.disable()
+    try:
+        for k, done in enumerate(range(0, steps, chunk)):
+            n = min(chunk, steps - done)
+            order = list(range(len(sides))) if k % 2 == 0 else list(range(len(sides)))[::-1]
+            for i in order:
+                c0, t0 = time.process_time(), time.perf_counter()
+                models[i].learn(total_timesteps=n, reset_num_timesteps=k == 0)
+                wall[i] += time.perf_counter() - t0
+                cpu[i] += time.process_time() - c0
+    finally:
+        gc.enable()
+    out = []
+    for i, model in enumerate(models):
+        rb = model.replay_buffer
+        stored = (rb.buffer_size if rb.full else rb.pos) * (
+            1 if getattr(rb, "env_count", None) else rb.n_envs)
+        model.env.close()
+        out.append(Run(wall[i], cpu[i], stored / steps))
+    return out
+
+
 def _quartiles(xs: list[float]) -> tuple[float, float, float]:
     med = statistics.median(xs)
     if len(xs) < 2:
@@ -461,11 +490,20 @@ def _pct(x: float) -> str:
     return f"{100 * x:+.1f}%"
 
 
-def compare(sides: list[Side], steps: int, repeats: int, seed: int, warm: int) -> None:
-    """Run every side ``repeats`` times, alternating, same seed for every side of a repeat."""
+def compare(sides: list[Side], steps: int, repeats: int, seed: int, warm: int,
+            chunk: int = 0) -> None:
+    """Run every side ``repeats`` times, alternating, same seed for every side of a repeat
+    (with ``chunk``: the sides' runs interleaved ``chunk`` steps at a time)."""
     for side in sides:  # warm-up (imports, torch kernels, allocator): not timed
         run_learn(side, warm, seed)
     for r in range(repeats):
+        if chunk:
+            for side, run in zip(sides, run_interleaved(sides, steps, seed + r, chunk)):
+                side.runs.append(run)
+                print(f"  repeat {r + 1}/{repeats} {side.library:>16} {side.agent:<6} "
+                      f"wall {run.wall:6.1f} s  cpu {run.cpu:6.1f} s (interleaved)",
+                      file=sys.stderr)
+            continue
         order = sides if r % 2 == 0 else sides[::-1]
         for side in order:
             side.runs.append(run_learn(side, steps, seed + r))
@@ -596,10 +634,12 @@ def _describe(case: int, args) -> str:
 def section_dqn(args, published: bool) -> None:
     sides = _sides(1, args, published)
     print(f"[dqn] {args.dqn_steps} steps x {args.repeats} repeats x {len(sides)} sides", file=sys.stderr)
-    compare(sides, args.dqn_steps, args.repeats, args.seed, args.dqn_learning_starts + 512)
+    compare(sides, args.dqn_steps, args.repeats, args.seed, args.dqn_learning_starts + 512,
+            args.chunk)
     print_case(
         f"1. Case study 1, {SEQUENCE_ID}: C-DQN vs DQN, {args.dqn_steps} steps, "
-        f"{_describe(1, args)}; {args.repeats} repeats, seeds {args.seed}..{args.seed + args.repeats - 1}",
+        f"{_describe(1, args)}; {args.repeats} repeats, seeds {args.seed}..{args.seed + args.repeats - 1}"
+        + (f", the sides interleaved {args.chunk} steps at a time" if args.chunk else ""),
         sides, args.dqn_steps, 0.03, 0.147,
     )
 
@@ -607,10 +647,12 @@ def section_dqn(args, published: bool) -> None:
 def section_sac(args, published: bool) -> None:
     sides = _sides(2, args, published)
     print(f"[sac] {args.sac_steps} steps x {args.repeats} repeats x {len(sides)} sides", file=sys.stderr)
-    compare(sides, args.sac_steps, args.repeats, args.seed, args.sac_learning_starts + 512)
+    compare(sides, args.sac_steps, args.repeats, args.seed, args.sac_learning_starts + 512,
+            args.chunk)
     print_case(
         f"2. Case study 2, {COUNT_ID}: C-SAC vs SAC, {args.sac_steps} steps, "
-        f"{_describe(2, args)}; {args.repeats} repeats, seeds {args.seed}..{args.seed + args.repeats - 1}",
+        f"{_describe(2, args)}; {args.repeats} repeats, seeds {args.seed}..{args.seed + args.repeats - 1}"
+        + (f", the sides interleaved {args.chunk} steps at a time" if args.chunk else ""),
         sides, args.sac_steps, 0.03, 0.019,
     )
 
@@ -760,6 +802,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", choices=("dqn", "sac", "vec"), action="append",
                         help="run only these sections (repeatable); default: all")
     parser.add_argument("--repeats", type=int, default=5, help="runs per side, sections 1-3 (default 5)")
+    parser.add_argument("--chunk", type=int, default=0,
+                        help="sections 1-2: interleave the sides' runs this many steps at a "
+                             "time (default 0: one whole run after another)")
     parser.add_argument("--seed", type=int, default=0, help="seed of repeat 1 (repeat r: seed + r - 1)")
     parser.add_argument("--settings", choices=("case-study", "small"), default="case-study",
                         help="the case studies' agent settings (default) or one-env small ones")
