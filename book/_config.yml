@@ -64,6 +64,9 @@ sphinx:
     # state; the chapters keep static outputs instead.
     nb_ipywidgets_js: {}
     nb_merge_streams: true
+    # Markdown outputs (the summary tables of 07/08) are parsed as MyST, which has tables;
+    # myst-nb's default, CommonMark, shows them as lines of pipes
+    nb_render_markdown_format: myst
     napoleon_google_docstring: true
     napoleon_numpy_docstring: false
     napoleon_use_rtype: false

@@ -72,6 +72,12 @@ PAGE_CHECK = r"""
     math_errors: [...document.querySelectorAll('mjx-merror')].map(e => e.textContent),
     mathjax_loaded: !!(window.MathJax && MathJax.version),
     links: links,
+    // a Markdown table that reached the page as text: a paragraph of pipes and dashes (the
+    // dashes may have become en or em dashes)
+    raw_tables: [...main.querySelectorAll('p')]
+      .filter(p => /^\s*\|/.test(p.textContent)
+              && /\|\s*:?(-{3,}|[\u2013\u2014]+)\s*:?\|/.test(p.textContent))
+      .map(p => p.textContent.slice(0, 80)),
     height: document.documentElement.scrollHeight,
   };
 })()
@@ -258,6 +264,8 @@ def check_page(browser: Browser, url: str, shot: Path, width: int, height: int,
     if info.get("math_sources") and not info.get("math_typeset"):
         problems.append(f"{info['math_sources']} math element(s) but MathJax typeset none "
                         f"(MathJax loaded: {info.get('mathjax_loaded')})")
+    for text in info.get("raw_tables", []):
+        problems.append(f"a Markdown table shown as raw text: {text!r}")
     for err in info.get("math_errors", []):
         problems.append(f"MathJax error: {err}")
     for link in info.get("links", []):
