@@ -34,14 +34,17 @@ True
 
 from __future__ import annotations
 
+import importlib
 import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Any, NamedTuple, overload
 
 import numpy as np
 
 from crm._compat import old_learn_budget
+from crm._extras import require
 from crm.agents.tabular import History
 from crm.automaton.machine import Machine
 from crm.errors import CRMError, ObservationError
@@ -55,7 +58,59 @@ from crm.vector.crossproduct import (
 from crm.vector.streams import CopyStreams
 from crm.vector.world import BatchedWorld
 
-__all__ = ["BatchedCounterfactualQLearningAgent", "BatchedHistory", "BatchedQLearningAgent"]
+__all__ = ["KERNELS", "BatchedCounterfactualQLearningAgent", "BatchedHistory",
+           "BatchedQLearningAgent", "select_kernels"]
+
+#: the values of the batched agents' ``kernels=`` argument.
+KERNELS = ("auto", "numpy", "numba")
+
+
+def select_kernels(kernels: str = "auto", dtype: Any = np.float64) -> str:
+    """Which per-step kernels a batched agent runs: ``"numba"`` (compiled loops,
+    :mod:`crm.agents._jit`, the extra ``crm-rl[fast]``) or ``"numpy"`` (array operations).
+
+    Both give the same runs, bit for bit (Q tables included). ``"auto"`` takes numba when it
+    is installed and the tables are float64 (the compiled loops are float64 only).
+
+    Args:
+        kernels: ``"auto"``, ``"numpy"`` or ``"numba"``.
+        dtype: the agent's table dtype.
+
+    Returns:
+        ``"numba"`` or ``"numpy"``.
+
+    Raises:
+        ValueError: an unknown choice, or ``"numba"`` with tables that are not float64.
+        MissingExtraError: ``"numba"`` asked for, and numba is not installed.
+
+    Example:
+        >>> select_kernels("numpy"), select_kernels("auto", np.float32)
+        ('numpy', 'numpy')
+    """
+    if kernels not in KERNELS:
+        raise ValueError(f"kernels must be one of {', '.join(map(repr, KERNELS))}, got "
+                         f"{kernels!r}")
+    if kernels == "numpy":
+        return "numpy"
+    float64 = np.dtype(dtype) == np.float64
+    if kernels == "numba":
+        require("kernels='numba' (the batched agents' compiled loops)", "fast", "numba")
+        if not float64:
+            raise ValueError(f"kernels='numba' runs float64 tables only, got dtype "
+                             f"{np.dtype(dtype)}: use dtype=np.float64 or kernels='numpy'")
+        return "numba"
+    if not float64:
+        return "numpy"
+    try:
+        importlib.import_module("numba")
+    except ImportError:
+        return "numpy"
+    return "numba"
+
+
+def _jit_module(kernels: str) -> ModuleType | None:
+    """The compiled kernels' module, for ``kernels="numba"``."""
+    return importlib.import_module("crm.agents._jit") if kernels == "numba" else None
 
 
 @dataclass(frozen=True)
@@ -281,11 +336,15 @@ class BatchedQLearningAgent:
         max_counter: counting machines: the largest counter the tables start with room for
             (default: see :class:`~crm.vector.ConfigurationSpace`); a run that counts
             further grows every table, as the single agent's table grows.
+        kernels: the per-step kernels: ``"numba"`` (compiled loops; ``pip install
+            "crm-rl[fast]"``), ``"numpy"``, or ``"auto"`` (numba when installed, see
+            :func:`select_kernels`). The runs are the same, bit for bit, with either.
 
     Raises:
         TypeError: ``env`` is not a vector cross-product.
         ObservationError: its world is not tabular.
         ValueError: a hyper-parameter out of range, or seeds / shapings that do not fit.
+        MissingExtraError: ``kernels="numba"`` without numba installed.
 
     Example:
         >>> from gridworlds.batched import make_letter_vector
@@ -304,7 +363,7 @@ class BatchedQLearningAgent:
                  learning_rate: float = 0.5, discount_factor: float = 0.9, *,
                  initial_q: float = 2.0, seeds: int | Sequence[int | None] = 0,
                  shaping: Sequence[Any] | None = None, dtype: Any = np.float64,
-                 max_counter: int | None = None) -> None:
+                 max_counter: int | None = None, kernels: str = "auto") -> None:
         if not isinstance(env, VectorCrossProduct):
             raise TypeError(f"{type(self).__name__} learns on a crm.vector.VectorCrossProduct, "
                             f"got {type(env).__name__}")
@@ -342,6 +401,9 @@ class BatchedQLearningAgent:
         self.space: ConfigurationSpace = ConfigurationSpace(self.machine, max_counter)
         self.n_ground: int = int(n_states)
         self.dtype: np.dtype = np.dtype(dtype)
+        #: the per-step kernels in use, ``"numba"`` or ``"numpy"`` (:func:`select_kernels`).
+        self.kernels: str = select_kernels(kernels, self.dtype)
+        self._jit: ModuleType | None = _jit_module(self.kernels)
         self._init_tables()
         self._set_shaping(shaping)
         self._build()
@@ -443,6 +505,12 @@ class BatchedQLearningAgent:
 
     def _act(self, g: np.ndarray, k: np.ndarray, epsilon: float,
              active: np.ndarray | None) -> np.ndarray:
+        if self._jit is not None:
+            u = self.streams.peek(2 if epsilon else 1)
+            action, used = self._jit.q_act(self._qf, self._flat(g, k), self.n_actions, u,
+                                           epsilon, *_mask(active, self.n_runs))
+            self.streams.advance(used)
+            return action
         q = rows_of(self._qv, self._flat(g, k), self.n_actions, self.dtype)
         return self._choose(q, epsilon, active)
 
@@ -465,6 +533,11 @@ class BatchedQLearningAgent:
 
     def _update(self, g, k, a, r, g2, k2, t: VectorTransition, active) -> None:
         n_a = self.n_actions
+        if self._jit is not None:
+            self._jit.q_update(self._qf, n_a, self._flat(g, k), a, self._flat(g2, k2), r,
+                               t.terminated, *_mask(active, self.n_runs),
+                               self.learning_rate, self.discount_factor)
+            return
         cells = self._flat(g, k) * n_a + a
         bootstrap = row_max(rows_of(self._qv, self._flat(g2, k2), n_a, self.dtype)) * (
             1 - t.terminated)
@@ -686,6 +759,18 @@ class BatchedQLearningAgent:
         return rewards
 
 
+def _mask(active: np.ndarray | None, n: int) -> tuple[np.ndarray, bool]:
+    """A kernel's ``(active, has_active)`` arguments (an unused mask when all step)."""
+    if active is None:
+        if n not in _ALL:
+            _ALL[n] = np.ones(n, dtype=bool)
+        return _ALL[n], False
+    return active, True
+
+
+_ALL: dict[int, np.ndarray] = {}
+
+
 def _safe(space: ConfigurationSpace, u: np.ndarray, c: np.ndarray) -> np.ndarray:
     ids = space.ids(u, c)
     return np.where(ids >= 0, ids, space.n)
@@ -738,8 +823,18 @@ class BatchedCounterfactualQLearningAgent(BatchedQLearningAgent):
             after_k = phi_k[:, self._cf_next_phi_ids]  # (kinds, labels, rows)
             shaped = self._cf.rewards[None] + (gamma_k[:, None, None] * after_k
                                                - now_k[:, None, :])
-            self._cf_shaped = row_view(np.ascontiguousarray(shaped, dtype=np.float64))
+            shaped_rows = np.ascontiguousarray(shaped, dtype=np.float64).reshape(-1, len(rows))
+            self._cf_shaped = row_view(shaped_rows)
             self._cf_kind_rows = kind_of.reshape(-1).astype(np.int64) * len(self._cf.rewards)
+        # the compiled update's tables (reward machines with constant rewards)
+        self._cf_jit = not (self.machine.n_counters or self._cf_callables)
+        self._cf_next = np.ascontiguousarray(self._cf.next_ids, dtype=np.int64)
+        self._cf_valid = np.ascontiguousarray(self._cf.valid, dtype=bool)
+        self._cf_buf = np.empty(len(rows))
+        self._cf_jit_rewards = (
+            (shaped_rows, self._cf_kind_rows) if self._phi is not None else
+            (np.ascontiguousarray(self._cf.rewards, dtype=np.float64),
+             np.zeros(self.n_runs, dtype=np.int64)))
         self._cf_next_view = row_view(np.ascontiguousarray(self._cf.next_ids))
         self._cf_live_view = row_view(self._cf_live)
         self._cf_rewards_view = row_view(np.ascontiguousarray(self._cf.rewards, dtype=np.float64))
@@ -748,6 +843,13 @@ class BatchedCounterfactualQLearningAgent(BatchedQLearningAgent):
         cf = self._cf
         labels = t.labels
         m = cf.next_ids.shape[1]
+        if self._jit is not None and self._cf_jit and not t.ground_terminated.any():
+            self._jit.crm_update(
+                self._qf, self.n_actions, self._k_stride, self._runs_g, g, g2, a, labels,
+                self._cf_rows, self._cf_next, *self._cf_jit_rewards, self._cf_live,
+                self._cf_valid, not self._cf_all_valid, *_mask(active, self.n_runs),
+                self.learning_rate, self.discount_factor, self._cf_buf)
+            return
         k2s = rows_of(self._cf_next_view, labels, m, np.int64)
         g_term = t.ground_terminated
         any_g_term = bool(g_term.any())

@@ -29,7 +29,14 @@ from typing import Any
 
 import numpy as np
 
-from crm.agents.batched import BatchedQLearningAgent, pick_ties, row_max, row_view, rows_of
+from crm.agents.batched import (
+    BatchedQLearningAgent,
+    _mask,
+    pick_ties,
+    row_max,
+    row_view,
+    rows_of,
+)
 from crm.agents.hrm import Option
 from crm.vector.crossproduct import VectorCrossProduct, VectorTransition
 
@@ -63,6 +70,8 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         shaping: as :class:`~crm.agents.batched.BatchedQLearningAgent` (the controller
             learns from the shaped reward; the options too with ``shape_options``).
         dtype: the tables' float type.
+        kernels: ``"auto"``, ``"numpy"`` or ``"numba"``, as
+            :class:`~crm.agents.batched.BatchedQLearningAgent`.
 
     Raises:
         TypeError: a counting reward machine, or not a vector cross-product.
@@ -80,7 +89,8 @@ class BatchedHRMAgent(BatchedQLearningAgent):
                  initial_q: float = 2.0, r_max: float = 1.0, r_min: float = 0.0,
                  failure_options: bool = False, shape_options: bool = False,
                  seeds: int | Sequence[int | None] = 0,
-                 shaping: Sequence[Any] | None = None, dtype: Any = np.float64) -> None:
+                 shaping: Sequence[Any] | None = None, dtype: Any = np.float64,
+                 kernels: str = "auto") -> None:
         if isinstance(env, VectorCrossProduct) and env.machine.n_counters:
             raise TypeError("BatchedHRMAgent learns on reward machines; for a counting reward "
                             "machine use crm.agents.hrm.HRMAgent, whose options follow the "
@@ -95,7 +105,7 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         self.failure_options = bool(failure_options)
         self.shape_options = bool(shape_options)
         super().__init__(env, epsilon, learning_rate, discount_factor, initial_q=initial_q,
-                         seeds=seeds, shaping=shaping, dtype=dtype)
+                         seeds=seeds, shaping=shaping, dtype=dtype, kernels=kernels)
 
     # ------------------------------------------------------------------ set-up
 
@@ -218,6 +228,18 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         self._disc = np.ones(n)
         self._possible = np.ones((n, len(starts)), dtype=bool)
         self._last = (np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64))
+        # the compiled kernels' tables and scratch (there are options)
+        self._hrm_jit = self._jit is not None and n_o > 0
+        self._need = np.zeros(n, dtype=bool)
+        self._no_u = np.zeros((n, 2))
+        self._has = np.zeros(n, dtype=bool)
+        self._opts_c = np.ascontiguousarray(self._opts)
+        self._run_o_g_c = np.ascontiguousarray(self._run_o_g)
+        self._gain_table = np.ascontiguousarray(
+            self._gain_o if self._option_terms is None else shaped.reshape(-1, n_o))
+        self._possible_next_table = np.ascontiguousarray(
+            (self._possible_after[:, None, :] | is_start[None, :, :]).reshape(
+                -1, len(starts)))
 
     def memory_per_run(self) -> int:
         """Bytes of one run's controller, option policies and random buffer.
@@ -241,6 +263,8 @@ class BatchedHRMAgent(BatchedQLearningAgent):
 
     def _act(self, g: np.ndarray, k: np.ndarray, epsilon: float,
              active: np.ndarray | None) -> np.ndarray:
+        if self._hrm_jit:
+            return self._act_jit(g, k, epsilon, active)
         need = ~self._running | (self._start_k != k)
         if active is not None:
             need &= active
@@ -278,6 +302,31 @@ class BatchedHRMAgent(BatchedQLearningAgent):
             action = np.where(plain, (u[:, 0] * self.n_actions).astype(np.int64), action)
             used = np.where(plain, 1, used)
         self.streams.advance(used if active is None else np.where(active, used, 0))
+        return action
+
+    def _act_jit(self, g: np.ndarray, k: np.ndarray, epsilon: float,
+                 active: np.ndarray | None) -> np.ndarray:
+        """:meth:`_act` by the compiled kernels (the same uniforms, peeked as it peeks)."""
+        jit = self._jit
+        assert jit is not None
+        mask, has_mask = _mask(active, self.n_runs)
+        n_u = 2 if epsilon else 1
+        # the option state arrays are updated in place (each is this agent's own array)
+        any_need, any_has = jit.hrm_need(self._running, self._start_k, k, mask, has_mask,
+                                         self._n_opts, self._need, self._has)
+        if any_need:
+            u = self.streams.peek(n_u) if any_has else self._no_u
+            used = jit.hrm_start(self._need, self._has, g, k, self._option, self._running,
+                                 self._start_k, self._start_g, self._acc, self._disc,
+                                 self._cf_flat, self._runs_g, self._n_o, self._opts_c,
+                                 self._n_opts, u, epsilon, any_has)
+            if any_has:
+                self.streams.advance(used)
+        u = self.streams.peek(n_u)
+        action, used = jit.hrm_option_act(self._option, g, self._runs, self._n_o,
+                                          self.n_ground, self.n_actions, self._pf, u, epsilon,
+                                          mask, has_mask)
+        self.streams.advance(used)
         return action
 
     # ------------------------------------------------------------------ learning
@@ -331,6 +380,15 @@ class BatchedHRMAgent(BatchedQLearningAgent):
                 if any_ground_ended:
                     terms = np.where(ground_ended[:, None], self._option_terms_ended, terms)
                 gain = gain + terms
+        elif self._hrm_jit:  # the common case, compiled
+            assert self._jit is not None
+            self._jit.hrm_learn_options(
+                self._pf, g, a, g2, labels, t.next_u, start_of, self._possible, self._left_o,
+                self._gain_table, self._gain_rows, self._ok_o, not self._ok_all,
+                self._possible_next_table, self._n_states, self._run_o_g_c, self.n_ground,
+                self.n_actions, *_mask(active, self.n_runs), self.learning_rate,
+                self.discount_factor)
+            return
         else:  # the common case: both read from the per-label tables (gains shaped per run)
             ended_o = rows_of(self._left_o_view, labels, n_o, np.bool_)
             gain = rows_of(self._gain_view, self._gain_rows + labels, n_o)
