@@ -64,13 +64,10 @@ def _row_max(values: np.ndarray, start: int, width: int) -> float:
 def q_act(qf, rows, n_a, u, epsilon, active, has_active):
     """Q-learning's epsilon-greedy action of every run (``BatchedQLearningAgent._act``).
 
-    Args:
-        qf: the flat Q tables; ``rows``: each run's row ``Q[run, g, k]`` (in ``n_a``-wide rows).
-        u: the peeked uniforms ``(n, 2)`` (``(n, 1)`` when ``epsilon`` is 0).
-        active, has_active: the runs that act (all unless ``has_active``).
-
-    Returns:
-        ``(actions, used)``: the actions and the uniforms each run used.
+    ``qf`` is the flat Q tables, ``rows`` each run's row ``Q[run, g, k]`` (``n_a``-wide
+    rows), ``u`` the peeked uniforms ``(n, 2)`` (``(n, 1)`` when ``epsilon`` is 0), ``active``
+    the runs that act (all unless ``has_active``). Returns ``(actions, used)``: the actions
+    and the uniforms each run used.
     """
     n = len(rows)
     action = np.empty(n, dtype=np.int64)
@@ -115,12 +112,11 @@ def crm_update(qf, n_a, stride, runs_g, g, g2, a, labels, ks, next_ids, rewards,
     """Counterfactual Q-learning's update of every run's rows, reward machines (no
     counters) and constant rewards (``BatchedCounterfactualQLearningAgent._update``).
 
-    Args:
-        ks: the rows' configurations; ``next_ids``, ``live``, ``valid``: per label and row,
-            the next configuration, ``1 - done`` and whether the row updates.
-        rewards: per (kind of run and) label and row, the reward; run ``i`` reads row
-            ``reward_rows[i] + labels[i]``.
-        buf: scratch of ``len(ks)`` floats (the new values, written after every read).
+    ``ks`` holds the rows' configurations; ``next_ids``, ``live`` and ``valid``, per label
+    and row, the next configuration, ``1 - done`` and whether the row updates (read when
+    ``check_valid``); ``rewards``, per (kind of run and) label and row, the reward: run ``i``
+    reads row ``reward_rows[i] + labels[i]``. ``buf`` is scratch of ``len(ks)`` floats (the
+    new values, written after every read of the run's table).
     """
     m = len(ks)
     for i in range(len(g)):
@@ -149,7 +145,8 @@ def crm_update(qf, n_a, stride, runs_g, g, g2, a, labels, ks, next_ids, rewards,
 @njit(cache=True)
 def hrm_need(running, start_k, k, active, has_active, n_opts, need, has):
     """Which runs choose an option now (``need``) and which of them have one (``has``),
-    written in place; returns ``(any need, any has)``."""
+    written in place; returns ``(any need, any has)``.
+    """
     any_need = False
     any_has = False
     for i in range(len(k)):
@@ -225,7 +222,8 @@ def hrm_start(need, has, g, k, option, running, start_k, start_g, acc, disc, cf,
 @njit(cache=True)
 def hrm_option_act(option, g, runs, n_o, n_ground, n_a, pf, u, epsilon, active, has_active):
     """Each run's action: its option's epsilon-greedy action (a uniform one without an
-    option). Returns ``(actions, used)``."""
+    option). Returns ``(actions, used)``.
+    """
     n = len(g)
     action = np.empty(n, dtype=np.int64)
     used = np.zeros(n, dtype=np.int64)

@@ -892,6 +892,7 @@ class _Batch(NamedTuple):
     agent_kwargs: dict[str, float | bool]
     engine: str
     progress: bool
+    kernels: str = "auto"
 
 
 #: the relative cost of a batch step of each family (the longest batches start first).
@@ -916,7 +917,8 @@ def _run_batch(job: _Batch, normalisers: dict
     seeds = range(job.seeds)
     if job.engine == "batched":
         out = _run_batched_parts(parts, list(job.methods), seeds, job.steps,
-                                 agent_kwargs=job.agent_kwargs, normalisers=normalisers,
+                                 agent_kwargs={**job.agent_kwargs, "kernels": job.kernels},
+                                 normalisers=normalisers,
                                  progress=job.progress)
     else:
         out = [{m: run_protocol(part.task_sets, m, seeds, job.steps, part.window,
@@ -969,7 +971,8 @@ class JairExperiment:
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         """Add ``--methods``, ``--experiments``, ``--seeds``, ``--steps``, ``--maps``,
-        ``--initial-q``, ``--engine``, ``--out``, ``--published``, ``--no-progress``."""
+        ``--initial-q``, ``--engine``, ``--kernels``, ``--out``, ``--published``,
+        ``--no-progress``."""
         multi = EXPERIMENTS[self.world]
         fast = _fast()
         seeds = 2 if fast else multi.seeds
@@ -996,6 +999,10 @@ class JairExperiment:
                                  "used for every method)")
         parser.add_argument("--engine", choices=("batched", "single"), default="batched",
                             help="batched runs (default) or one agent per run")
+        parser.add_argument("--kernels", choices=("auto", "numpy", "numba"), default="auto",
+                            help="the batched engine's per-step kernels: numba (compiled; "
+                                 'pip install "crm-rl[fast]"), numpy, or auto (numba when '
+                                 "installed; default); the curves do not depend on it")
         parser.add_argument("--out", type=Path, default=Path("results") / f"{self.world}-jair",
                             help=f"output folder (default results/{self.world}-jair)")
         parser.add_argument("--published", type=Path,
@@ -1033,6 +1040,11 @@ class JairExperiment:
             print(f"crm run {self.world}-jair: --seeds, --steps and --workers must be "
                   "positive", file=sys.stderr)
             return 2
+        kernels = getattr(args, "kernels", "auto")
+        if args.engine == "batched":
+            from crm.agents.batched import select_kernels
+
+            kernels = select_kernels(kernels)  # MissingExtraError now, not in a worker
         args.out.mkdir(parents=True, exist_ok=True)
         earlier = []
         if (args.out / "run.json").exists():
@@ -1044,6 +1056,7 @@ class JairExperiment:
             "command": "crm run " + f"{self.world}-jair " + " ".join(sys.argv[3:]),
             "methods": list(args.methods), "experiments": list(args.experiments),
             "seeds": args.seeds, "steps": args.steps, "engine": args.engine,
+            "kernels": kernels,
             "maps": list(getattr(args, "maps", ())),
             "agent_kwargs": {f: self.agent_kwargs(f, args) for f in ("ql", "crm", "hrm")},
             "python": platform.python_version(),
@@ -1075,7 +1088,7 @@ class JairExperiment:
                 jobs.append(_Batch(
                     self.world, group, tuple(getattr(args, "maps", ())), tuple(family),
                     args.seeds, args.steps, self.agent_kwargs(name, args), args.engine,
-                    not args.no_progress and args.workers == 1))
+                    not args.no_progress and args.workers == 1, kernels))
         jobs.sort(key=lambda job: -_FAMILY_COST[job.methods[0].removesuffix("-rs")]
                   * (1 + (len(job.experiments) - 1) / 2))
         for job, out, seconds in _run_batches(jobs, normalisers, args.workers):
