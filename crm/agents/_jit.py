@@ -230,7 +230,7 @@ def hrm_option_act(option, g, runs, n_o, n_ground, n_a, pf, u, epsilon, active, 
     tie = 1 if epsilon else 0
     for i in range(n):
         o = option[i]
-        row = (runs[i] * n_o + max(o, 0)) * n_ground + g[i]
+        row = (runs[i] * n_ground + g[i]) * n_o + max(o, 0)
         greedy, several = _pick(pf, row * n_a, n_a, u[i, tie])
         if epsilon:
             explore = u[i, 0] < epsilon
@@ -253,7 +253,8 @@ def hrm_learn_options(pf, g, a, g2, labels, next_u, start_of, possible, left_o, 
                       n_a, active, has_active, lr, gamma):
     """Every option's off-policy update on one step, constant option rewards and no ground
     termination (``BatchedHRMAgent._learn_options``' common case), in place on ``pf``
-    (the flat option policies) and ``possible`` (the start states possible next).
+    (the flat option policies, ``(runs, ground states, options, actions)``) and
+    ``possible`` (the start states possible next).
     """
     n_o = len(start_of)
     n_starts = possible.shape[1]
@@ -267,13 +268,13 @@ def hrm_learn_options(pf, g, a, g2, labels, next_u, start_of, possible, left_o, 
                 continue
             if check_ok and not ok_o[lab, o]:
                 continue
-            base = run_o_g[i, o]
+            base = run_o_g[i, o]  # the row of (run, option, s) is base + s * n_o
             if left_o[lab, o]:
                 bootstrap = 0.0
             else:
-                bootstrap = _row_max(pf, (base + g2[i]) * n_a, n_a)
+                bootstrap = _row_max(pf, (base + g2[i] * n_o) * n_a, n_a)
             target = gain[grow, o] + gamma * bootstrap
-            cell = (base + g[i]) * n_a + a[i]
+            cell = (base + g[i] * n_o) * n_a + a[i]
             old = pf[cell]
             pf[cell] = old + lr * (target - old)
         prow = lab * n_states + next_u[i]

@@ -176,9 +176,14 @@ class BatchedHRMAgent(BatchedQLearningAgent):
                                                   == self._start_state[None, None, :])).any(1)
         n, g = self.n_runs, self.n_ground
         self.controller = np.full((n, g, n_o), self.initial_q, dtype=self.dtype)
-        self.policies = np.full((n, n_o, g, self.n_actions), self.initial_q, dtype=self.dtype)
-        self._pf = self.policies.reshape(-1)
-        self._pv = row_view(self.policies) if n_o else None
+        # stored ground state first, (runs, ground states, options, actions), so that a
+        # step's rows of every option (at g and g2) lie together; ``policies`` is the view
+        # in the single agent's axis order
+        table = np.full((n, g, n_o, self.n_actions), self.initial_q, dtype=self.dtype)
+        #: the option policies, ``(runs, options, ground states, actions)`` (a view).
+        self.policies = table.transpose(0, 2, 1, 3)
+        self._pf = table.reshape(-1)
+        self._pv = row_view(table) if n_o else None
         self._cf_flat = self.controller.reshape(-1)
         self._n_o = n_o
         # per label and option (the start state's columns picked once): whether the option
@@ -189,7 +194,8 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         self._left_o = np.ascontiguousarray(self._left[:, so])
         self._gain_o = np.ascontiguousarray(self._reward[:, so] + np.where(
             self._reached, self.r_max, np.where(self._left_o, self.r_min, 0.0)))
-        self._run_o_g = ((self._runs * n_o)[:, None] + np.arange(n_o)[None, :]) * g
+        # row of (run, option, ground state s): _run_o_g[run, option] + s * n_o
+        self._run_o_g = (self._runs * g * n_o)[:, None] + np.arange(n_o)[None, :]
         # shape_options: each run's shaping term of each option on each label, from the
         # option's start state (runs x labels x options); after a ground termination, -Phi
         self._option_terms: np.ndarray | None = None
@@ -286,7 +292,7 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         plain = option < 0  # no option here: one uniform, a random action
         u = self.streams.peek(2 if epsilon else 1)
         if self._pv is not None:  # there are options
-            rows = (self._runs * self._n_o + np.maximum(option, 0)) * self.n_ground + g
+            rows = (self._runs * self.n_ground + g) * self._n_o + np.maximum(option, 0)
             values = rows_of(self._pv, rows, self.n_actions, self.dtype)
             greedy, several = pick_ties(values, row_max(values), u[:, 1] if epsilon else u[:, 0])
         else:
@@ -403,10 +409,10 @@ class BatchedHRMAgent(BatchedQLearningAgent):
             update = update & active[:, None]
             self._possible = np.where(active[:, None], possible, self._possible)
         n_a = self.n_actions
-        best = row_max(rows_of(pv, self._run_o_g + g2[:, None], n_a, self.dtype))
+        best = row_max(rows_of(pv, self._run_o_g + (g2 * n_o)[:, None], n_a, self.dtype))
         bootstrap = np.where(ended_o, 0.0, best)
         target = gain + self.discount_factor * bootstrap
-        cells = self._run_o_g_a + (g * n_a + a)[:, None]
+        cells = self._run_o_g_a + (g * (n_o * n_a) + a)[:, None]
         old = self._pf.take(cells)
         new = old + self.learning_rate * (target - old)
         self._pf.put(cells, np.where(update, new, old))
