@@ -1,7 +1,8 @@
 """The batched agents' compiled kernels (crm.agents._jit, kernels="numba") against their numpy
 path (kernels="numpy"): the same runs bit for bit -- rewards, episodes and every table --
 for every learner, shaped and unshaped, multi-task and single-task, by steps and by
-episodes; and the choice of kernels: "auto" without numba is numpy, an explicit "numba"
+episodes; the compiled env step (crm.vector._jit) gives the numpy step's transitions; and
+the choice of kernels: "auto" without numba is numpy, an explicit "numba"
 without it names the extra to install."""
 
 from __future__ import annotations
@@ -109,3 +110,29 @@ def test_numba_refuses_float32_tables():
     with pytest.raises(ValueError, match="float64 tables only"):
         BatchedQLearningAgent(make_office_vector(2, "Coffee"), kernels="numba",
                               dtype=np.float32)
+
+
+@pytest.mark.parametrize("world", ["office-multitask", "craft-multitask", "craft-single"])
+def test_the_compiled_env_step_is_the_numpy_step(world):
+    pytest.importorskip("numba")
+    envs = [WORLDS[world](5), WORLDS[world](5)]
+    envs[0].set_kernels("numpy")
+    envs[1].set_kernels("numba")
+    rng = np.random.default_rng(0)
+    for env in envs:
+        env.reset(seed=3)
+    for step in range(400):
+        actions = rng.integers(0, 4, size=5)
+        active = None if step % 3 else rng.random(5) < 0.6  # some steps mask copies
+        a, b = (env.advance(actions, active) for env in envs)
+        for name, x in a._asdict().items():
+            y = getattr(b, name)
+            assert (x is None and y is None) or np.array_equal(x, y), (step, name)
+        assert np.array_equal(envs[0].world.states, envs[1].world.states)
+        assert np.array_equal(envs[0].machine_index, envs[1].machine_index)
+        assert np.array_equal(envs[0].episode_steps, envs[1].episode_steps)
+    assert (envs[0].kernels, envs[1].kernels) == ("numpy", "numba")
+    obs = [env.step(np.ones(5, dtype=np.int64))[0] for env in envs]  # Gymnasium's step too
+    assert np.array_equal(*obs)
+    with pytest.raises(ValueError, match="outside"):  # the numpy path's errors
+        envs[1].advance(np.full(5, 7))

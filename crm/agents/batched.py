@@ -44,7 +44,6 @@ from typing import Any, NamedTuple, overload
 import numpy as np
 
 from crm._compat import old_learn_budget
-from crm._extras import require
 from crm.agents.tabular import History
 from crm.automaton.machine import Machine
 from crm.errors import CRMError, ObservationError
@@ -55,62 +54,17 @@ from crm.vector.crossproduct import (
     evaluate_reward,
     potential_table,
 )
+from crm.vector.kernels import select_kernels
 from crm.vector.streams import CopyStreams
 from crm.vector.world import BatchedWorld
 
-__all__ = ["KERNELS", "BatchedCounterfactualQLearningAgent", "BatchedHistory",
-           "BatchedQLearningAgent", "select_kernels"]
-
-#: the values of the batched agents' ``kernels=`` argument.
-KERNELS = ("auto", "numpy", "numba")
-
-
-def select_kernels(kernels: str = "auto", dtype: Any = np.float64) -> str:
-    """Which per-step kernels a batched agent runs: ``"numba"`` (compiled loops,
-    :mod:`crm.agents._jit`, the extra ``crm-rl[fast]``) or ``"numpy"`` (array operations).
-
-    Both give the same runs, bit for bit (Q tables included). ``"auto"`` takes numba when it
-    is installed and the tables are float64 (the compiled loops are float64 only).
-
-    Args:
-        kernels: ``"auto"``, ``"numpy"`` or ``"numba"``.
-        dtype: the agent's table dtype.
-
-    Returns:
-        ``"numba"`` or ``"numpy"``.
-
-    Raises:
-        ValueError: an unknown choice, or ``"numba"`` with tables that are not float64.
-        MissingExtraError: ``"numba"`` asked for, and numba is not installed.
-
-    Example:
-        >>> select_kernels("numpy"), select_kernels("auto", np.float32)
-        ('numpy', 'numpy')
-    """
-    if kernels not in KERNELS:
-        raise ValueError(f"kernels must be one of {', '.join(map(repr, KERNELS))}, got "
-                         f"{kernels!r}")
-    if kernels == "numpy":
-        return "numpy"
-    float64 = np.dtype(dtype) == np.float64
-    if kernels == "numba":
-        require("kernels='numba' (the batched agents' compiled loops)", "fast", "numba")
-        if not float64:
-            raise ValueError(f"kernels='numba' runs float64 tables only, got dtype "
-                             f"{np.dtype(dtype)}: use dtype=np.float64 or kernels='numpy'")
-        return "numba"
-    if not float64:
-        return "numpy"
-    try:
-        importlib.import_module("numba")
-    except ImportError:
-        return "numpy"
-    return "numba"
-
+__all__ = ["BatchedCounterfactualQLearningAgent", "BatchedHistory", "BatchedQLearningAgent"]
 
 def _jit_module(kernels: str) -> ModuleType | None:
     """The compiled kernels' module, for ``kernels="numba"``."""
     return importlib.import_module("crm.agents._jit") if kernels == "numba" else None
+
+
 
 
 @dataclass(frozen=True)
@@ -338,7 +292,9 @@ class BatchedQLearningAgent:
             further grows every table, as the single agent's table grows.
         kernels: the per-step kernels: ``"numba"`` (compiled loops; ``pip install
             "crm-rl[fast]"``), ``"numpy"``, or ``"auto"`` (numba when installed, see
-            :func:`select_kernels`). The runs are the same, bit for bit, with either.
+            :func:`~crm.vector.select_kernels`), for the agent and its env's steps
+            (:meth:`~crm.vector.VectorCrossProduct.set_kernels`). The runs are the same, bit
+            for bit, with either.
 
     Raises:
         TypeError: ``env`` is not a vector cross-product.
@@ -401,9 +357,11 @@ class BatchedQLearningAgent:
         self.space: ConfigurationSpace = ConfigurationSpace(self.machine, max_counter)
         self.n_ground: int = int(n_states)
         self.dtype: np.dtype = np.dtype(dtype)
-        #: the per-step kernels in use, ``"numba"`` or ``"numpy"`` (:func:`select_kernels`).
+        #: the per-step kernels in use, ``"numba"`` or ``"numpy"``
+        #: (:func:`~crm.vector.select_kernels`).
         self.kernels: str = select_kernels(kernels, self.dtype)
         self._jit: ModuleType | None = _jit_module(self.kernels)
+        env.set_kernels(self.kernels)
         self._init_tables()
         self._set_shaping(shaping)
         self._build()

@@ -9,7 +9,8 @@
   world with a tabular model, and :func:`tabular_labelling`;
 * :mod:`crm.vector.configurations` -- dense ids of machine configurations and per-label
   transition tables;
-* :mod:`crm.vector.streams` -- one seeded random stream per copy, drawn as arrays.
+* :mod:`crm.vector.streams` -- one seeded random stream per copy, drawn as arrays;
+* :mod:`crm.vector.kernels` -- numpy or numba (compiled) per-step kernels.
 
 The batched tabular learners are in :mod:`crm.agents.batched` and
 :mod:`crm.agents.batched_hrm`; the batched example worlds in :mod:`gridworlds.batched`.
@@ -24,11 +25,13 @@ from crm.vector.crossproduct import (
     VectorTransition,
     batched_reward,
 )
+from crm.vector.kernels import KERNELS, select_kernels
 from crm.vector.streams import CopyStreams
 from crm.vector.tabular import TabularWorld, TransitionLabelling, tabular_labelling
 from crm.vector.world import BatchedLabellingFunction, BatchedWorld, GroundStep, TableLabelling
 
 __all__ = [
+    "KERNELS",
     "BatchedLabellingFunction",
     "BatchedWorld",
     "ConfigurationSpace",
@@ -44,5 +47,6 @@ __all__ = [
     "VectorMultiTaskCrossProduct",
     "VectorTransition",
     "batched_reward",
+    "select_kernels",
     "tabular_labelling",
 ]

@@ -48,7 +48,8 @@ from crm.automaton.machine import Machine
 from crm.errors import LabellingError, MachineDefinitionError, ObservationError
 from crm.label import LabellingFunction, check_vocabulary
 from crm.vector.configurations import ConfigurationSpace
-from crm.vector.world import check_world
+from crm.vector.kernels import select_kernels
+from crm.vector.world import TableLabelling, check_world
 
 __all__ = [
     "SingleCopy",
@@ -342,6 +343,9 @@ class VectorCrossProduct(VectorEnv):
         self.reward_shaping: Any = None
         self._potentials: _Potentials | None = None  # the shaping's arrays, when installed
         self._cf_cache: tuple | None = None
+        self._kernels = "auto"  # see set_kernels; resolved on the first step
+        self._step_kernel: tuple | None = None
+        self._step_ready = False
 
     # ------------------------------------------------------------------ configuration
 
@@ -514,8 +518,101 @@ class VectorCrossProduct(VectorEnv):
             self._start(done)
         return t
 
+    def set_kernels(self, kernels: str = "auto") -> None:
+        """Choose the per-step kernels: ``"numba"`` (one compiled loop for the common case
+        of a :class:`~crm.vector.TabularWorld`, a :class:`~crm.vector.TableLabelling`, a
+        reward machine with constant rewards and no installed shaping), ``"numpy"``, or
+        ``"auto"`` (numba when installed; the default). The steps are the same either way,
+        value for value; a batched agent sets its own choice on its env.
+
+        Raises:
+            ValueError: an unknown choice.
+            MissingExtraError: ``"numba"`` without numba installed.
+
+        Example:
+            >>> from gridworlds.batched import make_office_vector
+            >>> env = make_office_vector(2, "Coffee")
+            >>> env.set_kernels("numpy")
+        """
+        self._kernels = select_kernels(kernels)
+        self._step_ready = False
+
+    @property
+    def kernels(self) -> str:
+        """The kernels of :meth:`advance` and :meth:`step`: ``"numba"`` where the compiled
+        step applies to this env (see :meth:`set_kernels`; an installed shaping runs numpy),
+        else ``"numpy"``.
+        """
+        if not self._step_ready:
+            self._prepare_step_kernel()
+        return "numba" if self._step_kernel is not None and self._potentials is None else (
+            "numpy")
+
+    def _prepare_step_kernel(self) -> None:
+        """The compiled step's arguments (fixed per env), or ``None`` for the numpy path."""
+        from crm.vector.tabular import TabularWorld
+
+        self._step_ready = True
+        self._step_kernel = None
+        world, lf = self.world, self.lf
+        if (select_kernels(self._kernels) != "numba" or self._nc or self._has_callables
+                or self._label_of is None
+                or not isinstance(world, TabularWorld) or type(world).step is not (
+                    TabularWorld.step)
+                or not isinstance(lf, TableLabelling) or type(lf).__call__ is not (
+                    TableLabelling.__call__)):
+            return
+        from crm.vector import _jit
+
+        machine = self.machine
+        self._step_kernel = (
+            _jit.tabular_step, world._next_flat, world._n_actions,
+            np.ascontiguousarray(lf.table, dtype=np.int64), self._label_of,
+            np.ascontiguousarray(self._table, dtype=np.int64),
+            np.ascontiguousarray(machine.edge_target, dtype=np.int64),
+            np.ascontiguousarray(machine.edge_reward, dtype=np.float64),
+            np.ascontiguousarray(machine.edge_terminal, dtype=bool),
+            -1 if self.max_steps is None else self.max_steps,
+            np.ones(self.num_envs, dtype=bool))
+
+    def _compiled_transition(self, actions: Any, active: np.ndarray | None
+                             ) -> VectorTransition | None:
+        """:meth:`_transition` by the compiled kernel, or ``None`` where the numpy path
+        must run (it raises the errors).
+        """
+        assert self._step_kernel is not None
+        (kernel, next_flat, n_actions, lf_table, label_of, table, edge_target, edge_reward,
+         edge_terminal, max_steps, all_on) = self._step_kernel
+        actions = np.asarray(actions)
+        n = self.num_envs
+        if actions.shape != (n,) or actions.dtype.kind not in "iu":
+            return None
+        world = self.world
+        states = world.states
+        u = self._u
+        (error, next_states, events, labels, edges, next_u, rewards, terminated, truncated,
+         u_after, steps_after) = kernel(
+            states, actions, self._action_start, n_actions, next_flat, lf_table, label_of, u,
+            table, edge_target, edge_reward, edge_terminal, self._steps, max_steps,
+            all_on if active is None else active, active is not None)
+        if error:
+            return None
+        world.states = next_states
+        self._u = next_u if active is None else u_after
+        self._steps = steps_after
+        c = self._c
+        return VectorTransition(states, actions, next_states, events, labels, u, c, next_u, c,
+                                edges, rewards, rewards, terminated, truncated,
+                                np.zeros(n, dtype=bool), np.zeros(n), self._tasks(), active)
+
     def _transition(self, actions: Any, active: np.ndarray | None) -> VectorTransition:
         """Step the copies in ``active`` (all when None); update the machine, not reset."""
+        if not self._step_ready:
+            self._prepare_step_kernel()
+        if self._step_kernel is not None and self._potentials is None:
+            t = self._compiled_transition(actions, active)
+            if t is not None:
+                return t
         actions = np.asarray(actions)
         n = self.num_envs
         if actions.shape != (n,) or not np.issubdtype(actions.dtype, np.integer):
