@@ -6,6 +6,7 @@ Run by hand (not a test)::
     python benchmarks/bench_batched.py                  # (a) throughput, (b) memory
     python benchmarks/bench_batched.py --sizes 1,64     # fewer batch sizes
     python benchmarks/bench_batched.py --agreement      # (c) statistical agreement (long)
+    python benchmarks/bench_batched.py --kernels numpy  # the numpy kernels (default: auto)
 
 (a) Env steps per second, in one process, the sides alternating within each repeat
     (medians and IQR over ``--repeats`` paired repeats), on OfficeWorld's coffee-and-mail
@@ -152,8 +153,9 @@ def single_steps(env, steps: int, seed: int, published: bool = False) -> float:
     return steps / (time.process_time() - t0)
 
 
-def batched_steps(env, steps: int, seed: int, how: str) -> float:
+def batched_steps(env, steps: int, seed: int, how: str, kernels: str = "auto") -> float:
     """Env steps/s of N copies: ``world`` (world + labels), ``advance`` or ``step``."""
+    env.set_kernels(kernels)
     n = env.num_envs
     rng = np.random.default_rng(seed)
     actions = rng.integers(0, 4, size=(steps, n))
@@ -198,10 +200,14 @@ def single_learner(world: str, steps: int, seed: int, published: bool) -> float:
     return steps / (time.process_time() - t0)
 
 
-def batched_learner(world: str, n: int, steps: int, seed: int) -> tuple[float, int]:
+def batched_learner(world: str, n: int, steps: int, seed: int, kernels: str = "auto"
+                    ) -> tuple[float, int]:
     dtype = np.float32 if world == "craft" and n > 1024 else np.float64
+    if dtype != np.float64 and kernels == "numba":
+        kernels = "auto"  # the agent's compiled loops are float64 only; the env's step runs
     agent = BatchedCounterfactualQLearningAgent(WORLDS[world]["vector"](n),
-                                                seeds=range(seed, seed + n), dtype=dtype)
+                                                seeds=range(seed, seed + n), dtype=dtype,
+                                                kernels=kernels)
     agent.learn(total_timesteps=min(50, steps), record_rewards=False)  # warm the caches
     t0 = time.process_time()
     agent.learn(total_timesteps=steps, record_rewards=False)
@@ -235,9 +241,9 @@ def bench(args) -> None:
                 steps = max(20, min(args.steps, args.budget // n))
                 env = WORLDS[world]["vector"](n)
                 for how in ("world", "advance", "step"):
-                    batched[n][how].append(batched_steps(env, steps, seed, how))
+                    batched[n][how].append(batched_steps(env, steps, seed, how, args.kernels))
                 rate, memory[n] = batched_learner(world, n, max(20, min(
-                    args.learn_steps, args.budget // (4 * n))), seed)
+                    args.learn_steps, args.budget // (4 * n))), seed, args.kernels)
                 batched[n]["cql"].append(rate)
             print(f"  {world}: repeat {repeat + 1}/{args.repeats} done", file=sys.stderr,
                   flush=True)
@@ -311,6 +317,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="copy-steps per batched run (steps = budget / N)")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--kernels", choices=("auto", "numpy", "numba"), default="auto",
+                        help="the batched engine's kernels (bench_kernels.py compares them)")
     parser.add_argument("--agreement", action="store_true", help="run (c) instead")
     parser.add_argument("--agreement-steps", type=int, default=100_000)
     args = parser.parse_args(argv)

@@ -17,7 +17,8 @@ repeats and the paired ratio. Both sides' Q tables are compared after each repea
 (``np.array_equal``): a difference stops the script.
 
 ``--compile``: in fresh processes, the first ``learn`` call of a small batch of every family
-with numba's on-disk cache cleared (the compile cost) and again with the cache warm.
+(wall time, numba's import included in the first) with numba's on-disk cache cleared (the
+compile cost) and again with the cache warm.
 """
 
 from __future__ import annotations
@@ -136,15 +137,17 @@ print(" ".join(f"{x:.2f}" for x in out))
 
 
 def compile_cost(args) -> None:
-    jit_dir = Path(batched.__file__).parent / "__pycache__"
+    root = Path(batched.__file__).parents[1]  # crm/
+    jit_dirs = [root / "agents" / "__pycache__", root / "vector" / "__pycache__"]
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     print("| numba cache | QL first learn (s) | CRM | HRM |")
     print("|---|---:|---:|---:|")
     for _ in range(args.repeats):
         for label in ("cold", "warm"):
-            if label == "cold":  # numba's cache files of crm/agents/_jit.py
-                for f in jit_dir.glob("_jit.*.nb[ci]"):
-                    f.unlink()
+            if label == "cold":  # numba's cache files of crm/agents/_jit.py, crm/vector/_jit.py
+                for jit_dir in jit_dirs:
+                    for f in jit_dir.glob("_jit.*.nb[ci]"):
+                        f.unlink()
             line = subprocess.run([sys.executable, "-c", _COMPILE], env=env, check=True,
                                   capture_output=True, text=True).stdout.split()
             print(f"| {label} | " + " | ".join(line) + " |", flush=True)

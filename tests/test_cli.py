@@ -4,6 +4,7 @@ conftest.py)."""
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import os
 import re
@@ -188,3 +189,24 @@ def test_run_office_jair_on_two_workers_gives_the_same_curves(tmp_path):
         == [(("office", "office-single"), ("crm-rs",)), (("office", "office-single"), ("ql",))]
     assert all(b["runs"] == 4 for b in record["batches"])
     assert cli.main([*common, "--workers", "0", "--out", str(tmp_path / "bad")]) == 2
+
+
+def test_run_office_jair_kernels_give_the_same_curves(tmp_path, monkeypatch, capsys):
+    common = ["run", "office-jair", "--methods", "crm,hrm-rs", "--seeds", "2", "--steps",
+              "1500", "--no-progress"]
+    if importlib.util.find_spec("numba") is not None:
+        for kernels in ("numpy", "numba"):
+            assert cli.main([*common, "--kernels", kernels,
+                             "--out", str(tmp_path / kernels)]) == 0
+            record = json.loads((tmp_path / kernels / "run.json").read_text())
+            assert record["kernels"] == kernels
+        names = sorted(p.name for p in (tmp_path / "numpy").glob("*.txt"))
+        assert len(names) == 4
+        for name in names:
+            assert (tmp_path / "numba" / name).read_text() == (
+                tmp_path / "numpy" / name).read_text()
+    monkeypatch.setitem(sys.modules, "numba", None)  # numba not installed
+    capsys.readouterr()
+    assert cli.main([*common, "--kernels", "numba", "--out", str(tmp_path / "missing")]) != 0
+    assert 'pip install "crm-rl[fast]"' in capsys.readouterr().err
+    assert not (tmp_path / "missing").exists()  # refused before anything ran
