@@ -21,8 +21,9 @@ from crm.errors import MissingExtraError
 
 ROOT = Path(__file__).resolve().parents[1]
 DEEP = ("torch", "stable_baselines3", "pymunk", "rich")
-#: what ``pip install crm-rl`` leaves out: the deep track and the extra ``experiments``
-LIGHT = (*DEEP, "scipy", "pandas", "optuna", "rliable", "ray", "minigrid")
+#: what ``pip install crm-rl`` leaves out: the deep track, the extra ``experiments`` and numba
+#: (the extra ``fast``)
+LIGHT = (*DEEP, "scipy", "pandas", "optuna", "rliable", "ray", "minigrid", "numba")
 
 
 def _run_without(modules: tuple[str, ...], code: str) -> subprocess.CompletedProcess:
@@ -93,7 +94,8 @@ def test_extras_in_pyproject():
                                                         for d in extras["deep"]}
     dev = " ".join(extras["dev"])
     assert "jupyterlab" in dev  # `jupyter lab notebooks/`, the notebooks README's command
-    for extra in ("deep", "minigrid", "experiments"):
+    assert "numba" not in base and any(d.startswith("numba") for d in extras["fast"])
+    for extra in ("deep", "minigrid", "experiments", "fast"):
         assert extra in dev.split("crm-rl[")[1].split("]")[0].split(","), extra
 
 
