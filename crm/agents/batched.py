@@ -65,11 +65,10 @@ from crm.vector.world import BatchedWorld
 
 __all__ = ["BatchedCounterfactualQLearningAgent", "BatchedHistory", "BatchedQLearningAgent"]
 
+
 def _jit_module(kernels: str) -> ModuleType | None:
-    """The compiled kernels' module, for ``kernels="numba"``."""
+    """The compiled kernels' module (:mod:`crm.agents._jit`), for ``kernels="numba"``."""
     return importlib.import_module("crm.agents._jit") if kernels == "numba" else None
-
-
 
 
 @dataclass(frozen=True)

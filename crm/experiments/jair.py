@@ -1042,7 +1042,7 @@ class JairExperiment:
             return 2
         kernels = getattr(args, "kernels", "auto")
         if args.engine == "batched":
-            from crm.agents.batched import select_kernels
+            from crm.vector import select_kernels
 
             kernels = select_kernels(kernels)  # MissingExtraError now, not in a worker
         args.out.mkdir(parents=True, exist_ok=True)
