@@ -52,11 +52,17 @@ def train(family, world, kernels, episodes=None, **kwargs):
     shaping = [potential if r % 2 else None for r in range(n)]  # every other run shaped
     agent = AGENTS[family](env, seeds=range(10, 10 + n), shaping=shaping, kernels=kernels,
                            initial_q=1.0, **kwargs)
+    agent.histories = []
     if episodes:
         agent.learn(total_episodes=episodes)
+        agent.histories.append(agent.history)
+        agent.learn(total_episodes=episodes, record_rewards=False)
     else:
         agent.learn(total_timesteps=800)
-        agent.learn(total_timesteps=300)  # a second call goes on from the first
+        agent.histories.append(agent.history)
+        # a second call goes on from the first; without rewards (the JAIR runs' setting)
+        agent.learn(total_timesteps=300, record_rewards=False)
+    agent.histories.append(agent.history)
     return agent
 
 
@@ -64,10 +70,13 @@ def assert_same(a, b):
     assert (a.kernels, b.kernels) == ("numpy", "numba")
     for x, y in zip(tables(a), tables(b)):
         assert np.array_equal(x, y)
-    ha, hb = a.history, b.history
-    for name in ("rewards", "task_rewards", "episode_run", "episode_end", "episode_return",
-                 "episode_unshaped_return", "episode_length", "run_steps"):
-        assert np.array_equal(getattr(ha, name), getattr(hb, name)), name
+    for ha, hb in zip(a.histories, b.histories, strict=True):
+        for name in ("rewards", "task_rewards", "episode_run", "episode_end",
+                     "episode_return", "episode_unshaped_return", "episode_length",
+                     "run_steps"):
+            x, y = getattr(ha, name), getattr(hb, name)
+            assert (x is None and y is None) or np.array_equal(x, y), name
+    assert a.histories[-1].rewards is None and len(a.histories[-1].episode_run)
     assert np.array_equal(a.evaluate(2, seed=0).episode_length,
                           b.evaluate(2, seed=0).episode_length)
 

@@ -280,3 +280,59 @@ def hrm_learn_options(pf, g, a, g2, labels, next_u, start_of, possible, left_o, 
         prow = lab * n_states + next_u[i]
         for s in range(n_starts):
             possible[i, s] = possible_next[prow, s]
+
+
+# ----------------------------------------------------------------------------- per-step glue
+
+
+@njit(cache=True)
+def shaped_rewards(unshaped, phi, phi_rows, u, next_u, ground_terminated, gamma):
+    """Reward machines' shaped rewards (``BatchedQLearningAgent._rewards``): ``unshaped +
+    (gamma * Phi(next) - Phi(now))`` per run, ``Phi(next)`` 0 after a ground termination.
+    """
+    n = len(u)
+    out = np.empty(n)
+    for i in range(n):
+        now = phi[phi_rows[i] + u[i]]
+        after = 0.0 if ground_terminated[i] else phi[phi_rows[i] + next_u[i]]
+        out[i] = unshaped[i] + (gamma[i] * after - now)
+    return out
+
+
+@njit(cache=True)
+def tally(ret, unshaped, length, taken, r, task_r, active, has_active, terminated, truncated):
+    """``learn``'s per-step sums, in place (returns, unshaped returns, lengths, steps
+    taken; inactive runs add 0), and the runs whose episode ended: ``(any, done)``.
+    """
+    n = len(ret)
+    done = np.empty(n, dtype=np.bool_)
+    any_done = False
+    for i in range(n):
+        on = (not has_active) or active[i]
+        ret[i] = ret[i] + (r[i] if on else 0.0)
+        unshaped[i] = unshaped[i] + (task_r[i] if on else 0.0)
+        if on:
+            length[i] += 1
+            taken[i] += 1
+        d = terminated[i] or truncated[i]
+        done[i] = d
+        any_done |= d
+    return any_done, done
+
+
+@njit(cache=True)
+def hrm_accumulate(acc, disc, running, active, has_active, r, gamma, k, k2, terminated,
+                   closing):
+    """The running options' discounted reward and discount (``BatchedHRMAgent._learn``), in
+    place, and the runs whose option ends now (``closing``, in place); returns whether any.
+    """
+    any_closing = False
+    for i in range(len(acc)):
+        on = running[i] and ((not has_active) or active[i])
+        if on:
+            acc[i] = acc[i] + disc[i] * r[i]
+            disc[i] = disc[i] * gamma
+        c = on and (k2[i] != k[i] or terminated[i])
+        closing[i] = c
+        any_closing |= c
+    return any_closing

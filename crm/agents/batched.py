@@ -482,6 +482,10 @@ class BatchedQLearningAgent:
         """The rewards the runs learn from: the machine's, shaped per run."""
         if self._phi is None:
             return t.unshaped_rewards
+        if self.machine.n_counters == 0 and self._jit is not None:
+            return self._jit.shaped_rewards(t.unshaped_rewards, self._phi_flat, self._phi_rows,
+                                            t.u, t.next_u, t.ground_terminated,
+                                            self._phi_gamma)
         if self.machine.n_counters == 0:  # a configuration is its state: one take each
             flat, rows = self._phi_flat, self._phi_rows
             now = flat.take(rows + t.u)
@@ -570,26 +574,32 @@ class BatchedQLearningAgent:
             if learn:
                 self._learn(g, k, a, r, g2, k2, tr, active)
             t_step += 1
-            if active is not None:
-                r = np.where(active, r, 0.0)
-                taken += active
+            if self._jit is not None and not record_rewards:  # the sums, compiled
+                any_done, done = self._jit.tally(ret, unshaped, length, taken, r,
+                                                 tr.unshaped_rewards, *_mask(active, n),
+                                                 tr.terminated, tr.truncated)
             else:
-                taken += 1
-            task_r = tr.unshaped_rewards if active is None else np.where(
-                active, tr.unshaped_rewards, 0.0)
-            if rewards is not None:
-                rewards[:, t_step - 1] = r
-            elif record_rewards:
-                reward_list.append(r)
-            if task_rewards is not None:
-                task_rewards[:, t_step - 1] = task_r
-            elif shaped:
-                task_list.append(task_r)
-            ret += r
-            unshaped += task_r
-            length += 1 if active is None else active
-            done = tr.terminated | tr.truncated
-            if done.any():
+                if active is not None:
+                    r = np.where(active, r, 0.0)
+                    taken += active
+                else:
+                    taken += 1
+                task_r = tr.unshaped_rewards if active is None else np.where(
+                    active, tr.unshaped_rewards, 0.0)
+                if rewards is not None:
+                    rewards[:, t_step - 1] = r
+                elif record_rewards:
+                    reward_list.append(r)
+                if task_rewards is not None:
+                    task_rewards[:, t_step - 1] = task_r
+                elif shaped:
+                    task_list.append(task_r)
+                ret += r
+                unshaped += task_r
+                length += 1 if active is None else active
+                done = tr.terminated | tr.truncated
+                any_done = bool(done.any())
+            if any_done:
                 ended = np.flatnonzero(done)
                 tasks = None if tr.tasks is None else tr.tasks[ended]
                 log.add(ended, t_step, ret[ended], unshaped[ended], length[ended], tasks)

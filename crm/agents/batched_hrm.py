@@ -347,6 +347,14 @@ class BatchedHRMAgent(BatchedQLearningAgent):
             self._last = (np.where(active, g2, self._last[0]),
                           np.where(active, k2, self._last[1]))
             running = active & self._running
+        if self._hrm_jit:  # the sums in place, compiled
+            assert self._jit is not None
+            closing = np.empty(self.n_runs, dtype=bool)
+            if self._jit.hrm_accumulate(self._acc, self._disc, self._running,
+                                        *_mask(active, self.n_runs), r, self.discount_factor,
+                                        k, k2, t.terminated, closing):
+                self._close(closing, g2, k2, t.terminated)
+            return
         acc = self._acc + self._disc * r
         disc = self._disc * self.discount_factor
         self._acc = np.where(running, acc, self._acc)
