@@ -336,3 +336,32 @@ def hrm_accumulate(acc, disc, running, active, has_active, r, gamma, k, k2, term
         closing[i] = c
         any_closing |= c
     return any_closing
+
+
+@njit(cache=True)
+def hrm_close(closing, option, acc, disc, terminated, n_opts, opts, k2, g2, start_g, cf,
+              runs_g, n_o, lr, running):
+    """The controller's SMDP update of the options that end (``BatchedHRMAgent._close``):
+    ``target = acc (+ disc * max over the options of k2 at g2, unless terminated)``, in place
+    on ``cf`` (the flat controller); the closing runs stop running (``running``, in place).
+    """
+    for i in range(len(closing)):
+        if not closing[i]:
+            continue
+        o = option[i]
+        if o >= 0:
+            target = acc[i]
+            kk = k2[i]
+            width = n_opts[kk]
+            if not terminated[i] and width > 0:
+                row = (runs_g[i] + g2[i]) * n_o
+                best = cf[row + opts[kk, 0]]
+                for c in range(1, width):
+                    v = cf[row + opts[kk, c]]
+                    if v > best:
+                        best = v
+                target = target + disc[i] * best
+            cell = (runs_g[i] + start_g[i]) * n_o + o
+            old = cf[cell]
+            cf[cell] = old + lr * (target - old)
+        running[i] = False

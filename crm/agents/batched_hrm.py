@@ -430,6 +430,13 @@ class BatchedHRMAgent(BatchedQLearningAgent):
         """The controller's SMDP update of the options that end (bootstrap unless
         terminated).
         """
+        if self._hrm_jit:
+            assert self._jit is not None
+            self._jit.hrm_close(closing, self._option, self._acc, self._disc, terminated,
+                                self._n_opts, self._opts_c, k2, g2, self._start_g,
+                                self._cf_flat, self._runs_g, self._n_o, self.learning_rate,
+                                self._running)
+            return
         update = closing & (self._option >= 0)
         if update.any() and self._n_o:
             target = self._acc.copy()
