@@ -308,7 +308,20 @@ def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | No
 def write_record(study, path: str | Path) -> None:
     """Write :func:`describe` of ``study`` to ``path`` atomically (a unique temporary file,
     then a rename: a reader, or a second worker writing at the same time, never sees half a
-    file). Nothing is written before the study has a finished trial."""
+    file). Nothing is written before the study has a finished trial.
+
+    Example:
+        >>> import json, tempfile, optuna
+        >>> study = optuna.create_study(direction="maximize")
+        >>> study.add_trial(optuna.trial.create_trial(
+        ...     params={"learning_rate": 1e-3}, value=0.5, distributions={
+        ...         "learning_rate": optuna.distributions.FloatDistribution(1e-4, 1e-2)}))
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     write_record(study, Path(tmp) / "study.json")
+        ...     record = json.loads((Path(tmp) / "study.json").read_text())
+        >>> record["best"]
+        {'number': 0, 'value': 0.5, 'overrides': {'learning_rate': 0.001}}
+    """
     import optuna
 
     finished = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
@@ -435,7 +448,19 @@ def best_overrides(study) -> dict[str, Any]:
 
 
 def describe(study) -> Mapping[str, Any]:
-    """The study as plain data (for the committed record): settings, trials, best."""
+    """The study as plain data (for the committed record): settings, trials, best.
+
+    Example:
+        >>> import optuna
+        >>> study = optuna.create_study(direction="maximize")
+        >>> study.set_user_attr("steps", 1000)
+        >>> study.add_trial(optuna.trial.create_trial(
+        ...     params={"net_width": 64}, value=1.5, intermediate_values={1: 1.0, 2: 2.0},
+        ...     distributions={"net_width": optuna.distributions.CategoricalDistribution([64])}))
+        >>> record = describe(study)
+        >>> record["attrs"], record["trials"][0]["intermediate"], record["best"]["overrides"]
+        ({'steps': 1000}, {1: 1.0, 2: 2.0}, {'net_arch': [64, 64]})
+    """
     trials = [{"number": t.number, "state": t.state.name, "value": t.value, "params": t.params,
                "intermediate": dict(t.intermediate_values),
                "seconds": (round(t.duration.total_seconds(), 1) if t.duration is not None
