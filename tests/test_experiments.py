@@ -441,6 +441,31 @@ def test_a_study_resumes_from_its_committed_record_without_the_sqlite_cache(tmp_
                   storage=f"sqlite:///{tmp_path / 'other.db'}", record=record)
 
 
+def test_a_worker_whose_trial_another_process_finished_goes_on(tmp_path, monkeypatch):
+    """Two processes can pop the same enqueued trial from a SQLite study; the one that
+    finishes second must take the next trial, not die (which failed a whole tuning stage)."""
+    pytest.importorskip("optuna")
+    from crm.experiments import tune
+
+    objective, url = tune._objective, f"sqlite:///{tmp_path / 'study.db'}"
+
+    def raced(*args):
+        inner = objective(*args)
+
+        def run(trial):
+            value = inner(trial)
+            if trial.number == 0:  # "another process" finishes this trial first
+                trial.study.tell(trial.number, value)
+            return value
+        return run
+
+    monkeypatch.setattr(tune, "_objective", raced)
+    study = tune.tune("puck-crm", "CounterfactualTD3", trials=3, steps=32, evaluation=TINY,
+                      storage=url)
+    states = [t.state.name for t in study.trials]
+    assert states == ["COMPLETE"] * 3  # trial 0 once, then the missing two
+
+
 @pytest.mark.xdist_group("ray")  # one local Ray runtime at a time on a small machine
 def test_ray_tune_works_on_the_same_sqlite_study(tmp_path):
     pytest.importorskip("ray")

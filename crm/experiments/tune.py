@@ -25,6 +25,7 @@ import dataclasses
 import json
 import math
 import os
+import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -181,9 +182,24 @@ def _tune_worker(args: dict[str, Any]) -> None:
     callbacks: list[Callable] = [stop]
     if args.get("record"):
         callbacks.append(lambda study, trial: write_record(study, args["record"]))
-    study.optimize(_objective(case, args["algo"], args["steps"], args["seeds"],
-                              Evaluation(**args["evaluation"]), args["metric"], args["variant"]),
-                   n_trials=args["trials"], callbacks=callbacks, catch=())
+    objective = _objective(case, args["algo"], args["steps"], args["seeds"],
+                           Evaluation(**args["evaluation"]), args["metric"], args["variant"])
+    # a worker other than the first waits until the first has taken the enqueued trials:
+    # SQLite has no row locks, so two processes asking at once can both pop the same one
+    deadline = time.monotonic() + 120
+    while (args.get("waits_for_queue") and time.monotonic() < deadline
+           and study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.WAITING,))):
+        time.sleep(0.2)
+    finished = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+    while len(study.get_trials(deepcopy=False, states=finished)) < args["trials"]:
+        try:
+            study.optimize(objective, n_trials=args["trials"], callbacks=callbacks, catch=())
+            return
+        except ValueError as exc:
+            # the trial this process ran was finished by another one that popped it too:
+            # its result is in the study, so take the next trial instead of dying
+            if "Cannot tell a" not in str(exc):
+                raise
 
 
 def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | None = None,
@@ -283,7 +299,8 @@ def tune(case: int | str | CaseStudy, algo: str, trials: int, *, steps: int | No
             import multiprocessing as mp
 
             ctx = mp.get_context("spawn")
-            procs = [ctx.Process(target=_tune_worker, args=({**args, "seed": seed + i},))
+            procs = [ctx.Process(target=_tune_worker,
+                                 args=({**args, "seed": seed + i, "waits_for_queue": i > 0},))
                      for i in range(workers)]
             for p in procs:
                 p.start()
