@@ -466,6 +466,30 @@ def test_a_worker_whose_trial_another_process_finished_goes_on(tmp_path, monkeyp
     assert states == ["COMPLETE"] * 3  # trial 0 once, then the missing two
 
 
+def test_the_untrained_point_is_not_reported_to_the_pruner(tmp_path, monkeypatch):
+    """Optuna's median pruner compares a trial's best report so far; a report of the
+    untrained policy (a random return) would shield a bad trial from pruning for good, as it
+    did in case 1's DQN study (none of 13 trials pruned)."""
+    pytest.importorskip("optuna")
+    from crm.experiments import tune
+
+    reported = []
+
+    def fake_train(spec, on_eval=None, **kw):
+        for v in (1000.0, -5.0, -4.0):  # a lucky untrained point, then two trained ones
+            on_eval({spec_metric: v})
+
+    spec_metric = "return_mean"
+    monkeypatch.setattr(tune, "train_run", fake_train)
+    monkeypatch.setattr("optuna.trial.Trial.report",
+                        lambda self, value, step: reported.append((step, value)))
+    monkeypatch.setattr("optuna.trial.Trial.should_prune", lambda self: False)
+    study = tune.tune("puck-rm", "DQN", trials=1, steps=32, evaluation=TINY,
+                      metric=spec_metric, storage=f"sqlite:///{tmp_path / 's.db'}")
+    assert reported == [(2, -5.0), (3, -4.5)]  # the trained points' running mean only
+    assert study.trials[0].value == pytest.approx((1000 - 5 - 4) / 3)  # the value: every point
+
+
 @pytest.mark.xdist_group("ray")  # one local Ray runtime at a time on a small machine
 def test_ray_tune_works_on_the_same_sqlite_study(tmp_path):
     pytest.importorskip("ray")

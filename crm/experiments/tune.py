@@ -4,11 +4,12 @@ standard agent and its counterfactual version.
 :func:`tune` runs an Optuna study (TPE sampler, a median pruner over the evaluation points,
 as RL Zoo does) whose trials are short runs of the case study on seeds the final sweeps never
 use. A trial's value is the mean of the tuning metric over the run's evaluation points (the
-area under its learning curve, which rewards learning fast and ending high); it is reported
-after every evaluation point, so that a trial below the median of earlier trials at the same
-point is stopped early. The study lives in an Optuna RDB storage (a SQLite file by default),
-so several processes (``workers``) or machines can work on one study: each asks the storage
-for the next trial until the study holds ``trials`` finished ones. The first trial of a new
+area under its learning curve, which rewards learning fast and ending high); the mean of
+the points after the untrained one is reported after every evaluation point, so that a trial
+whose best report is below the median of earlier trials at the same point is stopped early.
+The study lives in an Optuna RDB storage (a SQLite file by default), so several processes
+(``workers``) or machines can work on one study: each asks the storage for the next trial
+until the study holds ``trials`` finished ones. The first trial of a new
 study is the current settings of :data:`~crm.experiments.agents.HYPERPARAMS`, so tuning can
 only find something at least as good on its own objective.
 
@@ -141,7 +142,12 @@ def _objective(case: CaseStudy, algo: str, steps: int, seeds: Sequence[int],
 
             def report(point: dict[str, float], k=k, values=values) -> None:
                 values.append(point[metric])
-                trial.report(float(np.mean(per_seed + [np.mean(values)])),
+                if len(values) == 1:
+                    # the untrained policy's point (step 0) says nothing about the settings,
+                    # and Optuna's median pruner compares a trial's *best* report so far: a
+                    # lucky untrained return would shield a trial from pruning for good
+                    return
+                trial.report(float(np.mean(per_seed + [np.mean(values[1:])])),
                              step=k * 10_000 + len(values))
                 if trial.should_prune():
                     raise optuna.TrialPruned()
