@@ -102,12 +102,20 @@ class CounterfactualInfo(Sequence):
         }
 
 
-class CounterfactualRows(NamedTuple):
+class CounterfactualRows:
     """The counterfactual rows of one step, as put in ``info["counterfactual"]``.
 
     One row per configuration other than the real one; ``dones`` is machine termination or
     ground termination (a time limit is not a terminal). Actions are the step's own. The
-    arrays are read-only (copy them to change them).
+    arrays are read-only (copy them to change them); ``rewards`` and ``dones`` may be shared
+    with other steps' rows where they do not vary.
+
+    A cross-product makes the rows from its cached batch and the step's two ground
+    observations, and builds ``obs`` and ``next_obs`` only when they are first read: the
+    counterfactual replay buffer writes the batch's machine columns and the ground
+    observations straight into its storage. Until then the rows refer to the ground
+    observations the ground env returned (as Gymnasium asks, an env returns new arrays
+    each step).
 
     Attributes:
         obs: the observations, one row per configuration.
@@ -138,14 +146,89 @@ class CounterfactualRows(NamedTuple):
         (1, -1)
     """
 
-    obs: np.ndarray
-    next_obs: np.ndarray
-    rewards: np.ndarray
-    dones: np.ndarray
+    __slots__ = ("_obs", "_next_obs", "rewards", "dones", "ground", "machine_pair")
+
+    def __init__(self, obs: np.ndarray, next_obs: np.ndarray, rewards: np.ndarray,
+                 dones: np.ndarray) -> None:
+        self._obs: np.ndarray | None = obs
+        self._next_obs: np.ndarray | None = next_obs
+        self.rewards, self.dones = rewards, dones
+        #: ``(ground_obs, next_ground_obs)``, flat, and the batch's ``(2, N, width)``
+        #: observations with zero ground columns, while ``obs`` is not built yet; else None
+        self.ground: tuple[np.ndarray, np.ndarray] | None = None
+        self.machine_pair: np.ndarray | None = None
+
+    @classmethod
+    def of_batch(cls, ground: np.ndarray, next_ground: np.ndarray, machine_pair: np.ndarray,
+                 rewards: np.ndarray, dones: np.ndarray) -> CounterfactualRows:
+        """Rows whose observations are ``machine_pair`` with the ground columns filled in."""
+        rows = cls.__new__(cls)
+        rows._obs = rows._next_obs = None
+        rows.rewards, rows.dones = rewards, dones
+        rows.ground, rows.machine_pair = (ground, next_ground), machine_pair
+        return rows
+
+    def _build(self) -> None:
+        assert self.ground is not None and self.machine_pair is not None
+        ground, next_ground = self.ground
+        g = len(ground)
+        pair = self.machine_pair.copy()
+        pair[0, :, :g] = ground
+        pair[1, :, :g] = next_ground
+        pair.flags.writeable = False  # and so are the two views taken from it
+        self._obs, self._next_obs = pair
+        self.ground = self.machine_pair = None
+
+    @property
+    def obs(self) -> np.ndarray:
+        if self._obs is None:
+            self._build()
+        assert self._obs is not None
+        return self._obs
+
+    @property
+    def next_obs(self) -> np.ndarray:
+        if self._next_obs is None:
+            self._build()
+        assert self._next_obs is not None
+        return self._next_obs
+
+    def __len__(self) -> int:
+        """The number of rows."""
+        return len(self.rewards)
+
+    def __iter__(self):
+        """``obs, next_obs, rewards, dones = rows``."""
+        return iter((self.obs, self.next_obs, self.rewards, self.dones))
+
+    def __repr__(self) -> str:
+        return f"CounterfactualRows({len(self)} rows)"
+
+    def _replace(self, **fields: np.ndarray) -> CounterfactualRows:
+        """A copy with some of ``obs``, ``next_obs``, ``rewards``, ``dones`` replaced."""
+        unknown = set(fields) - {"obs", "next_obs", "rewards", "dones"}
+        if unknown:
+            raise TypeError(f"CounterfactualRows has no field(s) {sorted(unknown)}")
+        if "obs" in fields or "next_obs" in fields or self.ground is None:
+            return CounterfactualRows(fields.get("obs", self.obs),
+                                      fields.get("next_obs", self.next_obs),
+                                      fields.get("rewards", self.rewards),
+                                      fields.get("dones", self.dones))
+        assert self.machine_pair is not None
+        return CounterfactualRows.of_batch(*self.ground, self.machine_pair,
+                                           fields.get("rewards", self.rewards),
+                                           fields.get("dones", self.dones))
+
+    def __getstate__(self):  # to another process (a SubprocVecEnv worker's step): built rows
+        return (self.obs, self.next_obs, self.rewards, self.dones)
+
+    def __setstate__(self, state) -> None:
+        self._obs, self._next_obs, self.rewards, self.dones = state
+        self.ground = self.machine_pair = None
 
     def __deepcopy__(self, memo: dict) -> CounterfactualRows:
-        # read-only arrays made fresh each step: SB3's DummyVecEnv deep-copies every info, and
-        # copying the rows would cost as much as computing them
+        # read-only arrays: SB3's DummyVecEnv deep-copies every info, and copying the rows
+        # would cost as much as computing them
         return self
 
 
@@ -161,17 +244,20 @@ class _Batch(NamedTuple):
     c: np.ndarray  #: its counters, ``(N, n_counters)``
     next_u: np.ndarray  #: the state index each row moves to
     next_c: np.ndarray  #: and its counters
-    machine_obs: np.ndarray  #: one-hot state and counters of each row, as observed
-    next_machine_obs: np.ndarray  #: the same after the step
+    #: ``(2, N, width)``: each row's observation, then its next observation, with the machine
+    #: columns (one-hot state, counters) filled and the ground columns zero; a step copies it
+    #: once and writes the ground observations in
+    obs_pair: np.ndarray
     rewards: np.ndarray  #: constant rewards (0 where a callable pays)
     fns: list[tuple[int, np.ndarray]]  #: (edge with a reward callable, the rows it pays)
     dones: np.ndarray  #: machine termination
+    all_done: np.ndarray  #: every row terminal (a ground termination), shared
     infos: CounterfactualInfo | None  #: the rows' configurations (``None`` for step rows)
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         """The per-row arrays (every field but ``fns`` and ``infos``)."""
-        return (self.u_idx, self.c, self.next_u, self.next_c, self.machine_obs,
-                self.next_machine_obs, self.rewards, self.dones)
+        return (self.u_idx, self.c, self.next_u, self.next_c, self.obs_pair, self.rewards,
+                self.dones, self.all_done)
 
 
 def _same(x: Any, y: Any) -> bool:
@@ -605,10 +691,9 @@ class CrossProduct(gym.Env):
             label = self._encode(self.lf(ground_obs, action, next_ground_obs))
         batch: _Batch = self._cf_cache.get(label) or self._cf_batch(label)
         ground_terminated = bool(ground_terminated)
-        obs, next_obs, rewards = self._rows(batch, ground_obs, action, next_ground_obs,
-                                            ground_terminated)
+        rows = self._batch_rows(batch, ground_obs, action, next_ground_obs, ground_terminated)
+        obs, next_obs, rewards, dones = (x.copy() for x in rows)  # the caller's own arrays
         actions = np.repeat(np.asarray(action)[None], len(rewards), axis=0)
-        dones = np.ones_like(batch.dones) if ground_terminated else batch.dones.copy()
         assert batch.infos is not None  # counterfactual batches carry their configurations
         return obs, actions, next_obs, rewards, dones, batch.infos
 
@@ -631,34 +716,51 @@ class CrossProduct(gym.Env):
                 f"{self.action_space} (expected shape {self.action_space.shape})"
             )
 
-    def _rows(self, batch: _Batch, s: Any, a: Any, s_next: Any,
-              ground_terminated: bool = False):
-        """Observations, next observations and (shaped) rewards of a cached batch."""
-        rewards = batch.rewards.copy()
-        machine = self.machine
-        for edge, where in batch.fns:  # each callable runs once: its value is the same on all rows
-            rewards[where] = machine.call_reward(edge, s, a, s_next)
-        if self.reward_shaping is not None:
-            ids = self._state_ids
-            rewards += self.reward_shaping.terms(ids[batch.u_idx], batch.c, ids[batch.next_u],
-                                                 batch.next_c, ground_terminated)
+    def _row_rewards(self, batch: _Batch, s: Any, a: Any, s_next: Any,
+                     ground_terminated: bool = False) -> np.ndarray:
+        """The (shaped) rewards of a cached batch on a transition, read-only: the batch's own
+        array when no reward callable pays and nothing is shaped.
+        """
+        rewards = batch.rewards
+        if batch.fns or self.reward_shaping is not None:
+            machine = self.machine
+            rewards = rewards.copy()
+            for edge, where in batch.fns:  # each callable runs once: the same on all its rows
+                rewards[where] = machine.call_reward(edge, s, a, s_next)
+            if self.reward_shaping is not None:
+                ids = self._state_ids
+                rewards += self.reward_shaping.terms(ids[batch.u_idx], batch.c,
+                                                     ids[batch.next_u], batch.next_c,
+                                                     ground_terminated)
+            rewards.flags.writeable = False
+        return rewards
+
+    def _custom_row_obs(self, batch: _Batch, s: Any,
+                        s_next: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Observations and next observations of a batch through an overridden ``_get_obs``."""
         n = len(batch.u_idx)
+        states = self.machine.states
+        obs = np.array([self._get_obs(s, states[i], tuple(ci))
+                        for i, ci in zip(batch.u_idx, batch.c.tolist())], dtype=np.float32)
+        next_obs = np.array([self._get_obs(s_next, states[i], tuple(ci))
+                             for i, ci in zip(batch.next_u, batch.next_c.tolist())],
+                            dtype=np.float32)
+        obs, next_obs = obs.reshape(n, -1), next_obs.reshape(n, -1)
+        obs.flags.writeable = next_obs.flags.writeable = False
+        return obs, next_obs
+
+    def _batch_rows(self, batch: _Batch, s: Any, a: Any, s_next: Any,
+                    ground_terminated: bool = False) -> CounterfactualRows:
+        """The rows of a cached batch on one transition."""
+        rewards = self._row_rewards(batch, s, a, s_next, ground_terminated)
+        dones = batch.all_done if ground_terminated else batch.dones
         if self._custom_obs:
-            states = machine.states
-            obs = np.array([self._get_obs(s, states[i], tuple(ci))
-                            for i, ci in zip(batch.u_idx, batch.c.tolist())], dtype=np.float32)
-            next_obs = np.array([self._get_obs(s_next, states[i], tuple(ci))
-                                 for i, ci in zip(batch.next_u, batch.next_c.tolist())],
-                                dtype=np.float32)
-            return obs.reshape(n, -1), next_obs.reshape(n, -1), rewards
-        g = self._n_ground
-        obs = np.empty((n, g + batch.machine_obs.shape[1]), dtype=np.float32)
-        obs[:, :g] = self._flatten(s)
-        obs[:, g:] = batch.machine_obs
-        next_obs = np.empty_like(obs)
-        next_obs[:, :g] = self._flatten(s_next)
-        next_obs[:, g:] = batch.next_machine_obs
-        return obs, next_obs, rewards
+            return CounterfactualRows(*self._custom_row_obs(batch, s, s_next), rewards, dones)
+        if not (type(s) is np.ndarray and s.ndim == 1):
+            s = self._flatten(s)
+        if not (type(s_next) is np.ndarray and s_next.ndim == 1):
+            s_next = self._flatten(s_next)
+        return CounterfactualRows.of_batch(s, s_next, batch.obs_pair, rewards, dones)
 
     def set_reward_shaping(self, shaping: Any) -> None:
         """Install potential-based reward shaping (or remove it with ``None``).
@@ -699,11 +801,7 @@ class CrossProduct(gym.Env):
 
     def _counterfactual_rows(self, s, a, s_next, label, ui, c, ground_terminated):
         sub = self._cf_cache.get((label, ui, c)) or self._cf_other_batch(label, ui, c)
-        obs, next_obs, rewards = self._rows(sub, s, a, s_next, bool(ground_terminated))
-        dones = np.ones_like(sub.dones) if ground_terminated else sub.dones.copy()
-        for array in (obs, next_obs, rewards, dones):
-            array.flags.writeable = False
-        return CounterfactualRows(obs, next_obs, rewards, dones)
+        return self._batch_rows(sub, s, a, s_next, ground_terminated)
 
     def _cf_other_batch(self, label: int, ui: int, c: tuple) -> _Batch:
         """A label's batch without configuration ``(ui, c)`` (same layout), cached."""
@@ -715,11 +813,13 @@ class CrossProduct(gym.Env):
         fns = [(edge, position[where[other[where]]]) for edge, where in batch.fns]
         sub = _Batch(
             u_idx=batch.u_idx[rows], c=batch.c[rows], next_u=batch.next_u[rows],
-            next_c=batch.next_c[rows], machine_obs=batch.machine_obs[rows],
-            next_machine_obs=batch.next_machine_obs[rows], rewards=batch.rewards[rows],
+            next_c=batch.next_c[rows], obs_pair=batch.obs_pair[:, rows],
+            rewards=batch.rewards[rows],
             fns=[(edge, where) for edge, where in fns if len(where)], dones=batch.dones[rows],
-            infos=None,
+            all_done=batch.all_done[rows], infos=None,
         )
+        for array in sub.arrays():
+            array.flags.writeable = False
         self._cf_cache.put((label, ui, c), sub)
         return sub
 
@@ -735,6 +835,10 @@ class CrossProduct(gym.Env):
         u_idx, c, machine_obs = cf_u[keep], cf_c[keep], cf_machine_obs[keep]
         next_u, next_c, edges = next_u[keep], next_c[keep], edges[keep]
         next_machine_obs = np.concatenate([self._eye[next_u], next_c.astype(np.float32)], 1)
+        g = self._n_ground
+        obs_pair = np.zeros((2, len(u_idx), g + machine_obs.shape[1]), dtype=np.float32)
+        obs_pair[0, :, g:] = machine_obs
+        obs_pair[1, :, g:] = next_machine_obs
         rewards = machine.edge_reward[edges]
         fn_ids = machine.edge_fn[edges]
         fns = []
@@ -742,9 +846,10 @@ class CrossProduct(gym.Env):
             where = np.flatnonzero(fn_ids == k)
             fns.append((int(edges[where[0]]), where))
         infos = CounterfactualInfo(machine.states, u_idx, c, next_u, next_c)
-        batch = _Batch(u_idx=u_idx, c=c, next_u=next_u, next_c=next_c, machine_obs=machine_obs,
-                       next_machine_obs=next_machine_obs, rewards=rewards, fns=fns,
-                       dones=machine.edge_terminal[edges], infos=infos)
+        dones = machine.edge_terminal[edges]
+        batch = _Batch(u_idx=u_idx, c=c, next_u=next_u, next_c=next_c, obs_pair=obs_pair,
+                       rewards=rewards, fns=fns, dones=dones, all_done=np.ones_like(dones),
+                       infos=infos)
         # shared by every later batch of this label (infos is returned as is): read-only
         for array in (*batch.arrays(), *vars(infos).values()):
             if isinstance(array, np.ndarray):

@@ -144,18 +144,16 @@ class CounterfactualReplayBuffer(ReplayBuffer):
                 )
             if len(r.rewards):
                 rows.append((i, r))
-        total = n + sum(len(r.rewards) for _, r in rows)
+        counts = [len(r.rewards) for _, r in rows]
+        total = n + sum(counts)
         self.counterfactual_rows_added += total - n
         if self.pos + total <= self.buffer_size:  # the usual case: one contiguous run of slots
             pos = self._put(self.pos, *real)
-            for i, r in rows:
-                k = len(r.rewards)
-                pos = self._put(pos, r.obs.reshape(k, *self.obs_shape),
-                                r.next_obs.reshape(k, *self.obs_shape), action[i], r.rewards,
-                                r.dones, 0.0)
-            if pos == self.buffer_size:
+            if rows:
+                self._put_rows(pos, pos + total - n, rows, counts, action)
+            if self.pos + total == self.buffer_size:
                 self.full = True
-            self.pos = pos % self.buffer_size
+            self.pos = (self.pos + total) % self.buffer_size
             return
         blocks = [real] + [
             (r.obs.reshape(len(r.rewards), *self.obs_shape),
@@ -164,6 +162,52 @@ class CounterfactualReplayBuffer(ReplayBuffer):
              r.dones.astype(np.float32), np.zeros(len(r.rewards), dtype=np.float32))
             for i, r in rows]
         self._write(*(np.concatenate(column) for column in zip(*blocks)))
+
+    def _put_rows(self, pos: int, end: int, rows: list, counts: list[int],
+                  action: np.ndarray) -> None:
+        """Write every env's counterfactual rows into slots ``pos:end``, field by field: a
+        handful of array operations per step, whatever the number of envs (each costs a few
+        microseconds, which is what the counterfactual path costs).
+        """
+        envs = len(rows)
+        k = counts[0]
+        if counts.count(k) == envs:  # the usual case: as many rows from each env
+            shape = (envs, k)
+            # views (the slots are contiguous): one assignment broadcasts over an env's rows
+            obs = self.observations[pos:end].reshape(*shape, -1)
+            next_obs = self.next_observations[pos:end].reshape(*shape, -1)
+            acts = action if envs == self.env_count else action[[i for i, _ in rows]]
+            self.actions[pos:end].reshape(*shape, -1)[:] = acts[:, None]
+        else:
+            obs = self.observations[pos:end, 0]
+            next_obs = self.next_observations[pos:end, 0]
+            self.actions[pos:end, 0] = np.repeat(action[[i for i, _ in rows]], counts, axis=0)
+        if len(self.obs_shape) == 1 and all(r.machine_pair is not None for _, r in rows):
+            # rows not built yet (a cross-product's, in this process): the batches' machine
+            # columns, then each env's two ground observations over its rows
+            pair = (rows[0][1].machine_pair if envs == 1
+                    else np.concatenate([r.machine_pair for _, r in rows], axis=1))
+            obs[:] = pair[0].reshape(obs.shape)
+            next_obs[:] = pair[1].reshape(obs.shape)
+            ground = np.array([r.ground for _, r in rows])  # (envs, 2, ground width)
+            g = ground.shape[-1]
+            if obs.ndim == 3:
+                obs[:, :, :g] = ground[:, None, 0]
+                next_obs[:, :, :g] = ground[:, None, 1]
+            else:
+                ground = np.repeat(ground, counts, axis=0)
+                obs[:, :g] = ground[:, 0]
+                next_obs[:, :g] = ground[:, 1]
+        else:
+            obs[:] = np.concatenate([r.obs.reshape(n, *self.obs_shape)
+                                     for (_, r), n in zip(rows, counts)]).reshape(obs.shape)
+            next_obs[:] = np.concatenate([r.next_obs.reshape(n, *self.obs_shape)
+                                          for (_, r), n in zip(rows, counts)]
+                                         ).reshape(obs.shape)
+        self.rewards[pos:end, 0] = np.concatenate([r.rewards for _, r in rows])
+        self.dones[pos:end, 0] = np.concatenate([r.dones for _, r in rows])
+        if self.handle_timeout_termination:
+            self.timeouts[pos:end, 0] = 0.0
 
     def _put(self, pos: int, obs, next_obs, action, reward, done, timeout) -> int:
         """Write rows into the slots from ``pos`` on (no wrap-around); returns the next slot."""
