@@ -18,13 +18,16 @@ alternate within each repeat, the order reversing from one repeat to the next; e
 a repeat uses the same seed; only ``learn`` is timed; wall time *and* CPU time, since on a
 shared machine wall time measures the neighbours as much as the code):
 
-1. Case study 1, ``gridworlds/PuckWorld-Sequence-v0`` (discrete PuckWorld x
+1. Case study 1, ``gridworlds/PuckWorld-Sequence-v1`` (discrete PuckWorld x
    ``PuckSequenceRM``): ``crm.agents.sb3.dqn.CounterfactualDQN`` against
-   ``stable_baselines3.DQN`` with the same hyper-parameters, seeds and step budget (gradient
-   updates included: ``learning_starts`` well below the budget, ``train_freq=4``).
-   Target: the counterfactual agent costs at most +5% (paper, Table D.1: +14.7%).
-2. Case study 2, ``gridworlds/PuckWorldContinuous-Count-v0`` (continuous PuckWorld x
-   ``PuckCountCRM``): ``CounterfactualSAC`` against ``SAC``. Target: at most +2% (paper +1.9%).
+   ``stable_baselines3.DQN`` with the same hyper-parameters (the tuned DQN's), seeds and step
+   budget, gradient updates included (``learning_starts`` well below the budget, one
+   gradient step per round of env steps). Target: the counterfactual agent costs at most +3%
+   (paper, Table D.1: +14.7%).
+2. Case study 2, ``gridworlds/PuckWorldContinuous-Count-v1`` (continuous PuckWorld x
+   ``PuckCountCRM``): ``CounterfactualSAC`` against ``SAC``. Target: at most +3% (paper +1.9%).
+   With ``--rollout``, sections 1-2 make no gradient update: both sides take the same seeded
+   random actions, so what differs is the counterfactual machinery alone.
 3. In both tables, the same comparison for the published library (pyrewardmachines 1.1.1,
    import name ``pycrm``): its ``CounterfactualDQN`` / ``CounterfactualSAC`` against plain
    SB3 on its own cross-product. The published labelling function, machines and cross-product
@@ -436,12 +439,17 @@ def run_learn(side: Side, steps: int, seed: int, profile: cProfile.Profile | Non
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
         gc.enable()
-    rb = model.replay_buffer
-    stored = (rb.buffer_size if rb.full else rb.pos) * (1 if getattr(rb, "env_count", None)
-                                                         else rb.n_envs)
+    rows = _rows_stored(model) / steps
     model.env.close()
     del model
-    return Run(wall, cpu, stored / steps)
+    return Run(wall, cpu, rows)
+
+
+def _rows_stored(model) -> int:
+    """Rows in the model's replay buffer (ours is flat; SB3's has one column per env)."""
+    rb = model.replay_buffer
+    return (rb.buffer_size if rb.full else rb.pos) * (1 if getattr(rb, "env_count", None)
+                                                      else rb.n_envs)
 
 
 def run_interleaved(sides: list[Side], steps: int, seed: int, chunk: int) -> list[Run]:
@@ -465,11 +473,8 @@ def run_interleaved(sides: list[Side], steps: int, seed: int, chunk: int) -> lis
         gc.enable()
     out = []
     for i, model in enumerate(models):
-        rb = model.replay_buffer
-        stored = (rb.buffer_size if rb.full else rb.pos) * (
-            1 if getattr(rb, "env_count", None) else rb.n_envs)
+        out.append(Run(wall[i], cpu[i], _rows_stored(model) / steps))
         model.env.close()
-        out.append(Run(wall[i], cpu[i], stored / steps))
     return out
 
 
@@ -568,6 +573,8 @@ def _case_config(case: int, algo: str, args):
     from crm.experiments.agents import agent_config
 
     starts = args.dqn_learning_starts if case == 1 else args.sac_learning_starts
+    if args.rollout:  # no update ever: both sides take the same seeded random actions
+        starts = 1 + (args.dqn_steps if case == 1 else args.sac_steps)
     return agent_config(case, algo, {"learning_starts": starts})
 
 
@@ -624,6 +631,9 @@ def _describe(case: int, args) -> str:
     if args.settings == "case-study":
         cfg = _case_config(case, "DQN" if case == 1 else "SAC", args)
         sb3 = cfg.sb3
+        if args.rollout:
+            return (f"case-study settings, rollouts only: {cfg.n_envs} envs, random actions "
+                    "(the same on both sides), no gradient update")
         return (f"case-study settings: {cfg.n_envs} envs, train_freq {sb3['train_freq']}, "
                 f"gradient_steps {sb3['gradient_steps']} (~{(steps - starts) // cfg.n_envs} "
                 f"updates of batch {sb3['batch_size']}), net {sb3['policy_kwargs']['net_arch']}, "
@@ -814,6 +824,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sac-steps", type=int, default=15_000, help="env steps per SAC run (default 15000)")
     parser.add_argument("--sac-learning-starts", type=int, default=5_000,
                         help="default 5000, the case study's")
+    parser.add_argument("--rollout", action="store_true",
+                        help="sections 1-2 without gradient updates: both sides take the same "
+                             "random actions, so the difference is the counterfactual "
+                             "machinery alone (rows, buffer writes), not what was learnt")
     parser.add_argument("--vec-envs", type=int, nargs="+", default=[1, 2, 4])
     parser.add_argument("--vec-steps", type=int, default=4_000, help="env steps per rollout-only run")
     parser.add_argument("--vec-train-steps", type=int, default=600, help="env steps per training run")
@@ -831,7 +845,10 @@ def main(argv: list[str] | None = None) -> int:
     if min(args.repeats, args.dqn_steps, args.sac_steps, args.vec_steps, args.vec_train_steps,
            args.vec_repeats, min(args.vec_envs)) < 1:
         parser.error("step counts, repeats and env counts must be positive")
-    if args.dqn_learning_starts >= args.dqn_steps or args.sac_learning_starts >= args.sac_steps:
+    if args.rollout and args.settings != "case-study":
+        parser.error("--rollout needs --settings case-study")
+    if not args.rollout and (args.dqn_learning_starts >= args.dqn_steps
+                             or args.sac_learning_starts >= args.sac_steps):
         parser.error("learning_starts must be below the step budget (the point is to include updates)")
     published = not args.no_published
     if published and pub_automaton is None:

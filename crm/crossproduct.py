@@ -181,6 +181,7 @@ class CounterfactualRows:
 
     @property
     def obs(self) -> np.ndarray:
+        """The observations, one row per configuration (built on first read)."""
         if self._obs is None:
             self._build()
         assert self._obs is not None
@@ -188,6 +189,7 @@ class CounterfactualRows:
 
     @property
     def next_obs(self) -> np.ndarray:
+        """The next observations (built on first read)."""
         if self._next_obs is None:
             self._build()
         assert self._next_obs is not None

@@ -56,10 +56,23 @@ def test_the_case_studies_follow_the_paper():
     assert CASES[1].variant == CASES[2].variant == "published"
     assert CASES[1].evaluation.episodes >= 20 and CASES[2].evaluation.episodes >= 20
     dqn = agents.agent_config(1, "DQN").sb3
-    assert dqn["exploration_fraction"] == 0.2 and dqn["exploration_final_eps"] == 0.1
+    assert dqn["exploration_initial_eps"] == 1.0 and dqn["exploration_final_eps"] == 0.1
     assert cases.get_case("puck-rm") is CASES[1] and cases.get_case("2") is CASES[2]
     with pytest.raises(ValueError, match="unknown case study"):
         cases.get_case(3)
+
+
+def test_the_library_settings_are_the_committed_studies_best():
+    """``crm run`` and the committed sweeps must run the same agents: every committed tuning
+    record's best trial is already what ``HYPERPARAMS`` holds."""
+    records = sorted((ROOT / "notebooks" / "results" / "tuning").glob("*.json"))
+    assert len(records) >= 8, [r.name for r in records]
+    for path in records:
+        record = json.loads(path.read_text(encoding="utf-8"))
+        case = cases.get_case(record["study"].split("-published-")[0])
+        algo = record["attrs"]["algo"]
+        config = agents.agent_config(case, algo)
+        assert config.with_overrides(record["best"]["overrides"]) == config, path.name
 
 
 def test_progress_fractions():

@@ -162,6 +162,19 @@ def hrm_need(running, start_k, k, active, has_active, n_opts, need, has):
 
 
 @njit(cache=True)
+def _best_option_value(cf, row, opts, k, width):
+    """The controller's highest value over the ``width`` options of ``k`` (``width >= 1``),
+    read from the flat controller ``cf`` at ``row``.
+    """
+    best = cf[row + opts[k, 0]]
+    for c in range(1, width):
+        v = cf[row + opts[k, c]]
+        if v > best:
+            best = v
+    return best
+
+
+@njit(cache=True)
 def hrm_start(need, has, g, k, option, running, start_k, start_g, acc, disc, cf, runs_g, n_o,
               opts, n_opts, u, epsilon, with_u):
     """The runs in ``need`` start an option: the controller's epsilon-greedy choice among
@@ -179,12 +192,7 @@ def hrm_start(need, has, g, k, option, running, start_k, start_g, acc, disc, cf,
         if with_u and has[i]:
             width = n_opts[ki]
             row = (runs_g[i] + g[i]) * n_o
-            # the controller's values of the options of k, in option-list order
-            best = cf[row + opts[ki, 0]]
-            for c in range(1, width):
-                v = cf[row + opts[ki, c]]
-                if v > best:
-                    best = v
+            best = _best_option_value(cf, row, opts, ki, width)
             count = 0
             for c in range(width):
                 if cf[row + opts[ki, c]] == best:
@@ -355,12 +363,7 @@ def hrm_close(closing, option, acc, disc, terminated, n_opts, opts, k2, g2, star
             width = n_opts[kk]
             if not terminated[i] and width > 0:
                 row = (runs_g[i] + g2[i]) * n_o
-                best = cf[row + opts[kk, 0]]
-                for c in range(1, width):
-                    v = cf[row + opts[kk, c]]
-                    if v > best:
-                        best = v
-                target = target + disc[i] * best
+                target = target + disc[i] * _best_option_value(cf, row, opts, kk, width)
             cell = (runs_g[i] + start_g[i]) * n_o + o
             old = cf[cell]
             cf[cell] = old + lr * (target - old)

@@ -98,14 +98,22 @@ def _continuous(net: int, noise: float | None, **sb3: Any) -> AgentConfig:
     return AgentConfig(n_envs=4, reward_scale=0.1, action_noise_sigma=noise, sb3={**base, **sb3})
 
 
-#: ``{case: {algorithm: AgentConfig}}``. The exploration schedule of case 1 is the published
-#: one (fraction 0.2, final epsilon 0.1). Off-policy buffers count rows and are sized so that
-#: no run evicts (a counterfactual run stores one row per machine configuration and step:
-#: 3 in case 1, 22 in case 2).
+#: ``{case: {algorithm: AgentConfig}}``: the settings the committed results ran with. Where
+#: a setting was tuned, the study's best trial is named; the search started from ``_dqn`` and
+#: ``_continuous`` (case 1's final epsilon 0.1 is the published one). Off-policy buffers count
+#: rows and are sized so that no run evicts (a counterfactual run stores one row per machine
+#: configuration and step: 3 in case 1, 22 in case 2).
 HYPERPARAMS: dict[int, dict[str, AgentConfig]] = {
     1: {
-        "DQN": _dqn(),
-        "CounterfactualDQN": _dqn(),
+        # Optuna, tuning/puck-rm-DQN.json: trial 3
+        "DQN": _dqn(learning_rate=0.0006466422717414558, batch_size=64,
+                    target_update_interval=5000, exploration_fraction=0.48364824222546315,
+                    gamma=0.99),
+        # Optuna, tuning/puck-rm-CounterfactualDQN.json: trial 8
+        "CounterfactualDQN": _dqn(learning_rate=0.0007502183431271276, batch_size=128,
+                                  target_update_interval=2000,
+                                  exploration_fraction=0.08518334864960475, gamma=0.995,
+                                  policy_kwargs=dict(net_arch=[256, 256])),
         "A2C": AgentConfig(n_envs=4, sb3=dict(learning_rate=7e-4, n_steps=8, gamma=0.99,
                                               policy_kwargs=dict(net_arch=[128, 128]))),
         "PPO": AgentConfig(n_envs=4, sb3=dict(learning_rate=3e-4, n_steps=512, batch_size=128,
@@ -152,8 +160,8 @@ def agent_config(case: int | str | CaseStudy, algo: str,
         ValueError: ``algo`` is not one of the case's algorithms.
 
     Example:
-        >>> agent_config("puck-rm", "CounterfactualDQN").sb3["exploration_fraction"]
-        0.2
+        >>> agent_config("puck-rm", "CounterfactualDQN").sb3["exploration_final_eps"]
+        0.1
         >>> agent_config(2, "SAC", {"batch_size": 64}).sb3["batch_size"]
         64
         >>> agent_config(1, "SAC")  # doctest: +ELLIPSIS

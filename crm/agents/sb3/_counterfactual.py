@@ -127,13 +127,7 @@ class CounterfactualReplayBuffer(ReplayBuffer):
         """
         n = self.env_count
         action = np.asarray(action).reshape(n, self.action_dim)
-        timeouts = np.array([info.get("TimeLimit.truncated", False) for info in infos],
-                            dtype=np.float32)
-        real = (np.asarray(obs).reshape(n, *self.obs_shape),
-                np.asarray(next_obs).reshape(n, *self.obs_shape), action,
-                np.asarray(reward, dtype=np.float32).reshape(n),
-                np.asarray(done, dtype=np.float32).reshape(n), timeouts)
-        rows = []
+        rows, counts, envs, timeouts = [], [], [], []
         for i, info in enumerate(infos):
             r = info.get("counterfactual")
             if r is None:
@@ -142,54 +136,57 @@ class CounterfactualReplayBuffer(ReplayBuffer):
                     "need crm.crossproduct.CrossProduct envs (switched on with "
                     "set_counterfactual_info), and wrappers that keep the info"
                 )
-            if len(r.rewards):
-                rows.append((i, r))
-        counts = [len(r.rewards) for _, r in rows]
+            timeouts.append(info.get("TimeLimit.truncated", False))
+            k = len(r.rewards)
+            if k:
+                rows.append(r)
+                counts.append(k)
+                envs.append(i)
         total = n + sum(counts)
         self.counterfactual_rows_added += total - n
+        real = (np.asarray(obs).reshape(n, *self.obs_shape),
+                np.asarray(next_obs).reshape(n, *self.obs_shape), action,
+                np.asarray(reward).reshape(n), np.asarray(done).reshape(n), timeouts)
         if self.pos + total <= self.buffer_size:  # the usual case: one contiguous run of slots
             pos = self._put(self.pos, *real)
             if rows:
-                self._put_rows(pos, pos + total - n, rows, counts, action)
+                self._put_rows(pos, self.pos + total, rows, counts, envs, action)
             if self.pos + total == self.buffer_size:
                 self.full = True
             self.pos = (self.pos + total) % self.buffer_size
             return
-        blocks = [real] + [
-            (r.obs.reshape(len(r.rewards), *self.obs_shape),
-             r.next_obs.reshape(len(r.rewards), *self.obs_shape),
-             np.repeat(action[i][None], len(r.rewards), axis=0), r.rewards.astype(np.float32),
-             r.dones.astype(np.float32), np.zeros(len(r.rewards), dtype=np.float32))
-            for i, r in rows]
+        blocks = [real[:5] + (np.asarray(timeouts, dtype=np.float32),)] + [
+            (r.obs.reshape(k, *self.obs_shape), r.next_obs.reshape(k, *self.obs_shape),
+             np.repeat(action[i][None], k, axis=0), r.rewards, r.dones, np.zeros(k))
+            for i, r, k in zip(envs, rows, counts)]
         self._write(*(np.concatenate(column) for column in zip(*blocks)))
 
-    def _put_rows(self, pos: int, end: int, rows: list, counts: list[int],
+    def _put_rows(self, pos: int, end: int, rows: list, counts: list[int], envs: list[int],
                   action: np.ndarray) -> None:
-        """Write every env's counterfactual rows into slots ``pos:end``, field by field: a
-        handful of array operations per step, whatever the number of envs (each costs a few
-        microseconds, which is what the counterfactual path costs).
+        """Write the counterfactual rows of every env (``envs``) into slots ``pos:end``, field
+        by field: a handful of array operations per step, whatever the number of envs (each
+        costs microseconds, which is what the counterfactual path costs).
         """
-        envs = len(rows)
         k = counts[0]
-        if counts.count(k) == envs:  # the usual case: as many rows from each env
-            shape = (envs, k)
+        if counts.count(k) == len(rows):  # the usual case: as many rows from each env
+            shape = (len(rows), k)
             # views (the slots are contiguous): one assignment broadcasts over an env's rows
             obs = self.observations[pos:end].reshape(*shape, -1)
             next_obs = self.next_observations[pos:end].reshape(*shape, -1)
-            acts = action if envs == self.env_count else action[[i for i, _ in rows]]
+            acts = action if len(envs) == self.env_count else action[envs]
             self.actions[pos:end].reshape(*shape, -1)[:] = acts[:, None]
         else:
             obs = self.observations[pos:end, 0]
             next_obs = self.next_observations[pos:end, 0]
-            self.actions[pos:end, 0] = np.repeat(action[[i for i, _ in rows]], counts, axis=0)
-        if len(self.obs_shape) == 1 and all(r.machine_pair is not None for _, r in rows):
+            self.actions[pos:end, 0] = np.repeat(action[envs], counts, axis=0)
+        if len(self.obs_shape) == 1 and all(r.machine_pair is not None for r in rows):
             # rows not built yet (a cross-product's, in this process): the batches' machine
             # columns, then each env's two ground observations over its rows
-            pair = (rows[0][1].machine_pair if envs == 1
-                    else np.concatenate([r.machine_pair for _, r in rows], axis=1))
+            pair = (rows[0].machine_pair if len(rows) == 1
+                    else np.concatenate([r.machine_pair for r in rows], axis=1))
             obs[:] = pair[0].reshape(obs.shape)
             next_obs[:] = pair[1].reshape(obs.shape)
-            ground = np.array([r.ground for _, r in rows])  # (envs, 2, ground width)
+            ground = np.array([r.ground for r in rows])  # (envs, 2, ground width)
             g = ground.shape[-1]
             if obs.ndim == 3:
                 obs[:, :, :g] = ground[:, None, 0]
@@ -200,12 +197,11 @@ class CounterfactualReplayBuffer(ReplayBuffer):
                 next_obs[:, :g] = ground[:, 1]
         else:
             obs[:] = np.concatenate([r.obs.reshape(n, *self.obs_shape)
-                                     for (_, r), n in zip(rows, counts)]).reshape(obs.shape)
+                                     for r, n in zip(rows, counts)]).reshape(obs.shape)
             next_obs[:] = np.concatenate([r.next_obs.reshape(n, *self.obs_shape)
-                                          for (_, r), n in zip(rows, counts)]
-                                         ).reshape(obs.shape)
-        self.rewards[pos:end, 0] = np.concatenate([r.rewards for _, r in rows])
-        self.dones[pos:end, 0] = np.concatenate([r.dones for _, r in rows])
+                                          for r, n in zip(rows, counts)]).reshape(obs.shape)
+        self.rewards[pos:end, 0] = np.concatenate([r.rewards for r in rows])
+        self.dones[pos:end, 0] = np.concatenate([r.dones for r in rows])
         if self.handle_timeout_termination:
             self.timeouts[pos:end, 0] = 0.0
 
