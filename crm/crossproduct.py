@@ -153,15 +153,17 @@ class CounterfactualRows:
         self._obs: np.ndarray | None = obs
         self._next_obs: np.ndarray | None = next_obs
         self.rewards, self.dones = rewards, dones
-        #: ``(ground_obs, next_ground_obs)``, flat, and the batch's ``(2, N, width)``
-        #: observations with zero ground columns, while ``obs`` is not built yet; else None
+        #: ``(ground_obs, next_ground_obs)``, flat, and the batch's machine columns of
+        #: ``obs`` and ``next_obs``, ``(2, N, machine width)``, until ``obs`` is built
         self.ground: tuple[np.ndarray, np.ndarray] | None = None
         self.machine_pair: np.ndarray | None = None
 
     @classmethod
     def of_batch(cls, ground: np.ndarray, next_ground: np.ndarray, machine_pair: np.ndarray,
                  rewards: np.ndarray, dones: np.ndarray) -> CounterfactualRows:
-        """Rows whose observations are ``machine_pair`` with the ground columns filled in."""
+        """Rows whose observations are the ground observation, then ``machine_pair[0]``
+        (``next_obs``: the next ground observation, then ``machine_pair[1]``).
+        """
         rows = cls.__new__(cls)
         rows._obs = rows._next_obs = None
         rows.rewards, rows.dones = rewards, dones
@@ -172,7 +174,9 @@ class CounterfactualRows:
         assert self.ground is not None and self.machine_pair is not None
         ground, next_ground = self.ground
         g = len(ground)
-        pair = self.machine_pair.copy()
+        _, n, m = self.machine_pair.shape
+        pair = np.empty((2, n, g + m), dtype=np.float32)
+        pair[:, :, g:] = self.machine_pair
         pair[0, :, :g] = ground
         pair[1, :, :g] = next_ground
         pair.flags.writeable = False  # and so are the two views taken from it
@@ -246,10 +250,9 @@ class _Batch(NamedTuple):
     c: np.ndarray  #: its counters, ``(N, n_counters)``
     next_u: np.ndarray  #: the state index each row moves to
     next_c: np.ndarray  #: and its counters
-    #: ``(2, N, width)``: each row's observation, then its next observation, with the machine
-    #: columns (one-hot state, counters) filled and the ground columns zero; a step copies it
-    #: once and writes the ground observations in
-    obs_pair: np.ndarray
+    #: ``(2, N, machine width)``: the machine columns (one-hot state, counters) of each row's
+    #: observation, then of its next observation
+    machine_pair: np.ndarray
     rewards: np.ndarray  #: constant rewards (0 where a callable pays)
     fns: list[tuple[int, np.ndarray]]  #: (edge with a reward callable, the rows it pays)
     dones: np.ndarray  #: machine termination
@@ -258,7 +261,7 @@ class _Batch(NamedTuple):
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         """The per-row arrays (every field but ``fns`` and ``infos``)."""
-        return (self.u_idx, self.c, self.next_u, self.next_c, self.obs_pair, self.rewards,
+        return (self.u_idx, self.c, self.next_u, self.next_c, self.machine_pair, self.rewards,
                 self.dones, self.all_done)
 
 
@@ -762,7 +765,7 @@ class CrossProduct(gym.Env):
             s = self._flatten(s)
         if not (type(s_next) is np.ndarray and s_next.ndim == 1):
             s_next = self._flatten(s_next)
-        return CounterfactualRows.of_batch(s, s_next, batch.obs_pair, rewards, dones)
+        return CounterfactualRows.of_batch(s, s_next, batch.machine_pair, rewards, dones)
 
     def set_reward_shaping(self, shaping: Any) -> None:
         """Install potential-based reward shaping (or remove it with ``None``).
@@ -815,7 +818,7 @@ class CrossProduct(gym.Env):
         fns = [(edge, position[where[other[where]]]) for edge, where in batch.fns]
         sub = _Batch(
             u_idx=batch.u_idx[rows], c=batch.c[rows], next_u=batch.next_u[rows],
-            next_c=batch.next_c[rows], obs_pair=batch.obs_pair[:, rows],
+            next_c=batch.next_c[rows], machine_pair=batch.machine_pair[:, rows],
             rewards=batch.rewards[rows],
             fns=[(edge, where) for edge, where in fns if len(where)], dones=batch.dones[rows],
             all_done=batch.all_done[rows], infos=None,
@@ -837,10 +840,7 @@ class CrossProduct(gym.Env):
         u_idx, c, machine_obs = cf_u[keep], cf_c[keep], cf_machine_obs[keep]
         next_u, next_c, edges = next_u[keep], next_c[keep], edges[keep]
         next_machine_obs = np.concatenate([self._eye[next_u], next_c.astype(np.float32)], 1)
-        g = self._n_ground
-        obs_pair = np.zeros((2, len(u_idx), g + machine_obs.shape[1]), dtype=np.float32)
-        obs_pair[0, :, g:] = machine_obs
-        obs_pair[1, :, g:] = next_machine_obs
+        machine_pair = np.stack([machine_obs, next_machine_obs]).astype(np.float32, copy=False)
         rewards = machine.edge_reward[edges]
         fn_ids = machine.edge_fn[edges]
         fns = []
@@ -849,7 +849,7 @@ class CrossProduct(gym.Env):
             fns.append((int(edges[where[0]]), where))
         infos = CounterfactualInfo(machine.states, u_idx, c, next_u, next_c)
         dones = machine.edge_terminal[edges]
-        batch = _Batch(u_idx=u_idx, c=c, next_u=next_u, next_c=next_c, obs_pair=obs_pair,
+        batch = _Batch(u_idx=u_idx, c=c, next_u=next_u, next_c=next_c, machine_pair=machine_pair,
                        rewards=rewards, fns=fns, dones=dones, all_done=np.ones_like(dones),
                        infos=infos)
         # shared by every later batch of this label (infos is returned as is): read-only

@@ -226,8 +226,7 @@ def test_rows_a_cross_product_has_not_built_are_stored_as_built_ones(buffer_size
         counts = [2, 2, 2] if step % 3 == 0 else [int(rng.integers(0, 4)) for _ in range(n)]
         lazy_infos, built_infos = [], []
         for k in counts:
-            pair = np.zeros((2, k, width), np.float32)
-            pair[:, :, g:] = rng.integers(0, 2, (2, k, width - g))
+            pair = rng.integers(0, 2, (2, k, width - g)).astype(np.float32)
             ground = rng.normal(size=(2, g)).astype(np.float32)
             rewards, dones = rng.normal(size=k), rng.integers(0, 2, k).astype(bool)
             lazy_infos.append({"counterfactual": CounterfactualRows.of_batch(
@@ -236,7 +235,7 @@ def test_rows_a_cross_product_has_not_built_are_stored_as_built_ones(buffer_size
             obs, next_obs = rows.obs, rows.next_obs
             assert rows.machine_pair is None and not obs.flags.writeable  # built, read-only
             np.testing.assert_array_equal(obs[:, :g], np.broadcast_to(ground[0], (k, g)))
-            np.testing.assert_array_equal(next_obs[:, g:], pair[1, :, g:])
+            np.testing.assert_array_equal(next_obs[:, g:], pair[1])
             built_infos.append({"counterfactual": CounterfactualRows(
                 obs, next_obs, rewards, dones)})
         real = (rng.normal(size=(n, width)), rng.normal(size=(n, width)),

@@ -184,10 +184,10 @@ class CounterfactualReplayBuffer(ReplayBuffer):
             # columns, then each env's two ground observations over its rows
             pair = (rows[0].machine_pair if len(rows) == 1
                     else np.concatenate([r.machine_pair for r in rows], axis=1))
-            obs[:] = pair[0].reshape(obs.shape)
-            next_obs[:] = pair[1].reshape(obs.shape)
             ground = np.array([r.ground for r in rows])  # (envs, 2, ground width)
             g = ground.shape[-1]
+            obs[..., g:] = pair[0].reshape(*obs.shape[:-1], -1)
+            next_obs[..., g:] = pair[1].reshape(*obs.shape[:-1], -1)
             if obs.ndim == 3:
                 obs[:, :, :g] = ground[:, None, 0]
                 next_obs[:, :, :g] = ground[:, None, 1]
