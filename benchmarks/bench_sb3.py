@@ -12,6 +12,7 @@ Run by hand (not a test)::
     python benchmarks/bench_sb3.py                 # all sections, ~30-40 min; --help
     python benchmarks/bench_sb3.py --only dqn      # one section: dqn, sac or vec
     python benchmarks/bench_sb3.py --profile dqn   # cProfile: where the counterfactual time goes
+    python benchmarks/bench_sb3.py --components    # the same, timed per component, no profiler
 
 Sections (medians and interquartile ranges over ``--repeats``; the sides of a comparison
 alternate within each repeat, the order reversing from one repeat to the next; every side of
@@ -747,6 +748,78 @@ def _vec_learn(cls, venv, steps: int, seed: int, hyper: dict) -> tuple[float, fl
 # ----------------------------------------------------------------- profiling
 
 
+def section_components(args) -> None:
+    """Where a counterfactual step's extra time goes, without a profiler's inflation: the
+    functions that differ between the two sides are wrapped with ``perf_counter`` and their
+    time per env step is summed, in rollout-only runs (the same random actions for both).
+    """
+    import contextlib
+
+    from stable_baselines3.common.buffers import ReplayBuffer
+    from stable_baselines3.common.vec_env import dummy_vec_env
+
+    from crm.agents.sb3._counterfactual import CounterfactualReplayBuffer
+    from crm.crossproduct import CrossProduct
+
+    spent: dict[str, float] = {}
+
+    def timed(owner, name: str, key: str):
+        original = getattr(owner, name)
+
+        def wrapper(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return original(*a, **k)
+            finally:
+                spent[key] = spent.get(key, 0.0) + time.perf_counter() - t0
+
+        setattr(owner, name, wrapper)
+        return lambda: setattr(owner, name, original)
+
+    for case in (1, 2):
+        steps = args.dqn_steps if case == 1 else args.sac_steps
+        print(f"\n### Case {case}: µs per env step, {steps} steps, {_describe(case, args)}; "
+              f"medians of {args.repeats} alternating repeats\n")
+        parts: dict[str, dict[str, list[float]]] = {}
+        sides = _sides(case, args, published=False)
+        for r in range(args.repeats):
+            for side in (sides if r % 2 == 0 else sides[::-1]):
+                with contextlib.ExitStack() as undo:
+                    for owner, name, key in (
+                            (CrossProduct, "step", "CrossProduct.step"),
+                            (CrossProduct, "_counterfactual_rows", "  of which the rows"),
+                            (ReplayBuffer, "add", "ReplayBuffer.add"),
+                            (CounterfactualReplayBuffer, "add", "ReplayBuffer.add")):
+                        undo.callback(timed(owner, name, key))
+                    copy = dummy_vec_env.deepcopy
+                    undo.callback(setattr, dummy_vec_env, "deepcopy", copy)
+
+                    def deepcopy(x, copy=copy):
+                        t0 = time.perf_counter()
+                        out = copy(x)
+                        spent["DummyVecEnv: deepcopy of the infos"] = (
+                            spent.get("DummyVecEnv: deepcopy of the infos", 0.0)
+                            + time.perf_counter() - t0)
+                        return out
+
+                    dummy_vec_env.deepcopy = deepcopy
+                    spent.clear()
+                    run = run_learn(side, steps, args.seed + r)
+                mine = parts.setdefault(side.agent, {})
+                for key, value in spent.items():
+                    mine.setdefault(key, []).append(value / steps * 1e6)
+                mine.setdefault("whole step (CPU)", []).append(run.cpu / steps * 1e6)
+        plain, cf = (s.agent for s in sides)
+        keys = ["whole step (CPU)", "CrossProduct.step", "  of which the rows",
+                "ReplayBuffer.add", "DummyVecEnv: deepcopy of the infos"]
+        print(f"| component | {plain} | {cf} | difference |")
+        print("|---|---|---|---|")
+        for key in keys:
+            a = statistics.median(parts[plain].get(key, [0.0]))
+            b = statistics.median(parts[cf].get(key, [0.0]))
+            print(f"| {key} | {a:.1f} | {b:.1f} | {b - a:+.1f} |")
+
+
 def section_profile(args, published: bool) -> None:
     """cProfile one plain and one counterfactual run; list the functions whose own time grew
     the most (counterfactual minus plain), then the counterfactual run's top functions."""
@@ -838,6 +911,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="steps of the equivalence check per case study")
     parser.add_argument("--profile", choices=("dqn", "sac"),
                         help="instead of the tables: cProfile a plain and a counterfactual run")
+    parser.add_argument("--components", action="store_true",
+                        help="instead of the tables: the counterfactual step's extra time per "
+                             "component (rows, buffer writes, info copies), rollout-only")
     parser.add_argument("--profile-published", action="store_true",
                         help="with --profile: profile pyrewardmachines' agents instead of ours")
     parser.add_argument("--profile-top", type=int, default=20)
@@ -845,6 +921,7 @@ def main(argv: list[str] | None = None) -> int:
     if min(args.repeats, args.dqn_steps, args.sac_steps, args.vec_steps, args.vec_train_steps,
            args.vec_repeats, min(args.vec_envs)) < 1:
         parser.error("step counts, repeats and env counts must be positive")
+    args.rollout = args.rollout or args.components  # components: rollout-only runs
     if args.rollout and args.settings != "case-study":
         parser.error("--rollout needs --settings case-study")
     if not args.rollout and (args.dqn_learning_starts >= args.dqn_steps
@@ -861,6 +938,9 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.profile:
         section_profile(args, args.profile_published)
+        return 0
+    if args.components:
+        section_components(args)
         return 0
 
     sections = args.only or ["dqn", "sac", "vec"]
