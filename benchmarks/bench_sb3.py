@@ -789,20 +789,10 @@ def section_components(args) -> None:
                             (CrossProduct, "step", "CrossProduct.step"),
                             (CrossProduct, "_counterfactual_rows", "  of which the rows"),
                             (ReplayBuffer, "add", "ReplayBuffer.add"),
-                            (CounterfactualReplayBuffer, "add", "ReplayBuffer.add")):
+                            (CounterfactualReplayBuffer, "add", "ReplayBuffer.add"),
+                            # the module's name, which DummyVecEnv.step_wait looks up
+                            (dummy_vec_env, "deepcopy", "DummyVecEnv: deepcopy of the infos")):
                         undo.callback(timed(owner, name, key))
-                    copy = dummy_vec_env.deepcopy
-                    undo.callback(setattr, dummy_vec_env, "deepcopy", copy)
-
-                    def deepcopy(x, copy=copy):
-                        t0 = time.perf_counter()
-                        out = copy(x)
-                        spent["DummyVecEnv: deepcopy of the infos"] = (
-                            spent.get("DummyVecEnv: deepcopy of the infos", 0.0)
-                            + time.perf_counter() - t0)
-                        return out
-
-                    dummy_vec_env.deepcopy = deepcopy
                     spent.clear()
                     run = run_learn(side, steps, args.seed + r)
                 mine = parts.setdefault(side.agent, {})
