@@ -343,3 +343,68 @@ def check_round_robin_rate(fn: Callable | None) -> None:
                f"you gave {got:.5f}, a long round-robin earns {reward / steps:.5f} per "
                f"step{hint}")
     print("✓ Exercise 2 passed")
+
+
+# ============================================================================ chapters 12, 13
+#
+# Chapter 12: a formula (a string) is compiled on OfficeWorld's labels and compared with a
+# machine built here from dictionaries (the formula is not written down). Chapter 13: traces
+# are checked against the task they claim to come from, then learnt from; a function
+# ``consistent(machine, traces)`` is compared with a reference on cases built here.
+
+
+def _office_world_labels() -> list[set[str]]:
+    from gridworlds.office import OfficeEvent
+
+    return [set()] + [{e.name} for e in OfficeEvent]
+
+
+def _check_formula_task(answer: Any, exercise: int, reference: Any) -> None:
+    from crm.automaton import Machine, find_counterexample
+    from crm.errors import CRMError
+    from gridworlds.office import OfficeEvent
+
+    if answer is None:
+        _not_attempted(exercise, "a formula (a string)")
+        return
+    expect(isinstance(answer, str), f"answer with a formula as a string, got {answer!r}")
+    world = _office_world_labels()
+    try:
+        machine = Machine.from_ltlf(answer, OfficeEvent, labels=world)
+    except CRMError as err:
+        raise WrongAnswer(f"from_ltlf refuses the formula: {type(err).__name__}: {err}"
+                          ) from None
+    cex = find_counterexample(machine, reference, world)
+    expect(cex is None, f"your formula is another task: {cex} (the first machine is your "
+                        "formula's, the second the task's)")
+    print(f"✓ Exercise {exercise} passed")
+
+
+def _a_then_b_machine() -> Any:
+    from crm.automaton import RewardMachine
+
+    return RewardMachine(
+        state_transitions={0: {"DECORATION": -2, "A": 1, "TRUE": 0},
+                           1: {"DECORATION": -2, "B": -1, "TRUE": 1}},
+        reward_transitions={0: {"DECORATION": 0, "A": 0, "TRUE": 0},
+                            1: {"DECORATION": 0, "B": 1, "TRUE": 0}})
+
+
+def _mail_spills_machine() -> Any:
+    from crm.automaton import RewardMachine
+
+    return RewardMachine(
+        state_transitions={0: {"DECORATION": -2, "MAIL": 1, "TRUE": 0},
+                           1: {"DECORATION OR COFFEE": -2, "OFFICE": -1, "TRUE": 1}},
+        reward_transitions={0: {"DECORATION": 0, "MAIL": 0, "TRUE": 0},
+                            1: {"DECORATION OR COFFEE": 0, "OFFICE": 1, "TRUE": 0}})
+
+
+def check_a_then_b(answer: Any) -> None:
+    """Exercise 12.1: a formula for "corner A, then corner B, never a decoration"."""
+    _check_formula_task(answer, 1, _a_then_b_machine())
+
+
+def check_mail_spills(answer: Any) -> None:
+    """Exercise 12.2: a formula for "mail, then the office; coffee after the mail fails"."""
+    _check_formula_task(answer, 2, _mail_spills_machine())
