@@ -408,3 +408,136 @@ def check_a_then_b(answer: Any) -> None:
 def check_mail_spills(answer: Any) -> None:
     """Exercise 12.2: a formula for "mail, then the office; coffee after the mail fails"."""
     _check_formula_task(answer, 2, _mail_spills_machine())
+
+
+_CMO_EVENTS = ("COFFEE", "MAIL", "OFFICE")
+_MAX_TRACES = 6
+
+
+def _coffee_mail_office_machine() -> Any:
+    from crm.automaton import RewardMachine
+
+    goals = ("COFFEE", "MAIL", "OFFICE")
+    return RewardMachine(
+        state_transitions={u: {g: u + 1 if u < 2 else -1, "TRUE": u}
+                           for u, g in enumerate(goals)},
+        reward_transitions={u: {g: 1 if u == 2 else 0, "TRUE": 0}
+                            for u, g in enumerate(goals)})
+
+
+def _step_parts(step: Any, where: str) -> tuple[set[str], float, bool]:
+    expect(isinstance(step, (tuple, list)) and len(step) in (2, 3),
+           f"{where}: a step is (events, reward) or (events, reward, ended), got {step!r}")
+    events = step[0]
+    expect(isinstance(events, (set, frozenset, list, tuple)),
+           f"{where}: the events are a set of names, got {events!r}")
+    names = {getattr(e, "name", e) for e in events}
+    expect(names <= set(_CMO_EVENTS), f"{where}: events come from {', '.join(_CMO_EVENTS)}, "
+                                      f"got {sorted(map(str, names))}")
+    expect(len(names) <= 1, f"{where}: the world shows one object at a time, got "
+                            f"{sorted(names)}")
+    return names, step[1], bool(step[2]) if len(step) == 3 else False
+
+
+def check_forcing_traces(traces: Any) -> None:
+    """Exercise 13.1: at most six honest traces of "coffee, then mail, then the office" from
+    which ``learn_machine`` learns that task (on the labels {}, {COFFEE}, {MAIL}, {OFFICE})."""
+    from crm.automaton import find_counterexample, learn_machine
+    from crm.errors import CRMError
+
+    if traces is None:
+        _not_attempted(1, "a list of traces")
+        return
+    expect(isinstance(traces, (list, tuple)) and all(isinstance(t, (list, tuple))
+                                                     for t in traces),
+           "answer with a list of traces, each a list of (events, reward[, ended]) steps")
+    expect(1 <= len(traces) <= _MAX_TRACES,
+           f"use between 1 and {_MAX_TRACES} traces, got {len(traces)}")
+    task = _coffee_mail_office_machine()
+    for i, trace in enumerate(traces):
+        u = task.u_0
+        expect(len(trace) > 0, f"trace {i} is empty")
+        for t, step in enumerate(trace):
+            where = f"trace {i}, step {t}"
+            expect(not task.is_terminal(u), f"{where}: the task had already ended; cut the "
+                                            "trace after the step where it ends")
+            names, reward, ended = _step_parts(step, where)
+            u, _, reward_fn = task.transition(u, (), names)
+            paid = float(reward_fn(None, None, None))
+            expect(reward == paid, f"{where}: the task pays {paid:g} here, your trace says "
+                                   f"{reward!r}; traces record what the task paid")
+            expect(ended == task.is_terminal(u),
+                   f"{where}: the task {'ends' if task.is_terminal(u) else 'goes on'} here, "
+                   "your trace says otherwise (the third item, ended)")
+    try:
+        learnt = learn_machine(traces, max_states=4, events=list(_CMO_EVENTS))
+    except CRMError as err:
+        raise WrongAnswer(f"learn_machine refuses the traces: {type(err).__name__}: {err}"
+                          ) from None
+    world = [set()] + [{e} for e in _CMO_EVENTS]
+    cex = find_counterexample(learnt, task, world)
+    expect(cex is None, f"learn_machine learns a machine with {len(learnt.nonterminal_states)}"
+                        f" state(s) that is not the task: {cex} (the first machine is the "
+                        "learnt one, the second the task). Which trace would rule it out?")
+    print("✓ Exercise 1 passed")
+
+
+def _reference_consistent(machine: Any, traces: Any) -> bool:
+    for trace in traces:
+        u = machine.u_0
+        for step in trace:
+            if machine.is_terminal(u):
+                return False  # the machine ended before the trace did
+            u, _, reward_fn = machine.transition(u, (), set(step[0]))
+            if float(reward_fn(None, None, None)) != float(step[1]):
+                return False
+            ended = bool(step[2]) if len(step) == 3 else False
+            if machine.is_terminal(u) != ended:
+                return False
+    return True
+
+
+def _consistency_cases() -> list[tuple[Any, list]]:
+    from crm.automaton import RewardMachine
+
+    every_second_a = RewardMachine(  # pays 2 on every second A, never ends
+        state_transitions={0: {"A": 1, "TRUE": 0}, 1: {"A": 0, "TRUE": 1}},
+        reward_transitions={0: {"A": 0, "TRUE": 0}, 1: {"A": 2, "TRUE": 0}})
+    a_then_b = RewardMachine(  # A then B pays 1 and ends; C fails (ends, unpaid)
+        state_transitions={0: {"C": -2, "A": 1, "TRUE": 0}, 1: {"C": -2, "B": -1, "TRUE": 1}},
+        reward_transitions={0: {"C": 0, "A": 0, "TRUE": 0}, 1: {"C": 0, "B": 1, "TRUE": 0}})
+    A, B, C, E = {"A"}, {"B"}, {"C"}, set()
+    cases = [
+        (every_second_a, [[(A, 0), (E, 0), (A, 2), (A, 0), (A, 2)]]),
+        (every_second_a, [[(A, 0), (A, 2)], [(E, 0), (A, 0), (E, 0), (A, 2)]]),
+        (every_second_a, [[(A, 0), (A, 0)]]),                 # a reward missed
+        (every_second_a, [[(A, 0), (A, 2), (A, 0), (A, 0)]]),  # ... late in the trace
+        (every_second_a, [[(A, 0), (A, 2, True)]]),            # ends, the machine does not
+        (every_second_a, [[(A, 0), (A, 2)], [(A, 2)]]),        # the second trace is wrong
+        (a_then_b, [[(A, 0), (E, 0), (B, 1, True)]]),
+        (a_then_b, [[(A, 0), (B, 1)]]),                        # the machine ended there
+        (a_then_b, [[(C, 0, True)], [(B, 0), (A, 0), (B, 1, True)]]),
+        (a_then_b, [[(A, 0), (B, 1, True), (A, 0)]]),          # goes on after the end
+        (a_then_b, [[(C, 0)]]),                                # a failure ends the task too
+        (a_then_b, [[(E, 0)], [(A, 0)], [(A, 0), (C, 0, True)]]),
+        (a_then_b, [[(B, 1, True)]]),
+        (a_then_b, []),
+    ]
+    return cases
+
+
+def check_consistent(fn: Callable | None) -> None:
+    """Exercise 13.2: ``fn(machine, traces)`` -> whether the machine fits every trace."""
+    if fn is None:
+        _not_attempted(2)
+        return
+    for machine, traces in _consistency_cases():
+        want = _reference_consistent(machine, traces)
+        got = fn(machine, traces)
+        expect(isinstance(got, (bool, np.bool_)), f"return True or False, got {got!r}")
+        expect(bool(got) == want,
+               f"{machine.events} machine, traces {traces}: you say {bool(got)}, but the "
+               f"machine {'fits' if want else 'does not fit'} them. Replay each trace: the "
+               "reward of every step, and whether the machine ends exactly where the trace "
+               "says it ended (a step without a third item did not end the task)")
+    print("✓ Exercise 2 passed")

@@ -45,8 +45,8 @@ ROOT = Path(__file__).resolve().parents[1]
 BOOK = ROOT / "book"
 NOTEBOOKS = ROOT / "notebooks"
 PACKAGES = ("crm", "gridworlds")
-#: the chapters the book is planned to have: notebooks/01_*.ipynb .. notebooks/11_*.ipynb
-EXPECTED_CHAPTERS = range(1, 12)
+#: the chapters the book is planned to have: notebooks/01_*.ipynb .. notebooks/13_*.ipynb
+EXPECTED_CHAPTERS = range(1, 14)
 #: hand-written pages: the learner's aids, listed before the chapters in the table of contents
 AIDS = ("run", "glossary", "troubleshooting")
 #: hand-written pages placed in the chapters, before the chapter of that number

@@ -1,5 +1,6 @@
 """The fast chapters (notebooks 01-05), re-run: their outputs are not stale, and their checkers
-reject wrong answers even under ``PYTHONOPTIMIZE=1``; so do the checkers of chapters 06-10.
+reject wrong answers even under ``PYTHONOPTIMIZE=1``; so do the checkers of chapters 06-10, 12
+and 13.
 
 Each notebook runs once, top to bottom, in a fresh ``python3`` kernel started with
 ``PYTHONOPTIMIZE=1`` (``assert`` statements vanish there, so a checker built on them would
@@ -34,7 +35,7 @@ NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 FAST = sorted(NOTEBOOKS.glob("0[1-5]_*.ipynb"))
 #: chapters whose checkers are probed but whose outputs are not compared (they train agents)
 PROBED_ONLY = sorted(p for p in NOTEBOOKS.glob("*.ipynb")
-                     if p.name[:2] in ("06", "07", "08", "09", "10"))
+                     if p.name[:2] in ("06", "07", "08", "09", "10", "12", "13"))
 
 _PROBE = '''
 try:
@@ -204,6 +205,40 @@ _ring_iron_first = """0
         ("one label too many", 'check_telling([set(), {"WOOD"}, {"IRON"}, {"FACTORY"}])',
          False),
         ("the solution", 'check_telling([{"WOOD"}, {"IRON"}, {"FACTORY"}])', True),
+    ]),
+    "12": ("", [
+        ("the order forgotten", 'check_a_then_b("F A AND F B")', False),
+        ("no decorations after A", 'check_a_then_b("NOT DECORATION U (A AND X F B)")', False),
+        ("G, refused by from_ltlf", 'check_a_then_b("G NOT DECORATION")', False),
+        ("the solution",
+         'check_a_then_b("NOT DECORATION U (A AND X (NOT DECORATION U B))")', True),
+        ("the mail task (coffee ignored)",
+         'check_mail_spills("NOT DECORATION U (MAIL AND X (NOT DECORATION U OFFICE))")',
+         False),
+        ("a later mail saves a spill", 'check_mail_spills("NOT DECORATION U (MAIL AND X '
+         '((NOT DECORATION AND NOT COFFEE) U OFFICE))")', False),
+        ("the solution", 'check_mail_spills("(NOT DECORATION AND NOT MAIL) U (MAIL AND X '
+         '((NOT DECORATION AND NOT COFFEE) U OFFICE))")', True),
+    ]),
+    "13": ('''
+def _rewards_only(machine, traces):
+    """Checks the rewards, ignores where the traces end."""
+    for trace in traces:
+        u = machine.u_0
+        for step in trace:
+            if machine.is_terminal(u):
+                return False
+            u, _, reward_fn = machine.transition(u, (), set(step[0]))
+            if reward_fn(None, None, None) != step[1]:
+                return False
+    return True
+''', [
+        ("one complete trace", 'check_forcing_traces([[({"COFFEE"}, 0), ({"MAIL"}, 0), '
+         '({"OFFICE"}, 1, True)]])', False),
+        ("a dishonest reward", 'check_forcing_traces([[({"COFFEE"}, 1), ({"MAIL"}, 0), '
+         '({"OFFICE"}, 1, True)]])', False),
+        ("where the traces end ignored", "check_consistent(_rewards_only)", False),
+        ("the solution", "check_consistent(consistent_solution)", True),
     ]),
 }
 

@@ -1,4 +1,4 @@
-"""The exercise checkers of chapters 09 and 11 (``notebooks/_checks.py``): they accept the
+"""The exercise checkers of chapters 09-13 (``notebooks/_checks.py``): they accept the
 reference answers and reject the wrong answers that passed them before (issue 23)."""
 
 from __future__ import annotations
@@ -271,3 +271,155 @@ def test_round_robin_checker_rejects(wrong):
 
 def test_round_robin_checker_accepts_the_reference():
     assert accepted(checks.check_round_robin_rate, lambda r, n: sum(r) / sum(n))
+
+
+# ----------------------------------------------------------------------------- 12.1, 12.2
+
+
+@pytest.mark.parametrize("wrong", [
+    "F A AND F B",                                   # the order forgotten
+    "F (A AND X F B)",                               # the decorations forgotten
+    "NOT DECORATION U (A AND X F B)",                # no decoration before A only
+    "NOT DECORATION U B",                            # A forgotten
+    "NOT DECORATION U (B AND X (NOT DECORATION U A))",  # the order swapped
+    "G NOT DECORATION",                              # refused: no good prefix
+    "F (A AND",                                      # malformed
+    42,
+])
+def test_a_then_b_checker_rejects(wrong):
+    assert not accepted(checks.check_a_then_b, wrong)
+
+
+@pytest.mark.parametrize("right", [
+    "NOT DECORATION U (A AND X (NOT DECORATION U B))",
+    "(NOT DECORATION) UNTIL (A AND NEXT ((NOT DECORATION) UNTIL B))",
+])
+def test_a_then_b_checker_accepts(right):
+    assert accepted(checks.check_a_then_b, right)
+
+
+@pytest.mark.parametrize("wrong", [
+    "NOT DECORATION U (MAIL AND X (NOT DECORATION U OFFICE))",  # the mail task
+    # a spill leaves "fetch the mail again" open: the formula does not fail
+    "NOT DECORATION U (MAIL AND X ((NOT DECORATION AND NOT COFFEE) U OFFICE))",
+    # coffee forbidden before the mail too
+    "(NOT DECORATION AND NOT COFFEE) U (MAIL AND X ((NOT DECORATION AND NOT COFFEE) U "
+    "OFFICE))",
+    # refused: G has no good prefix
+    "NOT DECORATION U (MAIL AND X (NOT DECORATION U OFFICE)) AND G NOT COFFEE",
+])
+def test_mail_spills_checker_rejects(wrong):
+    assert not accepted(checks.check_mail_spills, wrong)
+
+
+def test_mail_spills_checker_accepts_the_reference():
+    assert accepted(checks.check_mail_spills, "(NOT DECORATION AND NOT MAIL) U (MAIL AND X "
+                                              "((NOT DECORATION AND NOT COFFEE) U OFFICE))")
+
+
+def test_formula_checkers_do_not_show_their_formulas():
+    text = _PATH.read_text()
+    assert "X (NOT DECORATION U B)" not in text and "NOT COFFEE) U OFFICE" not in text
+
+
+# ----------------------------------------------------------------------------- 13.1, 13.2
+
+#: exercise 13.1 runs the learner: the learn extra (python-sat)
+needs_pysat = pytest.mark.skipif(importlib.util.find_spec("pysat") is None,
+                                 reason="exercise 13.1 needs python-sat (the learn extra)")
+
+CO, MA, OF, NO = {"COFFEE"}, {"MAIL"}, {"OFFICE"}, set()
+FORCING = [
+    [(CO, 0), (MA, 0), (OF, 1, True)],
+    [(MA, 0), (CO, 0), (OF, 0), (MA, 0), (OF, 1, True)],
+    [(OF, 0), (MA, 0), (OF, 0), (CO, 0), (OF, 0), (CO, 0), (MA, 0), (CO, 0), (OF, 1, True)],
+    [(NO, 0), (CO, 0), (NO, 0), (MA, 0), (MA, 0), (NO, 0), (OF, 1, True)],
+]
+
+
+@pytest.mark.parametrize("wrong", [
+    [FORCING[0]],                                     # one trace: "the office pays"
+    FORCING[:2],                                      # two: still too small a machine
+    [[(CO, 0), (MA, 1), (OF, 1, True)]],              # a reward the task does not pay
+    [[(CO, 0), (MA, 0), (OF, 1)]],                    # the task ended there
+    [[(CO, 0), (MA, 0), (OF, 1, True), (NO, 0)]],     # goes on after the end
+    [[({"COFFEE", "MAIL"}, 0)]],                      # two objects at once
+    FORCING + [FORCING[0]] * 3,                       # more than six traces
+    "COFFEE MAIL OFFICE",
+])
+@needs_pysat
+def test_forcing_traces_checker_rejects(wrong):
+    assert not accepted(checks.check_forcing_traces, wrong)
+
+
+@needs_pysat
+def test_forcing_traces_checker_accepts_the_reference():
+    assert accepted(checks.check_forcing_traces, FORCING)
+
+
+def consistent(machine, traces):
+    for trace in traces:
+        u = machine.u_0
+        for step in trace:
+            if machine.is_terminal(u):
+                return False
+            u, _, reward_fn = machine.transition(u, (), set(step[0]))
+            ended = len(step) == 3 and bool(step[2])
+            if reward_fn(None, None, None) != step[1] or machine.is_terminal(u) != ended:
+                return False
+    return True
+
+
+def rewards_only(machine, traces):
+    """Ignores where the traces end."""
+    for trace in traces:
+        u = machine.u_0
+        for step in trace:
+            if machine.is_terminal(u):
+                return False
+            u, _, reward_fn = machine.transition(u, (), set(step[0]))
+            if reward_fn(None, None, None) != step[1]:
+                return False
+    return True
+
+
+def total_return(machine, traces):
+    """Compares each trace's return only, and ignores where the machine ends."""
+    for trace in traces:
+        u, total = machine.u_0, 0.0
+        for step in trace:
+            if machine.is_terminal(u):
+                break
+            u, _, reward_fn = machine.transition(u, (), set(step[0]))
+            total += reward_fn(None, None, None)
+        if total != sum(step[1] for step in trace):
+            return False
+    return True
+
+
+def ends_early_is_fine(machine, traces):
+    """Stops replaying a trace when the machine ends, as if the rest did not matter."""
+    for trace in traces:
+        u = machine.u_0
+        for step in trace:
+            if machine.is_terminal(u):
+                break
+            u, _, reward_fn = machine.transition(u, (), set(step[0]))
+            ended = len(step) == 3 and bool(step[2])
+            if reward_fn(None, None, None) != step[1] or machine.is_terminal(u) != ended:
+                return False
+    return True
+
+
+def first_trace_only(machine, traces):
+    return consistent(machine, traces[:1])
+
+
+@pytest.mark.parametrize("wrong", [rewards_only, total_return, ends_early_is_fine,
+                                   first_trace_only, lambda machine, traces: True])
+def test_consistent_checker_rejects(wrong):
+    assert not accepted(checks.check_consistent, wrong)
+
+
+def test_consistent_checker_accepts_the_reference():
+    assert accepted(checks.check_consistent, consistent)

@@ -150,7 +150,8 @@ def test_a_chapter_that_plots_commits_its_figures(path):
 
 #: chapters whose figures are drawn for the book's text width (688 px: a figure at most 6.8 in
 #: wide at matplotlib's 100 dpi is shown at full size, not shrunk)
-BOOK_WIDTH_CHAPTERS = ("01", "03", "04", "05", "06", "07", "08", "09", "10", "11")
+BOOK_WIDTH_CHAPTERS = ("01", "03", "04", "05", "06", "07", "08", "09", "10", "11", "12",
+                       "13")
 
 
 @pytest.mark.parametrize("path", [p for p in NOTEBOOKS if p.name[:2] in BOOK_WIDTH_CHAPTERS],
