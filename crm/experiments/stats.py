@@ -249,9 +249,9 @@ def counterfactual_pairs(algos: Sequence[str]) -> list[tuple[str, str]]:
 
 #: how the tables name a metric (others by their own name)
 METRIC_NAMES = {"return_mean": "return", "success_rate": "success", "progress": "progress",
-                "episode_length": "episode length"}
+                "episode_length": "episode length", "train_return": "training return"}
 #: how the tables format a metric's values (others: ``".2f"``)
-METRIC_FORMATS = {"return_mean": ".0f", "episode_length": ".0f"}
+METRIC_FORMATS = {"return_mean": ".0f", "episode_length": ".0f", "train_return": ".0f"}
 
 
 def summary_table(curves: Mapping[str, Curves], metrics: Sequence[str], reps: int = REPS,
