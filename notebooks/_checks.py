@@ -1,4 +1,4 @@
-"""The exercise checkers of chapters 09, 10 (exercise 2) and 11, out of the notebooks' sight.
+"""The exercise checkers of chapters 07, 09, 10 (exercise 2) and 11-13, out of sight.
 
 A chapter imports its checkers from here (``from _checks import check_label_values``), so
 that the cells above an answer cell do not show the expected values. A checker calls the
@@ -22,6 +22,8 @@ import numpy as np
 
 __all__ = [
     "WrongAnswer",
+    "check_buffer_rows",
+    "check_episode_return",
     "check_fell",
     "check_gameable",
     "check_label_values",
@@ -540,4 +542,62 @@ def check_consistent(fn: Callable | None) -> None:
                f"machine {'fits' if want else 'does not fit'} them. Replay each trace: the "
                "reward of every step, and whether the machine ends exactly where the trace "
                "says it ended (a step without a third item did not end the task)")
+    print("✓ Exercise 2 passed")
+
+
+# ============================================================================ chapter 07
+
+
+def check_episode_return(fn: Callable | None) -> None:
+    """07 ex.1: ``fn(k1, k2, k3, d)``, the return of an episode whose legs take ``k1, k2, k3``
+    steps at distance ``d`` from the target sought, against episodes replayed through
+    ``PuckSequenceRM`` itself."""
+    if fn is None:
+        _not_attempted(1)
+        return
+    from gridworlds.puck import OBS_TARGETS, PuckSequenceRM
+
+    machine = PuckSequenceRM()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        k = rng.integers(1, 30, size=3)
+        d = float(rng.uniform(0.2, 1.5))
+        u, total = machine.u_0, 0.0
+        for i, steps in enumerate(k):
+            for t in range(steps):
+                s_prime = np.zeros(20)
+                s_prime[OBS_TARGETS[i]] = d  # the target sought, d away along x
+                label = {f"T_{i + 1}"} if t == steps - 1 else set()
+                u, _, reward = machine.transition(u, (), label)
+                total += reward(None, None, s_prime)
+        got = fn(int(k[0]), int(k[1]), int(k[2]), d)
+        expect(isinstance(got, (int, float, np.floating)) and abs(got - total) <= 1e-6,
+               f"legs of {[int(x) for x in k]} steps at distance {d:.3f}: you said {got!r}, "
+               "which is not the return the machine pays (look at the step of each leg that "
+               "tracks its target, and at each state's navigation reward)")
+    print("✓ Exercise 1 passed")
+
+
+def check_buffer_rows(fn_cf: Callable | None, fn_std: Callable | None) -> None:
+    """07 ex.2: rows held by the replay buffers of C-DQN and DQN after ``steps`` env steps,
+    counted on real agents."""
+    if fn_cf is None or fn_std is None:
+        _not_attempted(2, "your functions")
+        return
+    import gymnasium as gym
+    from stable_baselines3 import DQN
+
+    import gridworlds  # noqa: F401  (registers the ids)
+    from crm.agents.sb3 import CounterfactualDQN
+
+    for cls, fn in ((CounterfactualDQN, fn_cf), (DQN, fn_std)):
+        for steps in (37, 150):
+            env = gym.make("gridworlds/PuckWorld-Sequence-v1", variant="sparse")
+            agent = cls("MlpPolicy", env, learning_starts=10_000, buffer_size=10_000,
+                        train_freq=1, seed=0, device="cpu")
+            agent.learn(steps)
+            rows, got = agent.replay_buffer.size(), fn(steps)
+            expect(got == rows, f"{cls.__name__}, {steps} steps: you said {got!r}; count "
+                                "the rows one real step adds")
+            env.close()
     print("✓ Exercise 2 passed")

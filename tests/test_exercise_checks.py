@@ -1,4 +1,4 @@
-"""The exercise checkers of chapters 09-13 (``notebooks/_checks.py``): they accept the
+"""The exercise checkers of chapters 07 and 09-13 (``notebooks/_checks.py``): they accept the
 reference answers and reject the wrong answers that passed them before (issue 23)."""
 
 from __future__ import annotations
@@ -423,3 +423,44 @@ def test_consistent_checker_rejects(wrong):
 
 def test_consistent_checker_accepts_the_reference():
     assert accepted(checks.check_consistent, consistent)
+
+
+# ----------------------------------------------------------------------------- 07.1, 07.2
+
+
+def episode_return(k1, k2, k3, d):
+    """The reference: each leg's navigation reward on all its steps but the last, then the
+    progress reward."""
+    return (k1 - 1) * -(d + 10) + 10 + (k2 - 1) * -(d + 5) + 10 + (k3 - 1) * -d + 1000
+
+
+@pytest.mark.parametrize("wrong", [
+    # every step of a leg pays the navigation reward, the tracking step too
+    lambda k1, k2, k3, d: k1 * -(d + 10) + 10 + k2 * -(d + 5) + 10 + k3 * -d + 1000,
+    # the offsets of u0 and u1 forgotten (distance only)
+    lambda k1, k2, k3, d: (k1 + k2 + k3 - 3) * -d + 1020,
+    # the same offset in every state
+    lambda k1, k2, k3, d: (k1 + k2 + k3 - 3) * -(d + 10) + 1020,
+    # the final reward forgotten
+    lambda k1, k2, k3, d: episode_return(k1, k2, k3, d) - 1000,
+], ids=["nav-on-tracking-step", "no-offsets", "one-offset", "no-final-reward"])
+def test_episode_return_checker_rejects(wrong):
+    assert not accepted(checks.check_episode_return, wrong)
+
+
+def test_episode_return_checker_accepts_the_reference():
+    assert accepted(checks.check_episode_return, episode_return)
+
+
+@pytest.mark.parametrize("wrong", [
+    (lambda steps: 4 * steps, lambda steps: steps),   # a row for the terminal state too
+    (lambda steps: steps, lambda steps: steps),       # no counterfactual rows
+    (lambda steps: 3 * steps, lambda steps: 3 * steps),  # DQN stores rows it never sees
+], ids=["terminal-row", "no-counterfactual", "dqn-counterfactual"])
+def test_buffer_rows_checker_rejects(wrong):
+    assert not accepted(lambda fns: checks.check_buffer_rows(*fns), wrong)
+
+
+def test_buffer_rows_checker_accepts_the_reference():
+    assert accepted(lambda fns: checks.check_buffer_rows(*fns),
+                    (lambda steps: 3 * steps, lambda steps: steps))
