@@ -21,7 +21,8 @@ variant=...)``), each a :class:`PuckConfig` per action type (:data:`VARIANTS`,
   velocity by up to 0.1 per step, without noise, and the targets stay at three corners; the
   adversary starts at ``(0.8, 0.8)`` and steps 0.0005 (discrete) or 0.005 (continuous) along
   each axis towards the agent, and never ends the episode (the published examples never
-  terminate on it). The case studies run on this variant (the ``-v1`` ids).
+  terminate on it). The ``-v1`` ids make this variant; case study 2 runs on it, case study 1
+  on ``"sparse"`` (random play solves case 1's task here).
 - ``"paper"`` — ``"published"`` plus what the paper's text adds (Fig. 3: "an episode
   terminates if the agent enters the adversary's proximity zone").
 - ``"sparse"`` — ``"published"`` with a tracking distance of 0.03 instead of 0.15 (discrete
@@ -190,8 +191,9 @@ Registered ids
 --------------
 - ``gridworlds/PuckWorld-v1``: the ground world, ``"published"`` variant, discrete actions,
   1000-step time limit; ``gridworlds/PuckWorldContinuous-v1``: continuous actions, 100 steps.
-- ``gridworlds/PuckWorld-Sequence-v1``: case study 1, ``CrossProduct(PuckWorld(variant=
-  "published"), PuckSequenceRM(), PuckWorldLF(), max_steps=1000)``.
+- ``gridworlds/PuckWorld-Sequence-v1``: case study 1's task, ``CrossProduct(PuckWorld(variant=
+  "published"), PuckSequenceRM(), PuckWorldLF(), max_steps=1000)``; the study makes it with
+  ``variant="sparse"``.
 - ``gridworlds/PuckWorldContinuous-Count-v1``: case study 2, ``CrossProduct(PuckWorld(
   continuous=True, variant="published"), PuckCountCRM(), PuckWorldLF(), max_steps=100)``.
 - ``gridworlds/PuckWorld-v0``, ``gridworlds/PuckWorldContinuous-v0`` (1000 steps each),
