@@ -328,6 +328,26 @@ def test_bootstrap_intervals_are_reproducible_and_cover_the_estimate():
     assert (wide.high - wide.low) == pytest.approx(10 * (a.high - a.low), rel=1e-9)
 
 
+def test_bootstrap_columns_are_independent_and_missing_or_constant_columns_are_quiet():
+    """A curve's column with a NaN (no training episode ended yet) or one value for every
+    seed (no success anywhere) gets its interval without a warning; the other columns get
+    the intervals they get alone."""
+    import warnings
+
+    rng = np.random.default_rng(3)
+    scores = np.column_stack([rng.normal(size=8), np.full(8, np.nan), np.zeros(8),
+                              rng.normal(size=8)])
+    scores[0, 1] = 1.0  # NaN in most runs of column 1, not all
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        value, low, high = stats.bootstrap_ci([scores], stats.iqm, reps=2000)
+    assert np.isnan(low[1]) and np.isnan(high[1])
+    assert low[2] == high[2] == value[2] == 0.0
+    alone = stats.bootstrap_ci([scores[:, [0, 3]]], stats.iqm, reps=2000)
+    assert np.array_equal(low[[0, 3]], alone[1]) and np.array_equal(high[[0, 3]], alone[2])
+    assert np.all(low[[0, 3]] < value[[0, 3]]) and np.all(value[[0, 3]] < high[[0, 3]])
+
+
 def test_bootstrap_matches_rliable_when_its_global_rng_is_seeded():
     library = pytest.importorskip("rliable.library")
     metrics = pytest.importorskip("rliable.metrics")

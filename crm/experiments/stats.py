@@ -121,7 +121,9 @@ def bootstrap_ci(samples: Sequence[np.ndarray], statistic: Callable, reps: int =
 
     Returns:
         ``(value, low, high)``, each ``(K,)``; the interval is NaN where a group has a
-        single run (one run cannot be resampled) while another has more.
+        single run (one run cannot be resampled) while another has more, and in a column
+        with a NaN score; a column where every run scores the same has the interval
+        ``[value, value]``.
 
     Example:
         >>> value, low, high = bootstrap_ci([np.arange(10.0)[:, None]], iqm, reps=2000)
@@ -142,11 +144,20 @@ def bootstrap_ci(samples: Sequence[np.ndarray], statistic: Callable, reps: int =
     if any(len(d) < 2 for d in data):  # one group has a single run: no interval
         nan = np.full_like(np.asarray(value, dtype=np.float64), np.nan)
         return value, nan, nan.copy()
-    res = stats.bootstrap(data, statistic, n_resamples=reps, confidence_level=0.95,
-                          method="percentile", vectorized=True, axis=0, paired=False,
-                          random_state=np.random.default_rng(seed))
-    return value, np.asarray(res.confidence_interval.low), np.asarray(
-        res.confidence_interval.high)
+    # columns are independent: a constant column's interval is its value; a column with a
+    # missing value (NaN: e.g. no training episode had ended yet) gets none; scipy resamples
+    # the rest (it warns on degenerate columns instead of answering)
+    constant = np.all([(d == d[:1]).all(axis=0) for d in data], axis=0)
+    todo = np.all([np.isfinite(d).all(axis=0) for d in data], axis=0) & ~constant
+    low = np.where(constant, value, np.nan).astype(np.float64)
+    high = low.copy()
+    if todo.any():
+        res = stats.bootstrap([d[:, todo] for d in data], statistic, n_resamples=reps,
+                              confidence_level=0.95, method="percentile", vectorized=True,
+                              axis=0, paired=False, random_state=np.random.default_rng(seed))
+        low[todo] = res.confidence_interval.low
+        high[todo] = res.confidence_interval.high
+    return value, low, high
 
 
 def interval_estimates(scores: np.ndarray, aggregate: str = "iqm", reps: int = REPS,
