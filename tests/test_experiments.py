@@ -368,6 +368,26 @@ def test_steps_to_success_are_censored_not_dropped():
     table = stats.summary_table(curves, ["success_rate"], reps=200, solved_at=0.9)
     assert "| 1/3 | never (1/3) |" in table
 
+def test_steps_to_success_do_not_count_the_untrained_evaluation():
+    """The evaluation at step 0 scores the untrained policy: on a task that policy already
+    passes (PuckWorld's sequential task, 0.9 at step 0), counting it made every seed "reach
+    0.9 at step 0" and the column read "0 (10/10)" for every algorithm."""
+    def run(seed, success):
+        m = {k: np.zeros(4) for k in runs.METRICS}
+        m["success_rate"] = np.array(success, dtype=float)
+        spec = runs.RunSpec.make(2, "SAC", seed=seed, steps=300,
+                                 evaluation=Evaluation(every=100, episodes=1, last=1))
+        return runs.RunResult(spec, np.array([0, 100, 200, 300]), m, np.zeros(4), 1.0)
+
+    curves = results.stack_runs([run(0, [0.95, 0.5, 0.9, 1]), run(1, [1, 1, 1, 1]),
+                                 run(2, [0.9, 0.2, 0.3, 0.4])])["SAC"]
+    assert curves.first_reach("success_rate", 0.9).tolist() == [200, 100, np.inf]
+    assert curves.untrained_reach("success_rate", 0.9).tolist() == [True, True, True]
+    table = stats.summary_table({"SAC": curves}, ["success_rate"], reps=200, solved_at=0.9)
+    assert "| 2/3 | 200 (2/3; 3/3 at step 0) |" in table
+    assert "| 0 (" not in table
+
+
 # ------------------------------------------------------------------------------------- report
 
 

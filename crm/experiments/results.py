@@ -40,6 +40,8 @@ class Curves:
         [0.25, 1.0]
         >>> curves.first_reach("success_rate", 0.9).tolist()  # seed 0 never gets there
         [inf, 50.0]
+        >>> curves.untrained_reach("success_rate", 0.9).tolist()  # step 0: neither
+        [False, False]
     """
 
     algo: str
@@ -72,11 +74,23 @@ class Curves:
         return np.trapezoid(y, x, axis=1) / span if span > 0 else y[:, -1]
 
     def first_reach(self, metric: str, level: float) -> np.ndarray:
-        """Per seed: the first evaluation step at which ``metric`` is at least ``level``
-        (``inf`` for a seed that never gets there: censored, not dropped)."""
-        hit = self.metrics[metric] >= level
+        """Per seed: the first evaluation step after training started (step > 0) at which
+        ``metric`` is at least ``level`` (``inf`` for a seed that never gets there: censored,
+        not dropped).
+
+        The evaluation at step 0 scores the untrained policy: a task that policy already
+        passes would otherwise be "reached at step 0" by every seed (see
+        :meth:`untrained_reach` for how many seeds that is)."""
+        hit = (self.metrics[metric] >= level) & (self.steps > 0)
         first = self.steps[np.argmax(hit, axis=1)].astype(np.float64)
         return np.where(hit.any(axis=1), first, np.inf)
+
+    def untrained_reach(self, metric: str, level: float) -> np.ndarray:
+        """Per seed: whether the evaluation at step 0 (before any training) already scores
+        ``metric`` at least ``level`` (all False when the curves have no step-0 point)."""
+        if len(self.steps) == 0 or self.steps[0] != 0:
+            return np.zeros(len(self.seeds), dtype=bool)
+        return self.metrics[metric][:, 0] >= level
 
 
 def stack_runs(results: Iterable[RunResult]) -> dict[str, Curves]:

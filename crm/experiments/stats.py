@@ -266,9 +266,12 @@ def summary_table(curves: Mapping[str, Curves], metrics: Sequence[str], reps: in
             probabilities).
         reps: bootstrap replications.
         solved_at: also count the seeds whose final success rate is at least this, and give
-            the median step at which the success rate first reaches it (a seed that never
-            does counts as beyond the budget: the median is censored, not biased by dropping
-            it).
+            the median step at which the success rate first reaches it once training has
+            started (the step-0 evaluation of the untrained policy does not count; a seed
+            that never gets there counts as beyond the budget: the median is censored, not
+            biased by dropping it). Seeds whose untrained policy already reaches it are
+            counted in the same cell ("k/n at step 0"): on such a task the column says little
+            about learning.
 
     Example:
         >>> from crm.experiments.cases import Evaluation
@@ -300,7 +303,8 @@ def summary_table(curves: Mapping[str, Curves], metrics: Sequence[str], reps: in
                 f"{n} AUC: IQM [95% CI]"]
         if solved_at is not None and k == 0:
             head += [f"solved (final success ≥ {solved_at:g})",
-                     f"first success ≥ {solved_at:g}: median step (seeds that get there)"]
+                     f"first success ≥ {solved_at:g} after step 0: median step (seeds that "
+                     "get there)"]
         lines += [f"**{n}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for algo, c in curves.items():
             columns, e = estimates[algo]
@@ -310,9 +314,11 @@ def summary_table(curves: Mapping[str, Curves], metrics: Sequence[str], reps: in
             if solved_at is not None and k == 0:
                 first = c.first_reach("success_rate", solved_at)
                 median = float(np.median(first))
+                untrained = int(c.untrained_reach("success_rate", solved_at).sum())
+                at_zero = f"; {untrained}/{len(c.seeds)} at step 0" if untrained else ""
                 row += [f"{int((c.final('success_rate') >= solved_at).sum())}/{len(c.seeds)}",
                         f"{'never' if np.isinf(median) else f'{median:,.0f}'} "
-                        f"({int(np.isfinite(first).sum())}/{len(c.seeds)})"]
+                        f"({int(np.isfinite(first).sum())}/{len(c.seeds)}{at_zero})"]
             lines.append("| " + " | ".join(row) + " |")
         lines.append("")
     pairs = counterfactual_pairs(list(curves))
