@@ -533,12 +533,23 @@ def world_page(name: str, stage: Path, problems: Problems) -> str:
     return "\n".join(lines)
 
 
-def write_overview(stage: Path) -> None:
-    """The landing page's picture: OfficeWorld with a route, and the coffee task's machine."""
+#: the landing figure's width (inches at 100 dpi: 480 px, shown at full size on a laptop)
+OVERVIEW_WIDTH = 4.8
+#: its smallest font (points): 10.5 pt in 4.8 inches is 11.7 px when shown 390 px wide
+OVERVIEW_FONTSIZE = 10.5
+
+
+def overview_figure():
+    """The landing page's picture: OfficeWorld with a route above the coffee task's machine.
+
+    Drawn narrow (:data:`OVERVIEW_WIDTH`) with the machine at its natural size (no scaling to
+    an axes: its labels keep :data:`OVERVIEW_FONTSIZE`; what does not fit goes to the edge
+    key), so that on a phone, where the picture is shrunk to the screen, the text stays
+    readable. Returns the matplotlib figure.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     from crm.viz import draw
     from gridworlds.office import CELL_PIXELS, HEIGHT, CoffeeTask, OfficeAction, OfficeWorld
@@ -550,17 +561,35 @@ def write_overview(stage: Path) -> None:
         s, *_ = world.step(getattr(OfficeAction, {"U": "UP", "R": "RIGHT", "D": "DOWN",
                                                   "L": "LEFT"}[ch]))
         cells.append(tuple(s))
-    fig = plt.figure(figsize=(8, 7.4))
-    ax = fig.add_axes([0.15, 0.43, 0.7, 0.53])
-    ax.imshow(world.render())
+    picture = world.render()
+    width = OVERVIEW_WIDTH
+    machine = draw(CoffeeTask(), fontsize=OVERVIEW_FONTSIZE, max_width=width,
+                   title="the machine (the coffee task) reads the route's labels")
+    fig = machine.figure
+    m_w, m_h = fig.get_size_inches()
+    title_h = 0.55  # two lines of the world's title
+    p_h, p_w = picture.shape[0] / 100, picture.shape[1] / 100  # the map at its own pixels
+    height = m_h + p_h + title_h + 0.1
+    fig.set_size_inches(width, height)
+    # the machine keeps its size in inches (its data units): no font is scaled
+    machine.set_position(((width - m_w) / 2 / width, 0, m_w / width, m_h / height))
+    ax = fig.add_axes(((width - p_w) / 2 / width, (m_h + 0.1) / height, p_w / width,
+                       p_h / height))
+    ax.imshow(picture)
     ax.plot([x * CELL_PIXELS + CELL_PIXELS / 2 for x, _ in cells],
             [(HEIGHT - 1 - y) * CELL_PIXELS + CELL_PIXELS / 2 for _, y in cells],
             "-o", color="black", ms=3, lw=1.5)
-    ax.set_title("the ground env (OfficeWorld) and a route: coffee (F), then the office (G)",
-                 fontsize=10)
+    ax.set_title("the ground env (OfficeWorld) and a route:\ncoffee (F), then the office (G)",
+                 fontsize=OVERVIEW_FONTSIZE + 0.5)
     ax.axis("off")
-    draw(CoffeeTask(), ax=fig.add_axes([0.0, 0.0, 1.0, 0.4]), fontsize=9,
-         title="the machine: the coffee task, read from the route's labels")
+    return fig
+
+
+def write_overview(stage: Path) -> None:
+    """Save :func:`overview_figure` as ``worlds/crm-overview.png`` (100 dpi)."""
+    import matplotlib.pyplot as plt
+
+    fig = overview_figure()
     fig.savefig(stage / "worlds" / "crm-overview.png", dpi=100)
     plt.close(fig)
 

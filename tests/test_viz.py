@@ -332,3 +332,55 @@ def test_a_chain_too_wide_even_with_a_key_wraps_into_two_rows():
     small = draw(KeyDoorGoal(), fontsize=7.5, max_width=6.6)  # the key fits: it stays
     assert [t for t in small.texts if t.get_gid() == "edge-key"]
     plt.close("all")
+
+
+#: a phone's screen width (CSS px): a figure shown there is shrunk to about this width
+PHONE_WIDTH = 390
+#: the smallest text (CSS px) a reader can read without zooming
+READABLE_PX = 11
+
+
+def _smallest_text_px_at(fig, shown_width: int = PHONE_WIDTH) -> float:
+    """The smallest text of a figure, in pixels, once the figure is shown ``shown_width`` px
+    wide (the font in points at the figure's dpi, times the shrink)."""
+    sizes = [t.get_fontsize() for t in fig.findobj(matplotlib.text.Text)
+             if t.get_visible() and t.get_text().strip()]
+    width_in = fig.get_size_inches()[0]
+    # a point is 1/72 inch; the figure is width_in inches shown as shown_width pixels
+    return min(sizes) / 72 * shown_width / width_in
+
+
+def test_the_landing_figure_is_readable_on_a_phone():
+    """The landing page's picture (scripts/build_book.py) keeps its machine's labels at its
+    fontsize (no shrinking into an axes) and is narrow enough that, shown at a phone's
+    width, its smallest text is still about 11 px."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "build_book.py"
+    spec = importlib.util.spec_from_file_location("build_book_for_test", path)
+    build_book = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(build_book)
+    fig = build_book.overview_figure()
+    try:
+        assert fig.get_size_inches()[0] <= 6.8  # the book's column at 100 dpi
+        assert _smallest_text_px_at(fig) >= READABLE_PX, _smallest_text_px_at(fig)
+        labels = [t for t in fig.findobj(matplotlib.text.Text) if "COFFEE" in t.get_text()]
+        assert labels and all(t.get_fontsize() == build_book.OVERVIEW_FONTSIZE for t in labels)
+    finally:
+        plt.close(fig)
+
+
+def test_a_drawing_without_axes_keeps_its_fontsize_at_a_max_width():
+    """draw(max_width=w) without an ax never shrinks the text (it breaks labels, or moves them
+    to the edge key): a chapter that draws a machine at fontsize f can compute what a phone
+    shows, f / 72 * 390 / (figure width) px. Chapter 09 draws CoffeeMail so (its four
+    columns and key make it about 6 inches wide whatever the max_width: 12 pt is 10.9 px)."""
+    ax = draw(TASKS["CoffeeMail"](), fontsize=12, max_width=6.0)
+    try:
+        fig = ax.figure
+        assert fig.get_size_inches()[0] <= 6.0 + 1e-9
+        assert min(t.get_fontsize() for t in ax.texts) >= 12
+        assert _smallest_text_px_at(fig) >= READABLE_PX - 0.2
+    finally:
+        plt.close(ax.figure)
