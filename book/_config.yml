@@ -20,7 +20,9 @@ parse:
 html:
   favicon: ""
   use_edit_page_button: false
-  use_repository_button: false
+  # the repository's URL comes from pyproject.toml's [project.urls] (scripts/build_book.py
+  # writes it into _config.generated.yml, which is what jupyter-book reads)
+  use_repository_button: true
   use_issues_button: false
   use_multitoc_numbering: true
   home_page_in_navbar: true
@@ -32,17 +34,22 @@ html:
     hypothesis: false
     utterances: false
 
+# launch buttons are links (the page loads nothing from them): Binder builds the repository
+# with binder/requirements.txt; Colab opens the chapter from GitHub, and its first code cell
+# installs crm there. thebe (live code on the page) stays off: it loads scripts from a CDN.
 launch_buttons:
-  notebook_interface: classic
-  binderhub_url: ""
+  notebook_interface: jupyterlab
+  binderhub_url: "https://mybinder.org"
   jupyterhub_url: ""
   thebe: false
-  colab_url: ""
+  colab_url: "https://colab.research.google.com"
   deepnote_url: ""
 
 repository:
-  url: ""
-  path_to_book: book
+  url: ""  # filled in from pyproject.toml's [project.urls] Repository by the build
+  # the chapters' pages are notebooks/NN_*.ipynb, at the same path in the repository (the
+  # launch buttons open that path); the repository button links the repository's top
+  path_to_book: ""
   branch: main
 
 latex:
@@ -88,7 +95,7 @@ sphinx:
       show_toc_level: 2
       navigation_with_keys: false
       home_page_in_toc: true
-      repository_url: ""
+      repository_url: ""  # filled in by the build, as repository.url
     html_context:
       default_mode: light  # an explicit mode: pydata-sphinx-theme logs a console error on an empty one
     html_static_path: [_static]

@@ -13,7 +13,8 @@ only), fails on:
 * any request that leaves the machine (the site must work offline): the browser's name
   resolution is switched off, so such a request also fails;
 * a broken image (not loaded, or zero size);
-* math that MathJax did not typeset, or typeset as an error.
+* math that MathJax did not typeset, or typeset as an error;
+* a page wider than the window (``--width 390``: a phone), with the elements that stick out.
 
 Screenshots go to ``<build>/screenshots/<page>.png`` and a summary to
 ``<build>/screenshots/report.json``. Exits 2 when no Chromium is installed.
@@ -79,6 +80,22 @@ PAGE_CHECK = r"""
               && /\|\s*:?(-{3,}|[\u2013\u2014]+)\s*:?\|/.test(p.textContent))
       .map(p => p.textContent.slice(0, 80)),
     height: document.documentElement.scrollHeight,
+    // the page is wider than the window (a phone then scrolls the whole page sideways):
+    // the widest elements that stick out, outside any box that scrolls by itself
+    page_width: document.documentElement.scrollWidth,
+    window_width: window.innerWidth,
+    too_wide: (() => {
+      const w = window.innerWidth;
+      const scrolls = e => { for (let p = e.parentElement; p; p = p.parentElement) {
+        const o = getComputedStyle(p).overflowX;
+        if (o === 'auto' || o === 'scroll' || o === 'hidden') return true; } return false; };
+      return [...document.body.querySelectorAll('*')]
+        .filter(e => e.getBoundingClientRect().right > w + 1 && !scrolls(e)
+                && getComputedStyle(e).position !== 'fixed')
+        .slice(0, 5)
+        .map(e => `${e.tagName.toLowerCase()}.${[...e.classList].join('.')} ` +
+                  `(${Math.round(e.getBoundingClientRect().right)} px)`);
+    })(),
   };
 })()
 """
@@ -264,6 +281,9 @@ def check_page(browser: Browser, url: str, shot: Path, width: int, height: int,
     if info.get("math_sources") and not info.get("math_typeset"):
         problems.append(f"{info['math_sources']} math element(s) but MathJax typeset none "
                         f"(MathJax loaded: {info.get('mathjax_loaded')})")
+    if info.get("page_width", 0) > info.get("window_width", 1e9) + 1:
+        problems.append(f"the page is {info['page_width']} px wide in a {info['window_width']} "
+                        f"px window (it scrolls sideways): {', '.join(info.get('too_wide', []))}")
     for text in info.get("raw_tables", []):
         problems.append(f"a Markdown table shown as raw text: {text!r}")
     for err in info.get("math_errors", []):

@@ -175,3 +175,57 @@ def test_code_lines_fit_the_book_code_boxes(path):
     assert not long, (
         f"{path.name}: code lines over {CODE_WIDTH} columns are clipped in the book; wrap "
         "them:\n" + "\n".join(long))
+
+
+#: chapters another hand is rewriting: their summary and install cell are still to come
+#: (the checks below report them as expected failures, not as passes)
+PENDING_CHAPTERS = ("07",)
+
+
+def _pending(path: Path) -> None:
+    if path.name[:2] in PENDING_CHAPTERS:
+        pytest.xfail(f"{path.name} is being rewritten; it gets its summary and install cell then")
+
+
+def _repository_url() -> str:
+    import tomllib
+
+    pyproject = NOTEBOOKS_DIR.parent / "pyproject.toml"
+    return tomllib.loads(pyproject.read_text(encoding="utf-8"))["project"]["urls"]["Repository"]
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_a_colab_install_cell_comes_first(path):
+    """The first code cell installs crm on a fresh Colab runtime (from the repository that
+    pyproject.toml declares) and does nothing elsewhere; its committed output is a local run's."""
+    _pending(path)
+    code = [c for c in _load(path)["cells"] if c["cell_type"] == "code"]
+    first = _source(code[0])
+    assert '"google.colab" in sys.modules' in first, (
+        f"{path.name}: the first code cell must be the Colab install cell (guarded by "
+        "'\"google.colab\" in sys.modules')")
+    assert f'REPO = "{_repository_url()}"' in first, (
+        f"{path.name}: the install cell must clone pyproject.toml's [project.urls] Repository")
+    assert re.search(r'"/content/crm\[[a-z,]+\]"', first), (
+        f"{path.name}: the install cell must pip install the package with the chapter's extras")
+    text = "".join(_source({"source": o.get("text", "")}) for o in code[0].get("outputs", []))
+    assert "not on Colab" in text, f"{path.name}: the install cell's output is not a local run's"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_a_summary_and_check_yourself_questions_end_the_chapter(path):
+    """Before Further reading: a Summary (3-6 bullets) and 3-5 questions whose answers are in
+    MyST dropdowns (collapsed on the site)."""
+    _pending(path)
+    cells = [_source(c) for c in _load(path)["cells"] if c["cell_type"] == "markdown"]
+    summary = [s for s in cells if re.search(r"^##\s+Summary\b", s, re.MULTILINE)]
+    assert summary, f"{path.name}: no '## Summary' cell"
+    text = summary[0]
+    part = text.split("## Check yourself")[0]
+    bullets = re.findall(r"^\* ", part, re.MULTILINE)
+    assert 3 <= len(bullets) <= 6, f"{path.name}: the summary has {len(bullets)} bullets"
+    assert "## Check yourself" in text, f"{path.name}: no '## Check yourself' after the summary"
+    questions = re.findall(r"^:::\{dropdown\}", text, re.MULTILINE)
+    assert 3 <= len(questions) <= 5, f"{path.name}: {len(questions)} check-yourself dropdowns"
+    reading = next(i for i, s in enumerate(cells) if re.match(r"##\s+Further reading", s))
+    assert cells.index(text) < reading, f"{path.name}: the summary must come before Further reading"

@@ -190,8 +190,22 @@ def link_images(app, pagename, templatename, context, doctree) -> None:
     context["body"] = _IMG_RE.sub(wrap, body)
 
 
+#: what a hand-written page writes where the repository's URL goes (``run.md``'s clone command)
+REPOSITORY_PLACEHOLDER = "REPOSITORY-URL"
+
+
+def fill_repository(app, docname, source):
+    """Replace :data:`REPOSITORY_PLACEHOLDER` with the configured repository URL (the theme's
+    ``repository_url``, which ``scripts/build_book.py`` takes from pyproject's
+    ``[project.urls]``), so that the URL is declared in one place."""
+    url = (app.config.html_theme_options or {}).get("repository_url") or ""
+    if url and REPOSITORY_PLACEHOLDER in source[0]:
+        source[0] = source[0].replace(REPOSITORY_PLACEHOLDER, url.rstrip("/"))
+
+
 def setup(app):
     app.connect("builder-inited", drop_thebe)
+    app.connect("source-read", fill_repository)
     app.connect("html-page-context", link_images)
     app.connect("missing-reference", resolve_ours, priority=900)
     app.connect("autodoc-process-docstring", drop_foreign_docstrings)
