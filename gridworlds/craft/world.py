@@ -118,12 +118,14 @@ def load_map(map_id: int = 0) -> tuple[str, ...]:
 
 # ----------------------------------------------------------------------------- drawing
 
-CELL_PIXELS = 14
+#: pixels per cell: a map letter is 15 px tall in an 18 px cell (5 x 5 font, 3 x), as large as
+#: the cell allows, so that it stays legible when the 41 x 41 map is shrunk to a phone's width
+CELL_PIXELS = 18
 _GRID = (226, 226, 220)
 _WALL = (60, 60, 68)
 #: tile colour of each object.
 COLOURS: dict[CraftEvent, tuple[int, int, int]] = {
-    CraftEvent.WOOD: (160, 110, 60),
+    CraftEvent.WOOD: (205, 160, 110),  # light enough for the dark letter on it
     CraftEvent.TOOLSHED: (186, 146, 255),
     CraftEvent.WORKBENCH: (255, 183, 77),
     CraftEvent.GRASS: (110, 200, 90),
@@ -148,7 +150,7 @@ def _background(map_id: int) -> np.ndarray:
                 cell[:] = _WALL
             elif ch in _BY_LETTER:
                 cell[1:-1, 1:-1] = COLOURS[_BY_LETTER[ch]]
-                stamp_letter(cell, ch, _INK, scale=2)
+                stamp_letter(cell, ch, _INK, scale=3)
     img.setflags(write=False)
     return img
 
