@@ -570,3 +570,26 @@ class StateBoundError(CRMError):
     def __init__(self, message: str, max_states: int):
         self.max_states = max_states
         super().__init__(message)
+
+
+# ----------------------------------------------------------------------------- JIRP agent
+
+
+class FeedbackError(CRMError):
+    """A task env gave a learning agent a step it cannot learn from.
+
+    :class:`~crm.agents.jirp.JIRPAgent` reads each step's reward and label from the task
+    env: the reward must be a finite number, and the label (``info["events"]``) a set of
+    the agent's events. The message names the step and says what to change.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from crm.agents.jirp import JIRPAgent
+        >>> from gridworlds.office import make_office_task
+        >>> env = gym.wrappers.TransformReward(make_office_task("Coffee"), lambda r: "one")
+        >>> try:
+        ...     JIRPAgent(env, seed=0).learn(total_timesteps=10)
+        ... except FeedbackError as err:
+        ...     print(err)
+        step 1 of the task env paid 'one'; the reward must be a finite number (a float)
+    """
