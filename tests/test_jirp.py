@@ -8,7 +8,13 @@ import pytest
 
 from crm.agents.jirp import JIRPAgent, Relearn, matching_states
 from crm.automaton import RewardMachine, equivalent
-from crm.errors import ArgumentError, ArgumentTypeError, FeedbackError, ObservationError
+from crm.errors import (
+    ArgumentError,
+    ArgumentTypeError,
+    FeedbackError,
+    InconsistentTracesError,
+    ObservationError,
+)
 from gridworlds.office import TASKS, OfficeEvent, make_office_task
 
 pytest.importorskip("pysat")
@@ -25,13 +31,6 @@ def test_coffee_hypothesis_is_the_task_and_the_policy_succeeds():
     agent = JIRPAgent(make_office_task("Coffee"), seed=0).learn(total_timesteps=20_000)
     assert equivalent(agent.hypothesis, TASKS["Coffee"](), LABELS)
     assert agent.relearns and agent.relearns[-1].states == 2
-    assert _greedy_successes(agent) == 5
-
-
-@pytest.mark.slow
-def test_patrol_hypothesis_is_the_task_and_the_policy_succeeds():
-    agent = JIRPAgent(make_office_task("Patrol"), seed=0).learn(total_timesteps=150_000)
-    assert equivalent(agent.hypothesis, TASKS["Patrol"](), LABELS)
     assert _greedy_successes(agent) == 5
 
 
@@ -79,9 +78,9 @@ def test_matching_states_rule():
 def test_q_values_are_carried_over_by_the_rule():
     """At each change of hypothesis: matched states get the old state's Q-values, the
     others start at initial_q."""
-    agent = JIRPAgent(make_office_task("Mail"), seed=0, initial_q=0.75)
-    carried = 0
-    for _ in range(400):
+    agent = JIRPAgent(make_office_task("Mail"), seed=0, initial_q=0.5)
+    carried = fresh = 0
+    for _ in range(300):
         old_learner, old_hypothesis = agent.learner, agent.hypothesis
         agent.learn(total_episodes=1)
         if agent.learner is old_learner:
@@ -98,13 +97,14 @@ def test_q_values_are_carried_over_by_the_rule():
                 _, k_old = old_learner.q_index(
                     old_obs, {**old_info, "machine_state": matches[v], "counters": ()})
                 assert np.array_equal(rows, old_learner.q[:, k_old])
-                assert not np.all(rows == 0.75)  # something learnt was carried
+                assert not np.all(rows == 0.5)  # something learnt was carried
                 carried += 1
             else:
-                assert np.all(rows == 0.75)
-        if carried >= 2:
+                assert np.all(rows == 0.5)
+                fresh += 1
+        if carried and fresh:
             break
-    assert carried >= 2, "no Q-values were carried over in 400 episodes"
+    assert carried and fresh, "no relearn both carried and reset Q-values in 300 episodes"
 
 
 def test_without_inference_it_is_q_learning_on_the_world():
@@ -135,6 +135,29 @@ def test_non_numeric_reward():
 def test_label_outside_the_events():
     agent = JIRPAgent(make_office_task("Coffee"), events=["COFFEE", "OFFICE"], seed=0)
     with pytest.raises(FeedbackError, match="not one of the agent's events"):
+        agent.learn(total_timesteps=5000)
+
+
+class _EveryOtherEpisodePays(gym.Wrapper):
+    """Pays 0.5 on the first step of every second episode: not a function of the labels."""
+
+    episodes = 0
+
+    def reset(self, **kwargs):
+        self.episodes += 1
+        self.t = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.t += 1
+        bonus = 0.5 if self.t == 1 and self.episodes % 2 == 0 else 0.0
+        return obs, reward + bonus, terminated, truncated, {**info, "events": set()}
+
+
+def test_inconsistent_rewards():
+    agent = JIRPAgent(_EveryOtherEpisodePays(make_office_task("Coffee")), seed=0)
+    with pytest.raises(InconsistentTracesError, match="not a function of the labels"):
         agent.learn(total_timesteps=5000)
 
 

@@ -66,6 +66,7 @@ from crm.errors import (
     ArgumentError,
     ArgumentTypeError,
     FeedbackError,
+    InconsistentTracesError,
     MachineDefinitionError,
     ObservationError,
 )
@@ -161,7 +162,7 @@ class _TaskAsGround(gym.Env):
         self.task = task
         cp = task.unwrapped
         self._cp = cp if isinstance(cp, CrossProduct) else None
-        world = cp.ground_env.unwrapped if self._cp is not None else cp
+        world = self._cp.ground_env.unwrapped if self._cp is not None else cp
         self.observation_space = (self._cp.ground_env.observation_space if self._cp is not None
                                   else task.observation_space)
         self.action_space = task.action_space
@@ -349,6 +350,7 @@ class JIRPAgent:
         self.hypothesis = RewardMachine(events, edges=[(0, "TRUE", 0, 0.0)])
         known = list(names)
         self.env = env
+        self._action_start = int(env.action_space.start)
         self.max_states = int(max_states)
         self.infer = infer
         self.whole_traces = bool(whole_traces)
@@ -356,7 +358,7 @@ class JIRPAgent:
         self._settings = {"epsilon": epsilon, "learning_rate": learning_rate,
                           "discount_factor": discount_factor, "initial_q": initial_q}
         self._task = _TaskAsGround(env, enum_cls, known)
-        self._lf = _LastLabel(self._task, enum_cls)
+        self._lf: Any = _LastLabel(self._task, enum_cls)  # a labelling function (s, a, s')
         self.learner = self._learner(self.hypothesis)  # checks the hyper-parameters
         self.relearns: list[Relearn] = []
         self.counterexamples: list[list[tuple[frozenset[str], float, bool]]] = []
@@ -376,7 +378,7 @@ class JIRPAgent:
         a :class:`~crm.crossproduct.CrossProduct` (flattened ground observation, one-hot
         machine state).
         """
-        flat = spaces.flatten(self._task.observation_space, ground).astype(np.float32)
+        flat = np.asarray(spaces.flatten(self._task.observation_space, ground), np.float32)
         one_hot = np.zeros(len(hypothesis.states), dtype=np.float32)
         one_hot[hypothesis.index[u]] = 1.0
         return np.concatenate([flat, one_hot])
@@ -400,14 +402,15 @@ class JIRPAgent:
             task_done = bool(info2["task_terminated"])
             world_done = bool(info2["ground_terminated"])
             if learn:
-                learner.learn_transition(obs, action, r_hyp, obs2, bool(hyp_done), info2, info)
+                learner.learn_transition(obs, action, float(r_hyp), obs2, bool(hyp_done), info2,
+                                         info)
                 label = frozenset(e.name if isinstance(e, enum.Enum) else e
                                   for e in info2["events"])
                 ended = task_done and not world_done
                 trace.append((label, r_task, ended))
                 self.labels.add(label)
-                if abs(float(r_hyp) - r_task) > 1e-9 or (bool(hyp_done) and not world_done
-                                                          ) != ended and wrong is None:
+                hyp_ended = bool(hyp_done) and not world_done
+                if wrong is None and (abs(float(r_hyp) - r_task) > 1e-9 or hyp_ended != ended):
                     wrong = len(trace)
             rewards.append(r_task)
             ret += r_task
@@ -429,7 +432,17 @@ class JIRPAgent:
     def _relearn(self) -> None:
         """A new hypothesis from the counterexamples, with the Q-values carried over."""
         t0 = time.perf_counter()
-        new = learn_machine(self.counterexamples, self.max_states, events=self.events)
+        try:
+            new = learn_machine(self.counterexamples, self.max_states, events=self.events)
+        except InconsistentTracesError as err:
+            raise InconsistentTracesError(
+                f"the task env's rewards are not a function of the labels: episodes {err.first} "
+                f"and {err.second} of agent.counterexamples saw the same "
+                f"labels up to step {err.step} and disagree there (reward or ending), so no reward "
+                "machine over the events explains them. Add an event that tells the two "
+                "situations apart (to the labelling function and events=), or check that the "
+                "task's reward depends only on the labels", err.first, err.second,
+                err.step) from err
         seconds = time.perf_counter() - t0
         old, old_learner = self.hypothesis, self.learner
         learner = self._learner(new)
@@ -555,7 +568,7 @@ class JIRPAgent:
             if not hyp.is_terminal(u):
                 u = hyp.transition(u, (), label)[0]
         if hyp.is_terminal(u):
-            return int(self.env.action_space.start), u
+            return self._action_start, u
         ground = self._task.ground(observation)
         action = self.learner.act(self._obs(hyp, ground, u), {"machine_state": u, "counters": ()},
                                   deterministic=deterministic)
