@@ -227,6 +227,11 @@ def main():
                f"--eval-episodes {args.eval_episodes} --eval-cap {args.eval_cap} "
                f"--final {args.final} --jobs {args.jobs}")
     text = report(args.final, command)
+    if os.path.exists(REPORT):  # keep the hand-written reading of the numbers
+        with open(REPORT) as fh:
+            old = fh.read()
+        if "\n## Reading" in old:
+            text += old[old.index("\n## Reading"):]
     with open(REPORT + ".tmp", "w") as fh:
         fh.write(text)
     os.replace(REPORT + ".tmp", REPORT)

@@ -271,8 +271,8 @@ class JIRPAgent:
             agent is plain Q-learning on the ground observations (a baseline).
         whole_traces: keep each counterexample whole, to the episode's end (as JIRP
             does); the default keeps it up to and including the first step the hypothesis
-            got wrong, which says the same about that hypothesis and keeps the SAT problems
-            small (whole 1,000-step traces made single re-learns of Patrol take minutes).
+            got wrong, which is enough to rule that hypothesis out and keeps the SAT
+            problems smaller (what the rest of the episode shows is not used).
         seed: seed of the agent's ``numpy`` Generator (actions, hypothesis learners, the
             first reset): the same seed gives the same run.
 
