@@ -107,6 +107,38 @@ def test_q_values_are_carried_over_by_the_rule():
     assert carried and fresh, "no relearn both carried and reset Q-values in 300 episodes"
 
 
+def _first_disagreement(hypothesis, trace):
+    """The 1-based step where ``hypothesis`` pays or ends differently from ``trace``."""
+    u = hypothesis.u_0
+    for t, (label, reward, ended) in enumerate(trace, 1):
+        u, _, pay = hypothesis.transition(u, (), label)
+        if abs(pay(None, None, None) - reward) > 1e-9 or hypothesis.is_terminal(u) != ended:
+            return t
+    return None
+
+
+def test_counterexamples_are_the_episodes_that_contradict_the_hypothesis():
+    agent = JIRPAgent(make_office_task("Mail"), seed=2)
+    added = 0
+    for _ in range(150):
+        before, n = agent.hypothesis, len(agent.counterexamples)
+        agent.learn(total_episodes=1)
+        if len(agent.counterexamples) > n:
+            added += 1
+            trace = agent.counterexamples[-1]
+            # kept up to the first step the old hypothesis got wrong; the new one fits it
+            assert _first_disagreement(before, trace) == len(trace)
+            assert _first_disagreement(agent.hypothesis, trace) is None
+        else:
+            assert agent.hypothesis is before
+    assert added >= 3
+    # once the hypothesis is the task, no episode contradicts it
+    done = JIRPAgent(make_office_task("Coffee"), seed=0).learn(total_timesteps=20_000)
+    n = len(done.counterexamples)
+    done.learn(total_timesteps=5000)
+    assert len(done.counterexamples) == n
+
+
 def test_without_inference_it_is_q_learning_on_the_world():
     agent = JIRPAgent(make_office_task("Coffee"), seed=0, infer=False)
     agent.learn(total_timesteps=3000)
