@@ -101,6 +101,11 @@ def main():
         os.replace(tmp, json_path)
     order = [n for n in OFFICE + CRAFT if n in done]
     text = table([done[n] for n in order])
+    if os.path.exists(md_path):  # keep the sections below the table (bench_learn_aalpy.py's)
+        with open(md_path) as fh:
+            old = fh.read()
+        if "\n## " in old:
+            text += old[old.index("\n## "):]
     with open(md_path + ".tmp", "w") as fh:
         fh.write(text)
     os.replace(md_path + ".tmp", md_path)
