@@ -181,16 +181,25 @@ def report(final_points, command):
                 row += ["-", "-", "-", "-"]
             row.append(f"{np.median([r['seconds'] for r in rs]):.1f}")
             lines.append("| " + " | ".join(row) + " |")
-    lines += ["", "All four tasks (stratified bootstrap over seeds within tasks):", "",
-              "| learner | final score, IQM [95% CI] | runs |", "|---|---|---:|"]
+    lines += ["", "All four tasks (stratified bootstrap: seeds resampled within each task). The "
+              "IQM of the pooled runs drops the lowest quarter, which can be a whole task; the "
+              "mean of the four task means does not:", "",
+              "| learner | final score, IQM of all runs [95% CI] | mean of task means [95% CI] "
+              "| runs |", "|---|---|---|---:|"]
+
+    def pooled_iqm(*xs, axis):
+        return iqm(np.concatenate(xs, axis=axis), axis=axis)
+
+    def task_mean(*xs, axis):
+        return np.mean([np.mean(x, axis=axis) for x in xs], axis=0)
+
     for learner, per_task in finals.items():
         groups = [v[:, None] for v in per_task.values()]
-
-        def pooled(*xs, axis):
-            return iqm(np.concatenate(xs, axis=axis), axis=axis)
-
-        value, low, high = bootstrap_ci(groups, pooled, reps=20_000)
-        lines.append(f"| {learner} | {value[0]:.2f} [{low[0]:.2f}, {high[0]:.2f}] | "
+        cells = []
+        for statistic in (pooled_iqm, task_mean):
+            value, low, high = bootstrap_ci(groups, statistic, reps=20_000)
+            cells.append(f"{value[0]:.2f} [{low[0]:.2f}, {high[0]:.2f}]")
+        lines.append(f"| {learner} | {cells[0]} | {cells[1]} | "
                      f"{sum(len(v) for v in per_task.values())} |")
     return "\n".join(lines) + "\n"
 
