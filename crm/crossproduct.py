@@ -292,6 +292,10 @@ class _Batch(NamedTuple):
                 self.dones, self.all_done)
 
 
+_ndarray = np.ndarray
+_NO_EVENTS: frozenset = frozenset()
+
+
 def _same(x: Any, y: Any) -> bool:
     """Whether two observations or actions are equal (cheaply, for small arrays)."""
     if x is y:
@@ -460,9 +464,13 @@ class CrossProduct(gym.Env):
         self._cf_cache = ByteCache(self.counterfactual_cache_bytes)
         #: machine steps by (state index, counters, label); see _move
         self._moves: dict[tuple, tuple] = {}
-        #: whole steps of small array observations; see _record
-        self._records: dict[tuple, tuple] = {}
+        #: whole steps of small array observations, one table per configuration (state
+        #: index, counters) by the bytes of the observation reached; see _record
+        self._tables: dict[tuple[int, tuple[int, ...]], dict[bytes, tuple]] = {}
+        self._n_records = 0
         self._records_cleared = 0
+        #: reset observations by (state index, counters, ground observation bytes)
+        self._starts: dict[tuple, np.ndarray] = {}
         self._cached_obs = (self._box_ground and not self._custom_obs
                             and self._n_ground <= self._SMALL_OBS)
         self._obs_dtype = ground_space.dtype
@@ -529,6 +537,7 @@ class CrossProduct(gym.Env):
             )
         self._ui = ui
         self._u = self.machine.states[ui]
+        self._here = None  # the configuration's table of steps is looked up again
 
     @property
     def c(self) -> tuple[int, ...]:
@@ -548,6 +557,7 @@ class CrossProduct(gym.Env):
                 "counter(s)"
             )
         self._c = c
+        self._here = None
 
     # ------------------------------------------------------------------ vocabulary
 
@@ -643,10 +653,22 @@ class CrossProduct(gym.Env):
         self._last = None
         machine = self.machine  # u_0 and c_0 are read at every reset (they may be properties)
         self._u, self._c = u, c = machine.u_0, tuple(machine.c_0)
-        self._ui = machine.index[u]
+        self._ui = ui = machine.index[u]
         self.steps = 0
-        return self._get_obs(ground_obs, u, c), {**info, "events": frozenset(),
-                                                 "machine_state": u, "counters": c}
+        if (self._cached_obs and type(ground_obs) is _ndarray
+                and ground_obs.dtype is self._obs_dtype):
+            self._here = self._table(ui, c)
+            key = (ui, c, ground_obs.tobytes())  # start observations repeat as well
+            obs = self._starts.get(key)
+            if obs is None:
+                if len(self._starts) >= self._MAX_MOVES:
+                    self._starts.clear()
+                obs = self._starts[key] = self._get_obs(ground_obs, u, c)
+            obs = obs.copy()
+        else:
+            self._here = None
+            obs = self._get_obs(ground_obs, u, c)
+        return obs, {**info, "events": _NO_EVENTS, "machine_state": u, "counters": c}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Step the ground env, label the transition once, and step the machine.
@@ -677,18 +699,17 @@ class CrossProduct(gym.Env):
             )
         s_next, ground_reward, g_terminated, g_truncated, info = self.ground_env.step(action)
         events = self.lf(s, action, s_next)
-        if self._cached_obs and type(s_next) is np.ndarray and s_next.dtype is self._obs_dtype:
-            # a small array observation: the whole step (machine move and observation) is
-            # looked up by configuration, events and observation bytes
-            try:
-                fs: frozenset | None = frozenset(events)
-            except TypeError:  # not a collection of members: the encoder says what is wrong
-                fs = None
-            key = (ui, c, fs, s_next.tobytes())
-            record = self._records.get(key)
-            if record is None:
-                record = self._record(key, events, s_next)
-            edge, next_ui, u, next_c, machine_done, reward, label, obs = record
+        here = self._here
+        if here is None and self._cached_obs:
+            here = self._table(ui, c)
+        if here is not None and type(s_next) is _ndarray and s_next.dtype is self._obs_dtype:
+            # a small array observation: the whole step (machine move, label, observation)
+            # is looked up in the configuration's table by the observation's bytes, and
+            # used when the events are the recorded ones
+            record = here.get(s_next.tobytes())
+            if record is None or type(events) is not set or events != record[8]:
+                record = self._record(here, ui, c, events, s_next)
+            edge, next_ui, u, next_c, machine_done, reward, label, obs, fs, self._here = record
             obs = obs.copy()
         else:
             fs = obs = None
@@ -705,9 +726,8 @@ class CrossProduct(gym.Env):
             unshaped = reward
             if self._shaping is not None:
                 reward += self._shaping.term(self._u, c, u, next_c, g_terminated)
-            if self._counterfactual_info:
-                info = {**info, "counterfactual": self._counterfactual_rows(
-                    s, action, s_next, label, ui, c, g_terminated)}
+            rows = self._counterfactual_rows(s, action, s_next, label, ui, c, g_terminated) \
+                if self._counterfactual_info else None
         self._ui, self._u, self._c = next_ui, u, next_c
         self._last = (s, action, s_next, label)
         self.steps = steps = self.steps + 1
@@ -720,32 +740,54 @@ class CrossProduct(gym.Env):
             info = {**info, **step_info}
         else:
             info = step_info
-        if not plain and self._shaping is not None:
-            info["unshaped_reward"] = unshaped
+        if not plain:
+            if rows is not None:
+                info["counterfactual"] = rows
+            if self._shaping is not None:
+                info["unshaped_reward"] = unshaped
         self._ground_obs = None if terminated else s_next
         if obs is None:
             obs = self._get_obs(s_next, u, next_c)
         return obs, reward, terminated, truncated, info
 
-    def _record(self, key: tuple, events: Any, s_next: np.ndarray) -> tuple:
-        """A step's machine move (see :meth:`_move`), label and observation, for
-        :meth:`step` to look up by ``(state index, counters, frozenset of the events,
-        observation bytes)`` (``events`` unhashable: never stored). Errors are not cached.
+    def _table(self, ui: int, c: tuple[int, ...]) -> dict[bytes, tuple]:
+        """The table of recorded steps from configuration ``(ui, c)`` (see :meth:`_record`)."""
+        table = self._tables.get((ui, c))
+        if table is None:
+            table = self._tables[(ui, c)] = {}
+        return table
+
+    def _record(self, here: dict[bytes, tuple], ui: int, c: tuple[int, ...], events: Any,
+                s_next: np.ndarray) -> tuple:
+        """A step's machine move (see :meth:`_move`), label, observation, events (a
+        frozenset) and the table of the configuration it moves to, for :meth:`step` to look
+        up in ``here``, the table of ``(ui, c)``, by the bytes of ``s_next``. Kept only for
+        events given as a set or other collection of members; errors are not cached.
         """
-        ui, c, fs, _ = key
+        try:
+            fs: frozenset | None = frozenset(events)
+        except TypeError:  # not a collection of members: the encoder says what is wrong
+            fs = None
         label = self._encode(events if fs is None or isinstance(events, (str, bytes)) else fs)
         move = self._moves.get((ui, c, label))
         if move is None:
             move = self._move(ui, c, label)
-        record = (*move, label, self._get_obs(s_next, move[2], move[3]))
-        if fs is not None:
-            records = self._records
-            if len(records) >= self._MAX_RECORDS:  # observations that do not repeat
-                records.clear()
-                self._records_cleared += 1
-                if self._records_cleared >= 4:
-                    self._cached_obs = False  # caching does not pay: stop
-            records[key] = record
+        obs = self._get_obs(s_next, move[2], move[3])
+        if fs is None or isinstance(events, (str, bytes)) or not self._cached_obs:
+            return (*move, label, obs, frozenset(events), None)
+        if self._n_records >= self._MAX_RECORDS:  # observations that do not repeat
+            for table in self._tables.values():
+                table.clear()
+            here.clear()  # (it may be a table dropped from the registry since)
+            self._tables.clear()
+            self._n_records = 0
+            self._records_cleared += 1
+            if self._records_cleared >= 4:
+                self._cached_obs = False  # caching does not pay: stop
+                return (*move, label, obs, fs, None)
+        record = (*move, label, obs, fs, self._table(move[1], move[3]))
+        here[s_next.tobytes()] = record
+        self._n_records += 1
         return record
 
     def _move(self, ui: int, c: tuple[int, ...], label: int) -> tuple:

@@ -551,3 +551,54 @@ def test_errors_and_reward_callables_are_never_cached():
     for _ in range(2):  # refused every time, not only the first
         with pytest.raises(LabellingError):
             env.step(0)
+
+
+@pytest.mark.parametrize("container", [set, frozenset, list, tuple])
+def test_cached_steps_follow_a_labelling_function_that_changes_its_mind(container):
+    """A step is looked up by the observation reached and used only when the events are the
+    recorded ones: a labelling function that gives other events for the same observation
+    (here: every other call), in any collection, is followed step by step, as is a machine
+    configuration set by hand."""
+    calls = {"n": 0}
+
+    def flaky(s, a, s_prime):
+        calls["n"] += 1
+        events = CorridorLF()(s, a, s_prime)
+        return container(events if calls["n"] % 2 else events - {CorridorEvent.LEFT_END})
+
+    env = CrossProduct(Corridor(), BounceCount(), flaky, max_steps=30)
+    shadow, machine = Corridor(), BounceCount()
+    rng = np.random.default_rng(1)
+    obs, _ = env.reset(seed=5)
+    s, _ = shadow.reset(seed=5)
+    u, c, t = machine.u_0, tuple(machine.c_0), 0
+    eye = np.eye(len(machine.states), dtype=np.float32)
+
+    def encoded(s, u, c):
+        return np.concatenate([np.asarray(s, np.float32).ravel(),
+                               eye[machine.states.index(u)], np.asarray(c, np.float32)])
+
+    assert np.array_equal(obs, encoded(s, u, c))
+    for k in range(2000):
+        a = int(rng.integers(3))
+        if k % 97 == 50 and not machine.is_terminal(u):  # a configuration set by hand
+            env.c = c = (int(rng.integers(3)),)
+        obs, reward, terminated, truncated, info = env.step(a)
+        s_next, *_ = shadow.step(a)
+        calls["n"] -= 1  # the shadow labelling below is the same call again
+        events = flaky(s, a, s_next)
+        u_next, c_next, reward_fn = machine.transition(u, c, events)
+        assert np.array_equal(obs, encoded(s_next, u_next, c_next))
+        obs[:] = -1.0  # the caller's to change
+        assert info["events"] == frozenset(events)
+        assert (info["machine_state"], info["counters"]) == (u_next, c_next)
+        assert reward == reward_fn(s, a, s_next)
+        t += 1
+        assert terminated == machine.is_terminal(u_next) and truncated == (t >= 30)
+        u, c, s = u_next, c_next, s_next
+        if terminated or truncated:
+            obs, _ = env.reset()
+            s, _ = shadow.reset()
+            u, c, t = machine.u_0, tuple(machine.c_0), 0
+            assert np.array_equal(obs, encoded(s, u, c))
+            obs[:] = -1.0
