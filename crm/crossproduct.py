@@ -26,6 +26,7 @@
 from __future__ import annotations
 
 import enum
+import struct
 from collections.abc import Callable, Sequence
 from typing import Any, ClassVar, NamedTuple
 
@@ -285,6 +286,10 @@ class _Batch(NamedTuple):
     #: step rows: ``(2, machine width)``, the machine columns of the real configuration's
     #: observation and next observation (``None`` for counterfactual batches)
     real_pair: np.ndarray | None = None
+    #: ``fns`` as (edge, the rows it pays, a list), and the ``struct`` format that packs a
+    #: step's rewards as float64s (``None``: the rewards are made by indexing the array)
+    fn_rows: tuple[tuple[int, list[int]], ...] = ()
+    pack: str | None = None
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         """The per-row arrays (every field but ``fns`` and ``infos``)."""
@@ -469,6 +474,8 @@ class CrossProduct(gym.Env):
         self._tables: dict[tuple[int, tuple[int, ...]], dict[bytes, tuple]] = {}
         self._n_records = 0
         self._records_cleared = 0
+        self._n_made = 0  #: steps recorded (misses of the tables)
+        self._steps_done = 0  #: steps of the episodes before the current one
         #: reset observations by (state index, counters, ground observation bytes)
         self._starts: dict[tuple, np.ndarray] = {}
         self._cached_obs = (self._box_ground and not self._custom_obs
@@ -480,6 +487,8 @@ class CrossProduct(gym.Env):
     _MAX_MOVES: ClassVar[int] = 1 << 16
     _MAX_RECORDS: ClassVar[int] = 1 << 14
     _SMALL_OBS: ClassVar[int] = 256
+    #: after this many recorded steps, recording stops if they were most of the steps
+    _CHECK_AFTER: ClassVar[int] = 4096
 
     @property
     def max_steps(self) -> int | None:
@@ -651,6 +660,7 @@ class CrossProduct(gym.Env):
             )
         self._ground_obs = ground_obs
         self._last = None
+        self._steps_done += self.steps
         machine = self.machine  # u_0 and c_0 are read at every reset (they may be properties)
         self._u, self._c = u, c = machine.u_0, tuple(machine.c_0)
         self._ui = ui = machine.index[u]
@@ -775,6 +785,12 @@ class CrossProduct(gym.Env):
         obs = self._get_obs(s_next, move[2], move[3])
         if fs is None or isinstance(events, (str, bytes)) or not self._cached_obs:
             return (*move, label, obs, frozenset(events), None)
+        self._n_made += 1
+        if self._n_made == self._CHECK_AFTER and 2 * self._n_made > self._steps_done + self.steps:
+            # most steps reach an observation not seen from their configuration (a continuous
+            # world): recording them costs more than it saves
+            self._cached_obs = False
+            return (*move, label, obs, fs, None)
         if self._n_records >= self._MAX_RECORDS:  # observations that do not repeat
             for table in self._tables.values():
                 table.clear()
@@ -894,7 +910,19 @@ class CrossProduct(gym.Env):
         array when no reward callable pays and nothing is shaped.
         """
         rewards = batch.rewards
-        if batch.fns or self.reward_shaping is not None:
+        if not batch.fns and self._shaping is None:
+            return rewards
+        pack = batch.pack
+        if pack is not None and self._shaping is None:  # the usual case: a few callables
+            values = rewards.tolist()
+            call = self.machine.call_reward
+            for edge, where in batch.fn_rows:  # each callable runs once: the same on its rows
+                value = call(edge, s, a, s_next)
+                for i in where:
+                    values[i] = value
+            # bytes are immutable: a read-only array without setting its flags
+            return np.frombuffer(struct.pack(pack, *values), dtype=np.float64)
+        if batch.fns or self._shaping is not None:
             machine = self.machine
             rewards = rewards.copy()
             for edge, where in batch.fns:  # each callable runs once: the same on all its rows
@@ -992,6 +1020,7 @@ class CrossProduct(gym.Env):
             all_done=batch.all_done[rows], infos=None,
             real_pair=self._real_pair(label, ui, c),
         )
+        sub = sub._replace(**_reward_plan(sub.rewards, sub.fns))
         for array in sub.arrays():
             array.flags.writeable = False
         self._cf_cache.put((label, ui, c), sub)
@@ -1031,13 +1060,21 @@ class CrossProduct(gym.Env):
         dones = machine.edge_terminal[edges]
         batch = _Batch(u_idx=u_idx, c=c, next_u=next_u, next_c=next_c, machine_pair=machine_pair,
                        rewards=rewards, fns=fns, dones=dones, all_done=np.ones_like(dones),
-                       infos=infos)
+                       infos=infos, **_reward_plan(rewards, fns))
         # shared by every later batch of this label (infos is returned as is): read-only
         for array in (*batch.arrays(), *vars(infos).values()):
             if isinstance(array, np.ndarray):
                 array.flags.writeable = False
         self._cf_cache.put(label, batch)
         return batch
+
+
+def _reward_plan(rewards: np.ndarray, fns: list[tuple[int, np.ndarray]]) -> dict[str, Any]:
+    """``_Batch.fn_rows`` and ``_Batch.pack`` of a batch's rewards and reward callables."""
+    if not fns or rewards.dtype != np.float64:
+        return {}
+    return {"fn_rows": tuple((edge, where.tolist()) for edge, where in fns),
+            "pack": f"={len(rewards)}d"}
 
 
 def _short(x: Any) -> str:

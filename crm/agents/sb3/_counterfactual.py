@@ -285,9 +285,11 @@ class CounterfactualReplayBuffer(ReplayBuffer):
     def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> ReplayBufferSamples:
         if self._store is None:
             return super()._get_samples(batch_inds, env=env)
-        # the draw SB3 makes for its env column, so that the random stream is the same as
-        # with full rows (there is one column: every draw is 0)
-        np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        # SB3 draws an env column here; with one column (n_envs is 1) that draw is all zeros
+        # and consumes nothing from the random stream, so it is skipped (tests compare the
+        # samples of both designs under the same random state)
+        if self.n_envs != 1:
+            np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
         obs, next_obs, actions, rewards, dones = self._store.rows(batch_inds)
         data: tuple[np.ndarray, ...] = (
             self._normalize_obs(obs, env),  # type: ignore[assignment]  # an array in, one out
