@@ -79,6 +79,13 @@ class FactoredRows:
         self._by_bytes: dict[bytes, tuple] = {}
         self._by_id: dict[int, tuple] = {}
         self._offsets: dict[tuple, np.ndarray] = {}
+        self._plans: dict[tuple, tuple] = {}
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        # keyed by object ids, which mean nothing once copied or loaded
+        state["_plans"], state["_by_id"] = {}, {}
+        return state
 
     # ------------------------------------------------------------------ machine columns
 
@@ -103,7 +110,7 @@ class FactoredRows:
         pair, real = rows.machine_pair, rows.real_pair
         entry = self._by_id.get(id(pair))
         if entry is not None and entry[0] is pair and entry[1] is real:
-            return entry[2], entry[3]
+            return entry[2]  # the same tuple each time: plans are keyed by its id
         cast = pair if pair.dtype == self.obs_dtype else pair.astype(self.obs_dtype)
         real_cast = None if real is None else np.asarray(real, dtype=self.obs_dtype)
         key = cast.tobytes() + (b"" if real_cast is None else b"|" + real_cast.tobytes())
@@ -118,7 +125,7 @@ class FactoredRows:
             found = self._by_bytes[key] = (real_index, cf)
         if len(self._by_id) >= 1024:  # rows from other processes are new arrays each step
             self._by_id.clear()
-        self._by_id[id(pair)] = (pair, real, *found)
+        self._by_id[id(pair)] = (pair, real, found)
         return found
 
     # ------------------------------------------------------------------ writing
@@ -135,8 +142,14 @@ class FactoredRows:
         each env's counterfactual rows.
         """
         n = len(reward)
-        g = self.ground_width
         found = [self._indices(r) for r in every]
+        plan = self._plans.get(tuple([id(f) for f in found]))
+        if plan is None:
+            plan = self._plan(found, n)
+        if plan is not None:
+            return self._add_planned(plan, pos, obs, next_obs, action, reward, done, timeout,
+                                     every)
+        g = self.ground_width
         given = [f[0] for f in found]
         real: list[np.ndarray]
         if any(x is None for x in given):  # rows that do not say: read the observations
@@ -177,6 +190,64 @@ class FactoredRows:
                                                self.row_key)
             for target, values in zip(targets, columns, strict=True):
                 target[slots] = values
+        self._write_ground(base, end % r, end >= r, obs[:, :g], next_obs[:, :g], action,
+                           done, timeout)
+        self.serial = base + n
+        return end % r, len(offsets)
+
+    def _plan(self, found: list, n: int) -> tuple | None:
+        """What the rows of a step whose envs' rows have column indices ``found`` share:
+        ``(column indices of every row, row keys less the step's base, rows, found)``,
+        cached by the identities of ``found``'s entries (kept alive by the plan, so that
+        their ids are not reused while it is held). ``None`` when a real row's columns are
+        not given (they are read from the observations).
+        """
+        if any(f[0] is None for f in found):
+            return None
+        conf = np.concatenate([f[0] for f in found] + [f[1] for f in found])
+        counts = [len(f[1]) for f in found]
+        serials = np.concatenate([np.arange(n), np.repeat(np.arange(n), counts)])
+        offsets = (2 * serials + (np.arange(len(serials)) < n)).astype(np.int64)
+        for array in (conf, offsets):
+            array.flags.writeable = False
+        plan = (conf, offsets, len(offsets), found)
+        if len(self._plans) >= 4096:  # counters may be unbounded
+            self._plans.clear()
+        self._plans[tuple([id(f) for f in found])] = plan
+        return plan
+
+    def _add_planned(self, plan: tuple, pos: int, obs: np.ndarray, next_obs: np.ndarray,
+                     action: np.ndarray, reward: np.ndarray, done: np.ndarray,
+                     timeout: np.ndarray, every: list) -> tuple[int, int]:
+        """:meth:`add` with the rows' column indices and keys from a plan (see :meth:`_plan`)."""
+        conf, offsets, total, _ = plan
+        n = len(reward)
+        base = self.serial
+        r = self.capacity
+        end = pos + total
+        # done, and for a real row not a time-out: what sampling uses
+        real_done = np.multiply(done, np.subtract(1.0, timeout, dtype=np.float32))
+        if end <= r:  # the usual case: written in place
+            self.row_conf[pos:end] = conf
+            np.add(offsets, 2 * base, out=self.row_key[pos:end])
+            row_done = self.row_done[pos:end]
+            row_done[:n] = real_done
+            np.concatenate([r.dones for r in every], out=row_done[n:], casting="same_kind")
+            np.concatenate([reward, *[r.rewards for r in every]],
+                           out=self.row_reward[pos:end], casting="same_kind")
+        else:
+            columns: tuple[np.ndarray, ...] = (
+                conf, np.concatenate([reward, *[r.rewards for r in every]]),
+                np.concatenate([real_done, *[r.dones for r in every]]), offsets + 2 * base)
+            if total > r:  # keep the newest rows (from slot pos on, as SB3's arrays would)
+                columns = tuple(x[-r:] for x in columns)
+                total, end = r, pos + r
+            slots = np.arange(pos, end) % r
+            targets: tuple[np.ndarray, ...] = (self.row_conf, self.row_reward, self.row_done,
+                                               self.row_key)
+            for target, values in zip(targets, columns, strict=True):
+                target[slots] = values
+        g = self.ground_width
         self._write_ground(base, end % r, end >= r, obs[:, :g], next_obs[:, :g], action,
                            done, timeout)
         self.serial = base + n
