@@ -303,18 +303,15 @@ class FactoredRows:
         """``(obs, next_obs, actions, rewards, dones)`` of the rows ``index``, ``dones`` as
         SB3 samples them (a real row's time-out is no terminal).
         """
-        slots = (self.row_key[index] >> 1) % self.ground_capacity
-        conf = self.row_conf[index]
-        g = self.ground_width
-        shape = (len(index), g + self.machine_width)
-        obs = np.empty(shape, dtype=self.obs_dtype)
-        next_obs = np.empty(shape, dtype=self.obs_dtype)
-        obs[:, :g] = self.ground_obs[slots]
-        obs[:, g:] = self.columns[conf[:, 0]]
-        next_obs[:, :g] = self.ground_next_obs[slots]
-        next_obs[:, g:] = self.columns[conf[:, 1]]
-        return (obs, next_obs, self.ground_actions[slots], self.row_reward[index],
-                self.row_done[index])
+        slots = self.row_key[index]
+        slots >>= 1
+        slots %= self.ground_capacity
+        machine = self.columns.take(self.row_conf[index], axis=0)  # (rows, 2, width)
+        obs = np.concatenate((self.ground_obs.take(slots, axis=0), machine[:, 0]), axis=1)
+        next_obs = np.concatenate((self.ground_next_obs.take(slots, axis=0), machine[:, 1]),
+                                  axis=1)
+        return (obs, next_obs, self.ground_actions.take(slots, axis=0),
+                self.row_reward.take(index), self.row_done.take(index))
 
     def raw_flags(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(dones, timeouts)`` of the rows ``index`` as SB3 stores them."""
