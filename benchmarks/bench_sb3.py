@@ -1,7 +1,8 @@
 """Counterfactual SB3 agents: training-time overhead against plain SB3, and vec-env throughput.
 
 Sections 1-3 run at the **case-study settings** (``crm.experiments.agents.HYPERPARAMS``: 4
-training envs in a ``DummyVecEnv`` with ``Monitor`` (and, in case 2, the reward scale), one
+training envs in a ``ShallowInfoVecEnv``, as ``make_training_envs`` makes them, with ``Monitor``
+(and, in case 2, the reward scale), one
 gradient step per round of env steps, the case's batch size and networks) on the
 ``published`` PuckWorld variant (the ``-v1`` ids) that the committed results use; only the
 budget is shorter. ``--settings small`` gives the earlier one-env settings.
@@ -28,8 +29,9 @@ shared machine wall time measures the neighbours as much as the code):
    CPU (issue 24; paper, Table D.1: +14.7%).
 2. Case study 2, ``gridworlds/PuckWorldContinuous-Count-v1`` (continuous PuckWorld x
    ``PuckCountCRM``): ``CounterfactualSAC`` against ``SAC``. Target: at most +1% CPU (issue 24;
-   paper +1.9%). ``--vec both`` runs each comparison in SB3's ``DummyVecEnv`` and in
-   :class:`crm.agents.sb3.vec.ShallowInfoVecEnv` (four sides, interleaved); ``--buffer full``
+   paper +1.9%). ``--vec dummy`` runs each comparison in SB3's ``DummyVecEnv`` instead of
+   :class:`crm.agents.sb3.vec.ShallowInfoVecEnv`, ``--vec both`` in each (four sides,
+   interleaved); ``--buffer full``
    gives the counterfactual agents the full-row replay buffer instead of the factored one.
    With ``--rollout``, sections 1-2 make no gradient update: both sides take the same seeded
    random actions, so what differs is the counterfactual machinery alone.
@@ -639,15 +641,17 @@ _VEC_NAMES = {"dummy": "DummyVecEnv", "shallow": "ShallowInfoVecEnv"}
 
 def _build_case_model(case: int, algo: str, config, vec: str, seed: int):
     """``build_model`` on the case's training envs (``make_training_envs``: a ``Monitor``
-    around each env, the reward scale, the seeds), in a ``DummyVecEnv`` or in a
-    :class:`crm.agents.sb3.vec.ShallowInfoVecEnv`."""
+    around each env, the reward scale, the seeds), in a
+    :class:`crm.agents.sb3.vec.ShallowInfoVecEnv` (what ``make_training_envs`` makes) or in
+    SB3's ``DummyVecEnv``."""
     from crm.experiments.agents import build_model, make_training_envs
 
     env = make_training_envs(case, config.n_envs, seed, config.reward_scale)
-    if vec == "shallow":  # the same envs, seeded alike, in the other vec env
+    wanted = ShallowInfoVecEnv if vec == "shallow" else DummyVecEnv
+    if type(env) is not wanted:  # the same envs, seeded alike, in the other vec env
         fns = [lambda e=e: e for e in env.envs]
-        env = ShallowInfoVecEnv(fns)
-        env.seed(seed * 1000)  # as make_training_envs seeds its DummyVecEnv
+        env = wanted(fns)
+        env.seed(seed * 1000)  # as make_training_envs seeds its own
     return build_model(case, algo, seed, config=config, env=env)
 
 
@@ -955,10 +959,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="sections 1-2 without gradient updates: both sides take the same "
                              "random actions, so the difference is the counterfactual "
                              "machinery alone (rows, buffer writes), not what was learnt")
-    parser.add_argument("--vec", choices=("dummy", "shallow", "both"), default="dummy",
-                        help="sections 1-2 (case-study settings): the training envs in SB3's "
-                             "DummyVecEnv (default), in crm's ShallowInfoVecEnv (no deep copy "
-                             "of the infos), or both (four sides)")
+    parser.add_argument("--vec", choices=("dummy", "shallow", "both"), default="shallow",
+                        help="sections 1-2 (case-study settings): the training envs in crm's "
+                             "ShallowInfoVecEnv (default: what crm.experiments trains in; no "
+                             "deep copy of the infos), in SB3's DummyVecEnv, or both (four "
+                             "sides)")
     parser.add_argument("--buffer", choices=("factored", "full"), default="factored",
                         help="sections 1-2: the counterfactual replay buffer's design")
     parser.add_argument("--vec-envs", type=int, nargs="+", default=[1, 2, 4])

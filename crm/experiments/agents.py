@@ -3,7 +3,7 @@
 :data:`HYPERPARAMS` holds one :class:`AgentConfig` per (case, algorithm). A counterfactual agent
 and its standard counterpart are tuned with the same search and the same budget
 (:mod:`crm.experiments.tune`); where a setting was tuned, the comment beside it names the
-study. Settings are sized for a CPU: several training envs in a ``DummyVecEnv``, one gradient
+study. Settings are sized for a CPU: several training envs in one process, one gradient
 step per round of env steps, small networks and batches.
 """
 
@@ -43,7 +43,7 @@ class AgentConfig:
         True
     """
 
-    n_envs: int = 1  #: training envs (a ``DummyVecEnv``); SB3's ``train_freq`` counts rounds
+    n_envs: int = 1  #: training envs (in one process); SB3's ``train_freq`` counts rounds
     #: multiplies every reward the learner sees, real and counterfactual (evaluation reports
     #: the task's own returns)
     reward_scale: float = 1.0
@@ -181,8 +181,11 @@ def agent_config(case: int | str | CaseStudy, algo: str,
 
 def make_training_envs(case: int | str | CaseStudy, n_envs: int, seed: int,
                        reward_scale: float = 1.0):
-    """``n_envs`` training envs of ``case`` in a ``DummyVecEnv`` (each in a ``Monitor``).
+    """``n_envs`` training envs of ``case`` in a vec env (each in a ``Monitor``).
 
+    The vec env is a :class:`crm.agents.sb3.vec.ShallowInfoVecEnv`: SB3's ``DummyVecEnv``
+    without its deep copy of every step's infos, which the cross-product (a new info dict
+    each step, never changed once returned) does not need; what is learnt is the same.
     Env ``i`` is reset with seed ``seed * 1000 + i`` first (then continues its own stream).
     With ``reward_scale != 1`` each env is wrapped in :class:`crm.wrappers.ScaleReward`, which
     scales the real reward and the step's counterfactual rows alike.
@@ -194,7 +197,8 @@ def make_training_envs(case: int | str | CaseStudy, n_envs: int, seed: int,
         >>> venv.close()
     """
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from crm.agents.sb3.vec import ShallowInfoVecEnv
 
     c = get_case(case)
 
@@ -202,7 +206,7 @@ def make_training_envs(case: int | str | CaseStudy, n_envs: int, seed: int,
         env = c.make_env()
         return Monitor(env if reward_scale == 1.0 else ScaleReward(env, reward_scale))
 
-    venv = DummyVecEnv([make for _ in range(n_envs)])
+    venv = ShallowInfoVecEnv([make for _ in range(n_envs)])
     venv.seed(seed * 1000)
     return venv
 
