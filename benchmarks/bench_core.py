@@ -283,9 +283,11 @@ def check_equivalent(args) -> None:
 
 
 def timed(fn) -> tuple[float, int]:
-    t0 = time.perf_counter()
+    """CPU seconds of this process for ``fn()``, and what it returns (the work done):
+    process time, not wall time, so that neighbours on a shared machine count less."""
+    t0 = time.process_time()
     work = fn()
-    return time.perf_counter() - t0, work
+    return time.process_time() - t0, work
 
 
 def quartiles(values: list[float]) -> tuple[float, float, float]:
@@ -307,12 +309,16 @@ def bench_steps(args, world: str = "letter") -> dict[str, list[float]]:
         ground = office.OfficeWorld()
         ours, pub = make_office_ours(args.max_steps), make_office_published(args.max_steps)
     lf = ours.lf  # our labelling function of the same world
+    # the floor resets where our cross-product's episodes end (the task done, or the time
+    # limit), so that both sides make the same ground steps and the same resets
+    record = run_steps(ours, actions, args.seed, False, record=True)
+    ends = frozenset(i for i, (_, term, trunc, _) in enumerate(record) if term or trunc)
 
     def ground_only():
         ground.reset(seed=args.seed)
         for i, a in enumerate(actions):
             ground.step(a)
-            if i % 100 == 99:
+            if i in ends:
                 ground.reset()
         return len(actions)
 
@@ -322,18 +328,22 @@ def bench_steps(args, world: str = "letter") -> dict[str, list[float]]:
             s_next = ground.step(a)[0]
             lf(s, a, s_next)
             s = s_next
-            if i % 100 == 99:
+            if i in ends:
                 s, _ = ground.reset()
         return len(actions)
 
-    rates: dict[str, list[float]] = {"ground": [], "floor": [], "ours": [], "published": []}
-    for _ in range(args.repeats):
-        for key, fn in (
-            ("ground", ground_only),
-            ("floor", floor),
-            ("ours", lambda: run_steps(ours, actions, args.seed, False) or len(actions)),
-            ("published", lambda: run_steps(pub, actions, args.seed, True) or len(actions)),
-        ):
+    sides = [
+        ("ground", ground_only),
+        ("floor", floor),
+        ("ours", lambda: run_steps(ours, actions, args.seed, False) or len(actions)),
+    ]
+    if not args.no_published:
+        sides.append(
+            ("published", lambda: run_steps(pub, actions, args.seed, True) or len(actions)))
+    rates: dict[str, list[float]] = {key: [] for key, _ in sides}
+    for repeat in range(args.repeats):
+        # the sides alternate, in the reverse order every other repeat
+        for key, fn in (sides if repeat % 2 == 0 else sides[::-1]):
             dt, n = timed(fn)
             rates[key].append(n / dt)
     return rates
@@ -364,20 +374,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=5, help="runs per measurement (median)")
     parser.add_argument("--max-steps", type=int, default=100, help="episode time limit")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--floor-only", action="store_true",
+                        help="only (a'): our step against its floor on both worlds (no "
+                             "published side, no counterfactual measurement)")
     args = parser.parse_args(argv)
+    args.no_published = args.floor_only
     if min(args.steps, args.cf_calls, args.repeats, args.max_steps) < 1:
         parser.error("--steps, --cf-calls, --repeats and --max-steps must be positive")
 
-    check_equivalent(args)
+    if not args.floor_only:
+        check_equivalent(args)
     steps = bench_steps(args)
-    cf6 = bench_counterfactuals(args, 6)
-    cf21 = bench_counterfactuals(args, 21)
+    if not args.floor_only:
+        cf6 = bench_counterfactuals(args, 6)
+        cf21 = bench_counterfactuals(args, 21)
     office_steps = bench_steps(args, "office")
 
     print(
         f"python {platform.python_version()}, numpy {np.__version__}, "
         f"pyrewardmachines {metadata.version('pyrewardmachines')}, {platform.machine()}; "
-        f"medians (IQR) of {args.repeats} paired runs; equivalence check passed"
+        f"medians (IQR) of {args.repeats} paired runs (CPU time of this process)"
+        + ("" if args.floor_only else "; equivalence check passed")
     )
 
     def fmt(values: list[float], unit: str = "") -> str:
@@ -398,6 +415,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{'' if ratio >= 0.6 else ' MISSED'}), / ground alone: "
             f"{fmt(paired(r, 'ours', 'ground'), 'x')}"
         )
+    if args.floor_only:
+        return 0
     rows = [
         ("(a) cross-product step", "steps/s", steps, 3.0),
         ("(b) counterfactuals, 2 x 6 configs", "rows/s", cf6, 10.0),

@@ -28,6 +28,7 @@ from __future__ import annotations
 import enum
 import struct
 from collections.abc import Callable, Sequence
+from types import FunctionType, MethodType
 from typing import Any, ClassVar, NamedTuple
 
 import gymnasium as gym
@@ -481,6 +482,7 @@ class CrossProduct(gym.Env):
         self._cached_obs = (self._box_ground and not self._custom_obs
                             and self._n_ground <= self._SMALL_OBS)
         self._obs_dtype = ground_space.dtype
+        self._ground_shape = ground_space.shape
         #: gymnasium's own (strict) test of the ground env's reset observation, compiled
         self._reset_check = Membership(ground_space, strict=True)
 
@@ -489,6 +491,19 @@ class CrossProduct(gym.Env):
     _SMALL_OBS: ClassVar[int] = 256
     #: after this many recorded steps, recording stops if they were most of the steps
     _CHECK_AFTER: ClassVar[int] = 4096
+
+    @property
+    def lf(self) -> Callable[[Any, Any, Any], set]:
+        """The labelling function (a :class:`~crm.label.LabellingFunction` or a callable)."""
+        return self._lf
+
+    @lf.setter
+    def lf(self, lf: Callable[[Any, Any, Any], set]) -> None:
+        self._lf = lf
+        # what step calls: an instance's own __call__, bound once (calling the instance
+        # looks the method up on every call), or the callable itself
+        call = getattr(type(lf), "__call__", None)
+        self._label = MethodType(call, lf) if isinstance(call, FunctionType) else lf
 
     @property
     def max_steps(self) -> int | None:
@@ -653,32 +668,40 @@ class CrossProduct(gym.Env):
         """
         super().reset(seed=seed)
         ground_obs, info = self.ground_env.reset(seed=seed, options=options)
+        machine = self.machine  # u_0 and c_0 are read at every reset (they may be properties)
+        u, c = machine.u_0, tuple(machine.c_0)
+        ui = machine.index[u]
+        obs: np.ndarray | None = None
+        if (self._cached_obs and type(ground_obs) is _ndarray
+                and ground_obs.dtype is self._obs_dtype):
+            key = (ui, c, ground_obs.tobytes())  # start observations repeat as well
+            obs = self._starts.get(key)
+            # one seen before (same type, dtype, shape and bytes) passed the check then
+            if obs is None or ground_obs.shape != self._ground_shape:
+                self._check_reset_obs(ground_obs)
+                if len(self._starts) >= self._MAX_MOVES:
+                    self._starts.clear()
+                obs = self._starts[key] = self._get_obs(ground_obs, u, c)
+            here: dict[bytes, tuple] | None = self._table(ui, c)
+            obs = obs.copy()
+        else:
+            self._check_reset_obs(ground_obs)
+            here = None
+        self._ground_obs = ground_obs
+        self._last = None
+        self._steps_done += self.steps
+        self._u, self._c, self._ui, self._here = u, c, ui, here
+        self.steps = 0
+        if obs is None:
+            obs = self._get_obs(ground_obs, u, c)
+        return obs, {**info, "events": _NO_EVENTS, "machine_state": u, "counters": c}
+
+    def _check_reset_obs(self, ground_obs: Any) -> None:
         if not self._reset_check.test(ground_obs):
             raise ObservationError(
                 f"the ground env's reset returned {ground_obs!r}, which is outside its "
                 f"observation_space {self._ground_space}; fix the ground env or its space"
             )
-        self._ground_obs = ground_obs
-        self._last = None
-        self._steps_done += self.steps
-        machine = self.machine  # u_0 and c_0 are read at every reset (they may be properties)
-        self._u, self._c = u, c = machine.u_0, tuple(machine.c_0)
-        self._ui = ui = machine.index[u]
-        self.steps = 0
-        if (self._cached_obs and type(ground_obs) is _ndarray
-                and ground_obs.dtype is self._obs_dtype):
-            self._here = self._table(ui, c)
-            key = (ui, c, ground_obs.tobytes())  # start observations repeat as well
-            obs = self._starts.get(key)
-            if obs is None:
-                if len(self._starts) >= self._MAX_MOVES:
-                    self._starts.clear()
-                obs = self._starts[key] = self._get_obs(ground_obs, u, c)
-            obs = obs.copy()
-        else:
-            self._here = None
-            obs = self._get_obs(ground_obs, u, c)
-        return obs, {**info, "events": _NO_EVENTS, "machine_state": u, "counters": c}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Step the ground env, label the transition once, and step the machine.
@@ -702,20 +725,61 @@ class CrossProduct(gym.Env):
         s = self._ground_obs
         if s is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        ui, c = self._ui, self._c
+        ui = self._ui
         if ui >= self._n_live:
             raise MachineDefinitionError(
                 f"machine state {self._u} is terminal: the episode is over, reset before stepping"
             )
         s_next, ground_reward, g_terminated, g_truncated, info = self.ground_env.step(action)
-        events = self.lf(s, action, s_next)
+        events = self._label(s, action, s_next)
+        here = self._here
+        if (here is not None and self._plain and type(s_next) is _ndarray
+                and s_next.dtype is self._obs_dtype):
+            # the usual case, a small array observation and no shaping or counterfactual
+            # rows: the whole step (machine move, label, observation) is looked up in the
+            # configuration's table by the observation's bytes, and used when the events
+            # are the recorded ones
+            record = here.get(s_next.tobytes())
+            if record is not None and type(events) is set and events == record[8]:
+                edge, next_ui, u, next_c, machine_done, reward, label, obs, fs, self._here = \
+                    record
+                if reward is None:  # a reward callable pays on this edge
+                    reward = self.machine.call_reward(edge, s, action, s_next)
+                if g_terminated is not False and g_terminated is not True:
+                    g_terminated = bool(g_terminated)
+                self._ui, self._u, self._c = next_ui, u, next_c
+                self._last = (s, action, s_next, label)
+                self.steps = steps = self.steps + 1
+                if machine_done or g_terminated:
+                    terminated = True
+                    self._ground_obs = None
+                else:
+                    terminated = False
+                    self._ground_obs = s_next
+                truncated = steps >= self._limit or (g_truncated is not False
+                                                     and bool(g_truncated))
+                if info:
+                    info = {**info, "events": fs, "machine_state": u, "counters": next_c,
+                            "ground_reward": ground_reward, "ground_terminated": g_terminated}
+                else:
+                    info = {"events": fs, "machine_state": u, "counters": next_c,
+                            "ground_reward": ground_reward, "ground_terminated": g_terminated}
+                return obs.copy(), reward, terminated, truncated, info
+        return self._step_on(action, s, s_next, ground_reward, g_terminated, g_truncated, info,
+                             events)
+
+    def _step_on(self, action: Any, s: Any, s_next: Any, ground_reward: Any,
+                 g_terminated: Any, g_truncated: Any, info: dict[str, Any],
+                 events: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """The rest of :meth:`step` after the ground step and the label, in general: a step
+        not recorded yet (or of other events than the recorded ones), an observation that is
+        not a small array, shaping, counterfactual rows.
+        """
+        ui, c = self._ui, self._c
         here = self._here
         if here is None and self._cached_obs:
             here = self._table(ui, c)
         if here is not None and type(s_next) is _ndarray and s_next.dtype is self._obs_dtype:
-            # a small array observation: the whole step (machine move, label, observation)
-            # is looked up in the configuration's table by the observation's bytes, and
-            # used when the events are the recorded ones
             record = here.get(s_next.tobytes())
             if record is None or type(events) is not set or events != record[8]:
                 record = self._record(here, ui, c, events, s_next)
