@@ -430,6 +430,7 @@ class Side:
     counterfactual: bool
     make_model: Callable[[int], object]  # seed -> an untrained model on its training envs
     runs: list[Run] = field(default_factory=list)
+    baseline: str | None = None  # the library whose plain side it is compared with (its own)
 
 
 def run_learn(side: Side, steps: int, seed: int, profile: cProfile.Profile | None = None) -> Run:
@@ -536,10 +537,10 @@ def print_case(title: str, sides: list[Side], steps: int, target: float, paper: 
     print()
     print("| library | Δ wall (ratio of medians) | Δ CPU (ratio of medians) | Δ wall, paired: median (IQR) | Δ CPU, paired: median (IQR) | target | paper |")
     print("|---|---|---|---|---|---|---|")
-    libraries = list(dict.fromkeys(s.library for s in sides))
-    for lib in libraries:
-        plain = next(s for s in sides if s.library == lib and not s.counterfactual)
-        cf = next(s for s in sides if s.library == lib and s.counterfactual)
+    for cf in (s for s in sides if s.counterfactual):
+        lib = cf.library
+        plain = next(s for s in sides if s.library == (cf.baseline or lib)
+                     and not s.counterfactual)
         d = {}
         for key in ("wall", "cpu"):
             p = [getattr(x, key) for x in plain.runs]
@@ -606,14 +607,19 @@ def _sides(case: int, args, published: bool) -> list[Side]:
         # both sides at the standard agent's settings: case 2's tuned settings differ between
         # SAC and C-SAC (networks, batch size), which would time different work, not overhead
         cfg = _case_config(case, base, args)
-        cf_cfg = cfg.with_overrides({"replay_buffer_kwargs": {
-            "factored": args.buffer == "factored"}})
+        designs = ("factored", "full") if args.buffer == "both" else (args.buffer,)
         vecs = ("dummy", "shallow") if args.vec == "both" else (args.vec,)
         for vec in vecs:
             library = "crm" if len(vecs) == 1 else f"crm ({_VEC_NAMES[vec]})"
-            for algo, cf in ((base, False), ("Counterfactual" + base, True)):
-                sides.append(Side(library, ("C-" if cf else "") + base, cf, functools.partial(
-                    _build_case_model, case, algo, cf_cfg if cf else cfg, vec)))
+            sides.append(Side(library, base, False, functools.partial(
+                _build_case_model, case, base, cfg, vec)))
+            for design in designs:
+                cf_cfg = cfg.with_overrides({"replay_buffer_kwargs": {
+                    "factored": design == "factored"}})
+                name = library if len(designs) == 1 else f"{library}, {design} buffer"
+                sides.append(Side(name, "C-" + base, True, functools.partial(
+                    _build_case_model, case, "Counterfactual" + base, cf_cfg, vec),
+                    baseline=library))
         if published:
             cfg = _case_config(case, base, args)
             kwargs = dict(cfg.sb3)
@@ -964,8 +970,9 @@ def main(argv: list[str] | None = None) -> int:
                              "ShallowInfoVecEnv (default: what crm.experiments trains in; no "
                              "deep copy of the infos), in SB3's DummyVecEnv, or both (four "
                              "sides)")
-    parser.add_argument("--buffer", choices=("factored", "full"), default="factored",
-                        help="sections 1-2: the counterfactual replay buffer's design")
+    parser.add_argument("--buffer", choices=("factored", "full", "both"), default="factored",
+                        help="sections 1-2: the counterfactual replay buffer's design (both: "
+                             "a counterfactual side with each, against the same plain side)")
     parser.add_argument("--vec-envs", type=int, nargs="+", default=[1, 2, 4])
     parser.add_argument("--vec-steps", type=int, default=4_000, help="env steps per rollout-only run")
     parser.add_argument("--vec-train-steps", type=int, default=600, help="env steps per training run")
