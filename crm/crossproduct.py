@@ -28,6 +28,7 @@ from __future__ import annotations
 import enum
 import struct
 from collections.abc import Callable, Sequence
+from inspect import getattr_static
 from types import FunctionType, MethodType
 from typing import Any, ClassVar, NamedTuple
 
@@ -502,7 +503,7 @@ class CrossProduct(gym.Env):
         self._lf = lf
         # what step calls: an instance's own __call__, bound once (calling the instance
         # looks the method up on every call), or the callable itself
-        call = getattr(type(lf), "__call__", None)
+        call = getattr_static(type(lf), "__call__", None)
         self._label = MethodType(call, lf) if isinstance(call, FunctionType) else lf
 
     @property

@@ -20,10 +20,19 @@ torch.set_num_threads(1)
 FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 
 
-def feed(buffers, steps, n_envs, seed=0, max_rows=6, g=3, width=7):
-    """The same random steps into every buffer; each row's reward is its id."""
+def feed(buffers, steps, n_envs, seed=0, max_rows=6, g=3, width=7, record=None,
+         real_pair=False, first_id=0):
+    """The same random steps into every buffer; each row's reward is its id.
+
+    ``record``: a dict that gets, for every row id, the row as a sample must give it
+    (``obs``, ``next_obs``, ``action``, ``done`` with a real row's time-out not terminal)
+    and ``group``, the id of its ground transition; ``real_pair``: the rows say the real
+    row's machine columns (as a cross-product's do) instead of leaving them to be read
+    from the observations.
+    """
     rng = np.random.default_rng(seed)
-    row_id = 0
+    row_id = first_id
+    group = 1 + max((r["group"] for r in (record or {}).values()), default=-1)
     for _ in range(steps):
         real_obs = rng.normal(size=(n_envs, width)).astype(np.float32)
         real_next = rng.normal(size=(n_envs, width)).astype(np.float32)
@@ -31,20 +40,36 @@ def feed(buffers, steps, n_envs, seed=0, max_rows=6, g=3, width=7):
         real_next[:, g:] = rng.integers(0, 2, (n_envs, width - g))
         reward = np.arange(row_id, row_id + n_envs, dtype=float)
         row_id += n_envs
-        infos = []
+        infos, cf = [], []
         for e in range(n_envs):
             k = int(rng.integers(0, max_rows + 1)) if rng.random() < 0.8 else 0
             pair = rng.integers(0, 3, (2, k, width - g)).astype(np.float32)
             rewards = np.arange(row_id, row_id + k, dtype=float)
             row_id += k
-            rows = CounterfactualRows.of_batch(real_obs[e, :g], real_next[e, :g], pair,
-                                               rewards, rng.integers(0, 2, k).astype(bool))
+            dones = rng.integers(0, 2, k).astype(bool)
+            rows = CounterfactualRows.of_batch(
+                real_obs[e, :g], real_next[e, :g], pair, rewards, dones,
+                np.stack([real_obs[e, g:], real_next[e, g:]]) if real_pair else None)
             infos.append({"counterfactual": rows,
                           "TimeLimit.truncated": bool(rng.random() < 0.1)})
+            cf.append((pair, rewards, dones))
         action = rng.integers(0, 4, (n_envs, 1))
         done = rng.integers(0, 2, n_envs).astype(float)
         for buffer in buffers:
             buffer.add(real_obs, real_next, action, reward, done, infos)
+        if record is not None:
+            for e in range(n_envs):
+                timeout = infos[e]["TimeLimit.truncated"]
+                record[reward[e]] = dict(obs=real_obs[e], next_obs=real_next[e],
+                                         action=action[e], done=done[e] * (1 - timeout),
+                                         group=group + e, real=True)
+                pair, rewards, dones = cf[e]
+                for j, i in enumerate(rewards):
+                    record[i] = dict(obs=np.concatenate([real_obs[e, :g], pair[0, j]]),
+                                     next_obs=np.concatenate([real_next[e, :g], pair[1, j]]),
+                                     action=action[e], done=float(dones[j]), group=group + e,
+                                     real=False)
+        group += n_envs
     return row_id
 
 
@@ -87,22 +112,85 @@ def test_samples_are_those_of_full_rows(size):
         assert same(a, b)
 
 
-def test_rows_are_sampled_uniformly():
-    """A chi-square test over row identities: every row held equally likely, no other row."""
+def draws(buffer, seed, batches=100, batch_size=512):
+    """Row ids (a row's reward is its id) of many sampled batches."""
+    np.random.seed(seed)
+    return np.concatenate([buffer.sample(batch_size).rewards.numpy()[:, 0]
+                           for _ in range(batches)])
+
+
+def counts(ids, held):
+    """How often each row id of ``held`` was drawn."""
+    drawn, n = np.unique(ids, return_counts=True)
+    out = np.zeros(len(held))
+    where = {i: k for k, i in enumerate(held)}
+    for i, c in zip(drawn, n, strict=True):
+        out[where[i]] = c
+    return out
+
+
+def same_distribution(ids, other, held) -> float:
+    """p-value of a chi-square test that two samples of row ids have one distribution."""
+    table = np.stack([counts(ids, held), counts(other, held)])
+    return stats.chi2_contingency(table[:, table.sum(axis=0) > 0]).pvalue
+
+
+def wrong_designs(record, held, size, rng):
+    """Row ids drawn as a wrong design would draw them, from the same rows held."""
+    groups = np.array([record[i]["group"] for i in held])
+    real = np.array([record[i]["real"] for i in held])
+    order = np.argsort(groups, kind="stable")
+    _, first, per_group = np.unique(groups[order], return_index=True, return_counts=True)
+    g = rng.integers(0, len(first), size)  # a ground transition, then one of its rows
+    two_stage = held[order][first[g] + (rng.random(size) * per_group[g]).astype(int)]
+    real_half = np.where(real, 0.5, 1.0)  # a real row drawn half as often as the others
+    return {
+        "a ground transition uniformly, then a row of it uniformly": two_stage,
+        "the real rows dropped": rng.choice(held[~real], size),
+        "the real rows half as likely": rng.choice(held, size, p=real_half / real_half.sum()),
+    }
+
+
+@pytest.mark.parametrize("real_pair", [False, True])
+def test_sampled_rows_have_the_distribution_of_full_rows(real_pair):
+    """Chi-square tests over row identities: the factored buffer's draws against the
+    full-row buffer's (other random draws, the same rows), and against uniform over the rows
+    held; then the same tests on draws of wrong designs, which they must reject."""
+    record: dict = {}
     factored, full = pair_of_buffers(251, 2)
-    feed([factored, full], 400, 2)
-    held = np.asarray(full.rewards[:, 0])  # a row's reward is its id
+    feed([factored, full], 400, 2, record=record, real_pair=real_pair)
+    held = np.asarray(full.rewards[:, 0])
+    assert len(set(held)) == len(held) == 251  # wrapped around: the newest 251 rows
+    ours, theirs = draws(factored, 0), draws(full, 1)
+    assert set(ours) <= set(held)
+    assert same_distribution(ours, theirs, held) > 1e-3
+    assert stats.chisquare(counts(ours, held)).pvalue > 1e-3
+    wrong = wrong_designs(record, held, len(ours), np.random.default_rng(0))
+    for name, ids in wrong.items():
+        assert same_distribution(ids, theirs, held) < 1e-6, name
+        assert stats.chisquare(counts(ids, held)).pvalue < 1e-6, name
+
+
+@pytest.mark.parametrize("real_pair", [False, True])
+@pytest.mark.parametrize("size", [17, 4000])
+def test_sampled_rows_are_the_rows_added(size, real_pair):
+    """Each sampled row is the row as added (observations, action, reward, done with a real
+    row's time-out not terminal), recomputed here from the steps, not from a buffer; and the
+    rows held are the newest ``size``."""
+    record: dict = {}
+    factored, _ = pair_of_buffers(size, 2)
+    total = feed([factored], 300, 2, record=record, real_pair=real_pair)
+    newest = set(range(max(0, total - size), total))
     np.random.seed(0)
-    ids = np.concatenate([factored.sample(512).rewards.numpy()[:, 0] for _ in range(200)])
-    assert set(ids) <= set(held)
-    counts = np.array([np.sum(ids == i) for i in held])
-    assert stats.chisquare(counts).pvalue > 1e-3
-    # and the test sees a wrong distribution: the newest half of the rows twice as likely
-    skewed = np.where(np.argsort(np.argsort(held)) >= len(held) // 2, 2.0, 1.0)
-    rng = np.random.default_rng(0)
-    draws = rng.choice(held, size=len(ids), p=skewed / skewed.sum())
-    wrong = np.array([np.sum(draws == i) for i in held])
-    assert stats.chisquare(wrong).pvalue < 1e-6
+    for _ in range(8):
+        batch = factored.sample(64)
+        for k, i in enumerate(batch.rewards.numpy()[:, 0]):
+            assert i in newest
+            row = record[i]
+            np.testing.assert_array_equal(batch.observations[k].numpy(), row["obs"])
+            np.testing.assert_array_equal(batch.next_observations[k].numpy(), row["next_obs"])
+            np.testing.assert_array_equal(batch.actions[k].numpy(), row["action"])
+            assert batch.dones[k, 0].item() == row["done"]
 
 
 def test_factored_storage_is_smaller():
@@ -152,23 +240,44 @@ def test_both_designs_learn_the_same(name):
 
 @pytest.mark.slow  # SB3 training
 def test_save_and_load_replay_buffer(tmp_path):
-    agent = CounterfactualDQN("MlpPolicy", DummyVecEnv([make_corridor_cp] * 2), buffer_size=500,
+    """SB3's save_replay_buffer / load_replay_buffer: a wrapped-around factored buffer comes
+    back with the same rows and samples, and goes on storing (and sampling) as the original
+    does when both are given the same further steps."""
+    agent = CounterfactualDQN("MlpPolicy", DummyVecEnv([make_corridor_cp] * 2), buffer_size=150,
                               learning_starts=1000, seed=0, device="cpu")
     agent.learn(total_timesteps=100)
+    assert agent.replay_buffer.full and agent.replay_buffer.factored
     agent.save_replay_buffer(tmp_path / "buffer.pkl")
     other = CounterfactualDQN("MlpPolicy", DummyVecEnv([make_corridor_cp] * 2),
-                              buffer_size=500, seed=1, device="cpu")
+                              buffer_size=150, seed=1, device="cpu")
     other.load_replay_buffer(tmp_path / "buffer.pkl")
-    for name in FIELDS:
-        np.testing.assert_array_equal(getattr(other.replay_buffer, name),
-                                      getattr(agent.replay_buffer, name))
-    np.random.seed(0)
-    a = agent.replay_buffer.sample(32)
-    np.random.seed(0)
-    b = other.replay_buffer.sample(32)
-    assert same(a, b)
-    other.learn(total_timesteps=20)  # and it keeps filling
-    assert other.replay_buffer.counterfactual_rows_added > agent.replay_buffer.counterfactual_rows_added
+    buffers = (agent.replay_buffer, other.replay_buffer)
+    assert buffers[1].factored and buffers[1].nbytes() == buffers[0].nbytes()
+
+    def check_same():
+        for name in FIELDS:
+            np.testing.assert_array_equal(getattr(buffers[1], name), getattr(buffers[0], name))
+        for seed in range(3):
+            np.random.seed(seed)
+            a = buffers[0].sample(32)
+            np.random.seed(seed)
+            b = buffers[1].sample(32)
+            assert same(a, b)
+
+    check_same()
+    venv = DummyVecEnv([make_corridor_cp] * 2)  # the same further steps into both
+    venv.env_method("set_counterfactual_info", True)
+    venv.seed(3)
+    obs = venv.reset()
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        actions = rng.integers(0, 3, 2)
+        next_obs, rewards, dones, infos = venv.step(actions)
+        for buffer in buffers:
+            buffer.add(obs, next_obs, actions.reshape(2, 1), rewards, dones, infos)
+        obs = next_obs
+    assert buffers[1].counterfactual_rows_added == buffers[0].counterfactual_rows_added
+    check_same()
 
 
 @pytest.mark.slow

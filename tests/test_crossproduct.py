@@ -602,3 +602,37 @@ def test_cached_steps_follow_a_labelling_function_that_changes_its_mind(containe
             u, c, t = machine.u_0, tuple(machine.c_0), 0
             assert np.array_equal(obs, encoded(s, u, c))
             obs[:] = -1.0
+
+
+def test_every_reset_observation_is_checked_until_seen():
+    """A start observation is checked with gymnasium's test until one with the same dtype,
+    shape and values has passed it: a bad one is refused every time, after good ones too,
+    and so is one of another shape with the same bytes."""
+    starts = iter([np.array([3]), np.array([3]), np.array([99]), np.array([99]),
+                   np.array([[3]]), np.array([3], dtype=np.int32), np.array([3])])
+
+    class Scripted(Corridor):
+        def reset(self, *, seed=None, options=None):
+            _, info = super().reset(seed=seed)
+            obs = next(starts)
+            self.pos = int(obs.reshape(-1)[0]) % self.n
+            return obs, info
+
+    env = CrossProduct(Scripted(), LeftThenRight(), CorridorLF())
+    env.reset(seed=0)
+    env.reset()
+    for _ in range(3):  # [99] twice; [[3]]: the bytes of [3], another shape
+        with pytest.raises(ObservationError, match="outside its observation_space"):
+            env.reset()
+    obs, _ = env.reset()  # an int32 [3] is inside the int64 box (gymnasium casts it)
+    assert obs.tolist() == env.reset()[0].tolist()
+
+
+def test_a_labelling_function_set_later_is_the_one_called():
+    env = CrossProduct(Corridor(slip=0.0), LeftThenRight(), CorridorLF())
+    env.reset(seed=0)
+    assert env.step(0)[-1]["events"] == frozenset()  # 3 -> 2
+    env.lf = lambda s, a, s_prime: {CorridorEvent.MIDDLE}
+    assert env.step(0)[-1]["events"] == frozenset({CorridorEvent.MIDDLE})
+    env.lf = CorridorLF()
+    assert env.step(0)[-1]["events"] == frozenset({CorridorEvent.LEFT_END})  # 1 -> 0
