@@ -458,6 +458,8 @@ class CrossProduct(gym.Env):
         self._cf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
         self._ground_obs: Any = None
+        #: the table of recorded steps of the current configuration (see _record)
+        self._here: dict[bytes, tuple] | None = None
         self._last: tuple | None = None
         self.u = machine.u_0
         self.c = tuple(machine.c_0)
@@ -673,6 +675,7 @@ class CrossProduct(gym.Env):
         u, c = machine.u_0, tuple(machine.c_0)
         ui = machine.index[u]
         obs: np.ndarray | None = None
+        here: dict[bytes, tuple] | None = None
         if (self._cached_obs and type(ground_obs) is _ndarray
                 and ground_obs.dtype is self._obs_dtype):
             key = (ui, c, ground_obs.tobytes())  # start observations repeat as well
@@ -683,11 +686,10 @@ class CrossProduct(gym.Env):
                 if len(self._starts) >= self._MAX_MOVES:
                     self._starts.clear()
                 obs = self._starts[key] = self._get_obs(ground_obs, u, c)
-            here: dict[bytes, tuple] | None = self._table(ui, c)
+            here = self._table(ui, c)
             obs = obs.copy()
         else:
             self._check_reset_obs(ground_obs)
-            here = None
         self._ground_obs = ground_obs
         self._last = None
         self._steps_done += self.steps
@@ -981,9 +983,9 @@ class CrossProduct(gym.Env):
         if pack is not None and self._shaping is None:  # the usual case: a few callables
             values = rewards.tolist()
             call = self.machine.call_reward
-            for edge, where in batch.fn_rows:  # each callable runs once: the same on its rows
+            for edge, paid in batch.fn_rows:  # each callable runs once: the same on its rows
                 value = call(edge, s, a, s_next)
-                for i in where:
+                for i in paid:
                     values[i] = value
             # bytes are immutable: a read-only array without setting its flags
             return np.frombuffer(struct.pack(pack, *values), dtype=np.float64)
