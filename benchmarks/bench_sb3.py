@@ -1,7 +1,8 @@
 """Counterfactual SB3 agents: training-time overhead against plain SB3, and vec-env throughput.
 
 Sections 1-3 run at the **case-study settings** (``crm.experiments.agents.HYPERPARAMS``: 4
-training envs in a ``DummyVecEnv`` with ``Monitor`` (and, in case 2, the reward scale), one
+training envs in a ``ShallowInfoVecEnv``, as ``make_training_envs`` makes them, with ``Monitor``
+(and, in case 2, the reward scale), one
 gradient step per round of env steps, the case's batch size and networks) on the
 ``published`` PuckWorld variant (the ``-v1`` ids) that the committed results use; only the
 budget is shorter. ``--settings small`` gives the earlier one-env settings.
@@ -28,8 +29,9 @@ shared machine wall time measures the neighbours as much as the code):
    CPU (issue 24; paper, Table D.1: +14.7%).
 2. Case study 2, ``gridworlds/PuckWorldContinuous-Count-v1`` (continuous PuckWorld x
    ``PuckCountCRM``): ``CounterfactualSAC`` against ``SAC``. Target: at most +1% CPU (issue 24;
-   paper +1.9%). ``--vec both`` runs each comparison in SB3's ``DummyVecEnv`` and in
-   :class:`crm.agents.sb3.vec.ShallowInfoVecEnv` (four sides, interleaved); ``--buffer full``
+   paper +1.9%). ``--vec dummy`` runs each comparison in SB3's ``DummyVecEnv`` instead of
+   :class:`crm.agents.sb3.vec.ShallowInfoVecEnv`, ``--vec both`` in each (four sides,
+   interleaved); ``--buffer full``
    gives the counterfactual agents the full-row replay buffer instead of the factored one.
    With ``--rollout``, sections 1-2 make no gradient update: both sides take the same seeded
    random actions, so what differs is the counterfactual machinery alone.
@@ -428,6 +430,7 @@ class Side:
     counterfactual: bool
     make_model: Callable[[int], object]  # seed -> an untrained model on its training envs
     runs: list[Run] = field(default_factory=list)
+    baseline: str | None = None  # the library whose plain side it is compared with (its own)
 
 
 def run_learn(side: Side, steps: int, seed: int, profile: cProfile.Profile | None = None) -> Run:
@@ -534,10 +537,10 @@ def print_case(title: str, sides: list[Side], steps: int, target: float, paper: 
     print()
     print("| library | Δ wall (ratio of medians) | Δ CPU (ratio of medians) | Δ wall, paired: median (IQR) | Δ CPU, paired: median (IQR) | target | paper |")
     print("|---|---|---|---|---|---|---|")
-    libraries = list(dict.fromkeys(s.library for s in sides))
-    for lib in libraries:
-        plain = next(s for s in sides if s.library == lib and not s.counterfactual)
-        cf = next(s for s in sides if s.library == lib and s.counterfactual)
+    for cf in (s for s in sides if s.counterfactual):
+        lib = cf.library
+        plain = next(s for s in sides if s.library == (cf.baseline or lib)
+                     and not s.counterfactual)
         d = {}
         for key in ("wall", "cpu"):
             p = [getattr(x, key) for x in plain.runs]
@@ -604,14 +607,19 @@ def _sides(case: int, args, published: bool) -> list[Side]:
         # both sides at the standard agent's settings: case 2's tuned settings differ between
         # SAC and C-SAC (networks, batch size), which would time different work, not overhead
         cfg = _case_config(case, base, args)
-        cf_cfg = cfg.with_overrides({"replay_buffer_kwargs": {
-            "factored": args.buffer == "factored"}})
+        designs = ("factored", "full") if args.buffer == "both" else (args.buffer,)
         vecs = ("dummy", "shallow") if args.vec == "both" else (args.vec,)
         for vec in vecs:
             library = "crm" if len(vecs) == 1 else f"crm ({_VEC_NAMES[vec]})"
-            for algo, cf in ((base, False), ("Counterfactual" + base, True)):
-                sides.append(Side(library, ("C-" if cf else "") + base, cf, functools.partial(
-                    _build_case_model, case, algo, cf_cfg if cf else cfg, vec)))
+            sides.append(Side(library, base, False, functools.partial(
+                _build_case_model, case, base, cfg, vec)))
+            for design in designs:
+                cf_cfg = cfg.with_overrides({"replay_buffer_kwargs": {
+                    "factored": design == "factored"}})
+                name = library if len(designs) == 1 else f"{library}, {design} buffer"
+                sides.append(Side(name, "C-" + base, True, functools.partial(
+                    _build_case_model, case, "Counterfactual" + base, cf_cfg, vec),
+                    baseline=library))
         if published:
             cfg = _case_config(case, base, args)
             kwargs = dict(cfg.sb3)
@@ -639,15 +647,17 @@ _VEC_NAMES = {"dummy": "DummyVecEnv", "shallow": "ShallowInfoVecEnv"}
 
 def _build_case_model(case: int, algo: str, config, vec: str, seed: int):
     """``build_model`` on the case's training envs (``make_training_envs``: a ``Monitor``
-    around each env, the reward scale, the seeds), in a ``DummyVecEnv`` or in a
-    :class:`crm.agents.sb3.vec.ShallowInfoVecEnv`."""
+    around each env, the reward scale, the seeds), in a
+    :class:`crm.agents.sb3.vec.ShallowInfoVecEnv` (what ``make_training_envs`` makes) or in
+    SB3's ``DummyVecEnv``."""
     from crm.experiments.agents import build_model, make_training_envs
 
     env = make_training_envs(case, config.n_envs, seed, config.reward_scale)
-    if vec == "shallow":  # the same envs, seeded alike, in the other vec env
+    wanted = ShallowInfoVecEnv if vec == "shallow" else DummyVecEnv
+    if type(env) is not wanted:  # the same envs, seeded alike, in the other vec env
         fns = [lambda e=e: e for e in env.envs]
-        env = ShallowInfoVecEnv(fns)
-        env.seed(seed * 1000)  # as make_training_envs seeds its DummyVecEnv
+        env = wanted(fns)
+        env.seed(seed * 1000)  # as make_training_envs seeds its own
     return build_model(case, algo, seed, config=config, env=env)
 
 
@@ -955,12 +965,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="sections 1-2 without gradient updates: both sides take the same "
                              "random actions, so the difference is the counterfactual "
                              "machinery alone (rows, buffer writes), not what was learnt")
-    parser.add_argument("--vec", choices=("dummy", "shallow", "both"), default="dummy",
-                        help="sections 1-2 (case-study settings): the training envs in SB3's "
-                             "DummyVecEnv (default), in crm's ShallowInfoVecEnv (no deep copy "
-                             "of the infos), or both (four sides)")
-    parser.add_argument("--buffer", choices=("factored", "full"), default="factored",
-                        help="sections 1-2: the counterfactual replay buffer's design")
+    parser.add_argument("--vec", choices=("dummy", "shallow", "both"), default="shallow",
+                        help="sections 1-2 (case-study settings): the training envs in crm's "
+                             "ShallowInfoVecEnv (default: what crm.experiments trains in; no "
+                             "deep copy of the infos), in SB3's DummyVecEnv, or both (four "
+                             "sides)")
+    parser.add_argument("--buffer", choices=("factored", "full", "both"), default="factored",
+                        help="sections 1-2: the counterfactual replay buffer's design (both: "
+                             "a counterfactual side with each, against the same plain side)")
     parser.add_argument("--vec-envs", type=int, nargs="+", default=[1, 2, 4])
     parser.add_argument("--vec-steps", type=int, default=4_000, help="env steps per rollout-only run")
     parser.add_argument("--vec-train-steps", type=int, default=600, help="env steps per training run")

@@ -26,7 +26,10 @@
 from __future__ import annotations
 
 import enum
+import struct
 from collections.abc import Callable, Sequence
+from inspect import getattr_static
+from types import FunctionType, MethodType
 from typing import Any, ClassVar, NamedTuple
 
 import gymnasium as gym
@@ -285,11 +288,19 @@ class _Batch(NamedTuple):
     #: step rows: ``(2, machine width)``, the machine columns of the real configuration's
     #: observation and next observation (``None`` for counterfactual batches)
     real_pair: np.ndarray | None = None
+    #: ``fns`` as (edge, the rows it pays, a list), and the ``struct`` format that packs a
+    #: step's rewards as float64s (``None``: the rewards are made by indexing the array)
+    fn_rows: tuple[tuple[int, list[int]], ...] = ()
+    pack: str | None = None
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         """The per-row arrays (every field but ``fns`` and ``infos``)."""
         return (self.u_idx, self.c, self.next_u, self.next_c, self.machine_pair, self.rewards,
                 self.dones, self.all_done)
+
+
+_ndarray = np.ndarray
+_NO_EVENTS: frozenset = frozenset()
 
 
 def _same(x: Any, y: Any) -> bool:
@@ -447,6 +458,8 @@ class CrossProduct(gym.Env):
         self._cf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
         self._ground_obs: Any = None
+        #: the table of recorded steps of the current configuration (see _record)
+        self._here: dict[bytes, tuple] | None = None
         self._last: tuple | None = None
         self.u = machine.u_0
         self.c = tuple(machine.c_0)
@@ -460,18 +473,40 @@ class CrossProduct(gym.Env):
         self._cf_cache = ByteCache(self.counterfactual_cache_bytes)
         #: machine steps by (state index, counters, label); see _move
         self._moves: dict[tuple, tuple] = {}
-        #: whole steps of small array observations; see _record
-        self._records: dict[tuple, tuple] = {}
+        #: whole steps of small array observations, one table per configuration (state
+        #: index, counters) by the bytes of the observation reached; see _record
+        self._tables: dict[tuple[int, tuple[int, ...]], dict[bytes, tuple]] = {}
+        self._n_records = 0
         self._records_cleared = 0
+        self._n_made = 0  #: steps recorded (misses of the tables)
+        self._steps_done = 0  #: steps of the episodes before the current one
+        #: reset observations by (state index, counters, ground observation bytes)
+        self._starts: dict[tuple, np.ndarray] = {}
         self._cached_obs = (self._box_ground and not self._custom_obs
                             and self._n_ground <= self._SMALL_OBS)
         self._obs_dtype = ground_space.dtype
+        self._ground_shape = ground_space.shape
         #: gymnasium's own (strict) test of the ground env's reset observation, compiled
         self._reset_check = Membership(ground_space, strict=True)
 
     _MAX_MOVES: ClassVar[int] = 1 << 16
     _MAX_RECORDS: ClassVar[int] = 1 << 14
     _SMALL_OBS: ClassVar[int] = 256
+    #: after this many recorded steps, recording stops if they were most of the steps
+    _CHECK_AFTER: ClassVar[int] = 4096
+
+    @property
+    def lf(self) -> Callable[[Any, Any, Any], set]:
+        """The labelling function (a :class:`~crm.label.LabellingFunction` or a callable)."""
+        return self._lf
+
+    @lf.setter
+    def lf(self, lf: Callable[[Any, Any, Any], set]) -> None:
+        self._lf = lf
+        # what step calls: an instance's own __call__, bound once (calling the instance
+        # looks the method up on every call), or the callable itself
+        call = getattr_static(type(lf), "__call__", None)
+        self._label = MethodType(call, lf) if isinstance(call, FunctionType) else lf
 
     @property
     def max_steps(self) -> int | None:
@@ -529,6 +564,7 @@ class CrossProduct(gym.Env):
             )
         self._ui = ui
         self._u = self.machine.states[ui]
+        self._here = None  # the configuration's table of steps is looked up again
 
     @property
     def c(self) -> tuple[int, ...]:
@@ -548,6 +584,7 @@ class CrossProduct(gym.Env):
                 "counter(s)"
             )
         self._c = c
+        self._here = None
 
     # ------------------------------------------------------------------ vocabulary
 
@@ -634,19 +671,40 @@ class CrossProduct(gym.Env):
         """
         super().reset(seed=seed)
         ground_obs, info = self.ground_env.reset(seed=seed, options=options)
+        machine = self.machine  # u_0 and c_0 are read at every reset (they may be properties)
+        u, c = machine.u_0, tuple(machine.c_0)
+        ui = machine.index[u]
+        obs: np.ndarray | None = None
+        here: dict[bytes, tuple] | None = None
+        if (self._cached_obs and type(ground_obs) is _ndarray
+                and ground_obs.dtype is self._obs_dtype):
+            key = (ui, c, ground_obs.tobytes())  # start observations repeat as well
+            obs = self._starts.get(key)
+            # one seen before (same type, dtype, shape and bytes) passed the check then
+            if obs is None or ground_obs.shape != self._ground_shape:
+                self._check_reset_obs(ground_obs)
+                if len(self._starts) >= self._MAX_MOVES:
+                    self._starts.clear()
+                obs = self._starts[key] = self._get_obs(ground_obs, u, c)
+            here = self._table(ui, c)
+            obs = obs.copy()
+        else:
+            self._check_reset_obs(ground_obs)
+        self._ground_obs = ground_obs
+        self._last = None
+        self._steps_done += self.steps
+        self._u, self._c, self._ui, self._here = u, c, ui, here
+        self.steps = 0
+        if obs is None:
+            obs = self._get_obs(ground_obs, u, c)
+        return obs, {**info, "events": _NO_EVENTS, "machine_state": u, "counters": c}
+
+    def _check_reset_obs(self, ground_obs: Any) -> None:
         if not self._reset_check.test(ground_obs):
             raise ObservationError(
                 f"the ground env's reset returned {ground_obs!r}, which is outside its "
                 f"observation_space {self._ground_space}; fix the ground env or its space"
             )
-        self._ground_obs = ground_obs
-        self._last = None
-        machine = self.machine  # u_0 and c_0 are read at every reset (they may be properties)
-        self._u, self._c = u, c = machine.u_0, tuple(machine.c_0)
-        self._ui = machine.index[u]
-        self.steps = 0
-        return self._get_obs(ground_obs, u, c), {**info, "events": frozenset(),
-                                                 "machine_state": u, "counters": c}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Step the ground env, label the transition once, and step the machine.
@@ -670,25 +728,65 @@ class CrossProduct(gym.Env):
         s = self._ground_obs
         if s is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        ui, c = self._ui, self._c
+        ui = self._ui
         if ui >= self._n_live:
             raise MachineDefinitionError(
                 f"machine state {self._u} is terminal: the episode is over, reset before stepping"
             )
         s_next, ground_reward, g_terminated, g_truncated, info = self.ground_env.step(action)
-        events = self.lf(s, action, s_next)
-        if self._cached_obs and type(s_next) is np.ndarray and s_next.dtype is self._obs_dtype:
-            # a small array observation: the whole step (machine move and observation) is
-            # looked up by configuration, events and observation bytes
-            try:
-                fs: frozenset | None = frozenset(events)
-            except TypeError:  # not a collection of members: the encoder says what is wrong
-                fs = None
-            key = (ui, c, fs, s_next.tobytes())
-            record = self._records.get(key)
-            if record is None:
-                record = self._record(key, events, s_next)
-            edge, next_ui, u, next_c, machine_done, reward, label, obs = record
+        events = self._label(s, action, s_next)
+        here = self._here
+        if (here is not None and self._plain and type(s_next) is _ndarray
+                and s_next.dtype is self._obs_dtype):
+            # the usual case, a small array observation and no shaping or counterfactual
+            # rows: the whole step (machine move, label, observation) is looked up in the
+            # configuration's table by the observation's bytes, and used when the events
+            # are the recorded ones
+            record = here.get(s_next.tobytes())
+            if record is not None and type(events) is set and events == record[8]:
+                edge, next_ui, u, next_c, machine_done, reward, label, obs, fs, self._here = \
+                    record
+                if reward is None:  # a reward callable pays on this edge
+                    reward = self.machine.call_reward(edge, s, action, s_next)
+                if g_terminated is not False and g_terminated is not True:
+                    g_terminated = bool(g_terminated)
+                self._ui, self._u, self._c = next_ui, u, next_c
+                self._last = (s, action, s_next, label)
+                self.steps = steps = self.steps + 1
+                if machine_done or g_terminated:
+                    terminated = True
+                    self._ground_obs = None
+                else:
+                    terminated = False
+                    self._ground_obs = s_next
+                truncated = steps >= self._limit or (g_truncated is not False
+                                                     and bool(g_truncated))
+                if info:
+                    info = {**info, "events": fs, "machine_state": u, "counters": next_c,
+                            "ground_reward": ground_reward, "ground_terminated": g_terminated}
+                else:
+                    info = {"events": fs, "machine_state": u, "counters": next_c,
+                            "ground_reward": ground_reward, "ground_terminated": g_terminated}
+                return obs.copy(), reward, terminated, truncated, info
+        return self._step_on(action, s, s_next, ground_reward, g_terminated, g_truncated, info,
+                             events)
+
+    def _step_on(self, action: Any, s: Any, s_next: Any, ground_reward: Any,
+                 g_terminated: Any, g_truncated: Any, info: dict[str, Any],
+                 events: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """The rest of :meth:`step` after the ground step and the label, in general: a step
+        not recorded yet (or of other events than the recorded ones), an observation that is
+        not a small array, shaping, counterfactual rows.
+        """
+        ui, c = self._ui, self._c
+        here = self._here
+        if here is None and self._cached_obs:
+            here = self._table(ui, c)
+        if here is not None and type(s_next) is _ndarray and s_next.dtype is self._obs_dtype:
+            record = here.get(s_next.tobytes())
+            if record is None or type(events) is not set or events != record[8]:
+                record = self._record(here, ui, c, events, s_next)
+            edge, next_ui, u, next_c, machine_done, reward, label, obs, fs, self._here = record
             obs = obs.copy()
         else:
             fs = obs = None
@@ -705,9 +803,8 @@ class CrossProduct(gym.Env):
             unshaped = reward
             if self._shaping is not None:
                 reward += self._shaping.term(self._u, c, u, next_c, g_terminated)
-            if self._counterfactual_info:
-                info = {**info, "counterfactual": self._counterfactual_rows(
-                    s, action, s_next, label, ui, c, g_terminated)}
+            rows = self._counterfactual_rows(s, action, s_next, label, ui, c, g_terminated) \
+                if self._counterfactual_info else None
         self._ui, self._u, self._c = next_ui, u, next_c
         self._last = (s, action, s_next, label)
         self.steps = steps = self.steps + 1
@@ -720,32 +817,60 @@ class CrossProduct(gym.Env):
             info = {**info, **step_info}
         else:
             info = step_info
-        if not plain and self._shaping is not None:
-            info["unshaped_reward"] = unshaped
+        if not plain:
+            if rows is not None:
+                info["counterfactual"] = rows
+            if self._shaping is not None:
+                info["unshaped_reward"] = unshaped
         self._ground_obs = None if terminated else s_next
         if obs is None:
             obs = self._get_obs(s_next, u, next_c)
         return obs, reward, terminated, truncated, info
 
-    def _record(self, key: tuple, events: Any, s_next: np.ndarray) -> tuple:
-        """A step's machine move (see :meth:`_move`), label and observation, for
-        :meth:`step` to look up by ``(state index, counters, frozenset of the events,
-        observation bytes)`` (``events`` unhashable: never stored). Errors are not cached.
+    def _table(self, ui: int, c: tuple[int, ...]) -> dict[bytes, tuple]:
+        """The table of recorded steps from configuration ``(ui, c)`` (see :meth:`_record`)."""
+        table = self._tables.get((ui, c))
+        if table is None:
+            table = self._tables[(ui, c)] = {}
+        return table
+
+    def _record(self, here: dict[bytes, tuple], ui: int, c: tuple[int, ...], events: Any,
+                s_next: np.ndarray) -> tuple:
+        """A step's machine move (see :meth:`_move`), label, observation, events (a
+        frozenset) and the table of the configuration it moves to, for :meth:`step` to look
+        up in ``here``, the table of ``(ui, c)``, by the bytes of ``s_next``. Kept only for
+        events given as a set or other collection of members; errors are not cached.
         """
-        ui, c, fs, _ = key
+        try:
+            fs: frozenset | None = frozenset(events)
+        except TypeError:  # not a collection of members: the encoder says what is wrong
+            fs = None
         label = self._encode(events if fs is None or isinstance(events, (str, bytes)) else fs)
         move = self._moves.get((ui, c, label))
         if move is None:
             move = self._move(ui, c, label)
-        record = (*move, label, self._get_obs(s_next, move[2], move[3]))
-        if fs is not None:
-            records = self._records
-            if len(records) >= self._MAX_RECORDS:  # observations that do not repeat
-                records.clear()
-                self._records_cleared += 1
-                if self._records_cleared >= 4:
-                    self._cached_obs = False  # caching does not pay: stop
-            records[key] = record
+        obs = self._get_obs(s_next, move[2], move[3])
+        if fs is None or isinstance(events, (str, bytes)) or not self._cached_obs:
+            return (*move, label, obs, frozenset(events), None)
+        self._n_made += 1
+        if self._n_made == self._CHECK_AFTER and 2 * self._n_made > self._steps_done + self.steps:
+            # most steps reach an observation not seen from their configuration (a continuous
+            # world): recording them costs more than it saves
+            self._cached_obs = False
+            return (*move, label, obs, fs, None)
+        if self._n_records >= self._MAX_RECORDS:  # observations that do not repeat
+            for table in self._tables.values():
+                table.clear()
+            here.clear()  # (it may be a table dropped from the registry since)
+            self._tables.clear()
+            self._n_records = 0
+            self._records_cleared += 1
+            if self._records_cleared >= 4:
+                self._cached_obs = False  # caching does not pay: stop
+                return (*move, label, obs, fs, None)
+        record = (*move, label, obs, fs, self._table(move[1], move[3]))
+        here[s_next.tobytes()] = record
+        self._n_records += 1
         return record
 
     def _move(self, ui: int, c: tuple[int, ...], label: int) -> tuple:
@@ -852,7 +977,19 @@ class CrossProduct(gym.Env):
         array when no reward callable pays and nothing is shaped.
         """
         rewards = batch.rewards
-        if batch.fns or self.reward_shaping is not None:
+        if not batch.fns and self._shaping is None:
+            return rewards
+        pack = batch.pack
+        if pack is not None and self._shaping is None:  # the usual case: a few callables
+            values = rewards.tolist()
+            call = self.machine.call_reward
+            for edge, paid in batch.fn_rows:  # each callable runs once: the same on its rows
+                value = call(edge, s, a, s_next)
+                for i in paid:
+                    values[i] = value
+            # bytes are immutable: a read-only array without setting its flags
+            return np.frombuffer(struct.pack(pack, *values), dtype=np.float64)
+        if batch.fns or self._shaping is not None:
             machine = self.machine
             rewards = rewards.copy()
             for edge, where in batch.fns:  # each callable runs once: the same on all its rows
@@ -950,6 +1087,7 @@ class CrossProduct(gym.Env):
             all_done=batch.all_done[rows], infos=None,
             real_pair=self._real_pair(label, ui, c),
         )
+        sub = sub._replace(**_reward_plan(sub.rewards, sub.fns))
         for array in sub.arrays():
             array.flags.writeable = False
         self._cf_cache.put((label, ui, c), sub)
@@ -989,13 +1127,21 @@ class CrossProduct(gym.Env):
         dones = machine.edge_terminal[edges]
         batch = _Batch(u_idx=u_idx, c=c, next_u=next_u, next_c=next_c, machine_pair=machine_pair,
                        rewards=rewards, fns=fns, dones=dones, all_done=np.ones_like(dones),
-                       infos=infos)
+                       infos=infos, **_reward_plan(rewards, fns))
         # shared by every later batch of this label (infos is returned as is): read-only
         for array in (*batch.arrays(), *vars(infos).values()):
             if isinstance(array, np.ndarray):
                 array.flags.writeable = False
         self._cf_cache.put(label, batch)
         return batch
+
+
+def _reward_plan(rewards: np.ndarray, fns: list[tuple[int, np.ndarray]]) -> dict[str, Any]:
+    """``_Batch.fn_rows`` and ``_Batch.pack`` of a batch's rewards and reward callables."""
+    if not fns or rewards.dtype != np.float64:
+        return {}
+    return {"fn_rows": tuple((edge, where.tolist()) for edge, where in fns),
+            "pack": f"={len(rewards)}d"}
 
 
 def _short(x: Any) -> str:
