@@ -47,6 +47,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 RESULTS = os.path.join(HERE, "results", "jirp")
 REPORT = os.path.join(HERE, "jirp_results.md")
+CURVES = os.path.join(HERE, "results", "jirp_curves.png")
 TASKS = ["Coffee", "Mail", "CoffeeMail", "Patrol"]
 LEARNERS = ["JIRP", "CQL", "QL", "random"]
 OPTIMAL_STEPS = {"Coffee": 15, "Mail": 29, "CoffeeMail": 29, "Patrol": 30}  # checked in run()
@@ -132,6 +133,40 @@ def _reach(at, scores, level=0.9, window=3):
     return float(at[hit[0]]) if len(hit) else np.inf
 
 
+def plot_curves(runs, path):
+    """Per task, each learner's greedy score over training: IQM over seeds with its 95%
+    bootstrap band (the curves the table's columns summarise)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from crm.experiments.stats import bootstrap_ci, iqm
+
+    fig, axes = plt.subplots(1, len(TASKS), figsize=(12, 3.2), sharey=True)
+    for ax, task in zip(axes, TASKS):
+        for learner in LEARNERS:
+            rs = [r for (t, le, _), r in sorted(runs.items()) if t == task and le == learner]
+            if not rs:
+                continue
+            at = np.array(rs[0]["at"], dtype=float)
+            scores = np.array([r["scores"] for r in rs], dtype=float)
+            value, low, high = bootstrap_ci([scores], iqm, reps=2_000)
+            (line,) = ax.plot(at, value, label=f"{learner} (n={len(rs)})")
+            ax.fill_between(at, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+        ax.set_title(task)
+        ax.set_xlabel("training steps")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("greedy score (optimal / steps)")
+    axes[-1].legend(loc="lower right", fontsize=8)
+    fig.suptitle("JIRP (no machine given) vs counterfactual Q-learning with the true machine, "
+                 "Q-learning and random play: IQM over seeds, 95% bootstrap band", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path + ".tmp.png", dpi=100)
+    plt.close(fig)
+    os.replace(path + ".tmp.png", path)
+
+
 def report(final_points, command):
     from crm.experiments.stats import bootstrap_ci, interval_estimate, iqm
 
@@ -157,6 +192,8 @@ def report(final_points, command):
         "reached | relearns, median | hypothesis states, median | equivalent | "
         "learn_machine s, median | run s, median |",
         "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
+    plot_curves(runs, CURVES)
+    lines[6:6] = [f"![learning curves](results/{os.path.basename(CURVES)})", ""]
     finals = {}
     for learner in LEARNERS:
         for task in TASKS:
