@@ -70,7 +70,9 @@ def test_book_builds_every_page(built_book: Path) -> None:
         text = (html / f"{chapter}.html").read_text(encoding="utf-8")
         assert 'href="../run.html"' in text, f"{chapter} does not link to the run-it page"
         # every picture opens at full size (an animation's frame is a player, not a picture)
-        images = [i for i in re.findall(r"<img\b[^>]*>", text) if 'id="_anim_img' not in i]
+        # (the theme's logos, such as the launch buttons', are not the chapter's pictures)
+        images = [i for i in re.findall(r"<img\b[^>]*>", text)
+                  if 'id="_anim_img' not in i and "_static/" not in i]
         linked = re.findall(r'<a class="crm-zoom[^>]*>\s*<img\b', text)
         assert len(linked) == len(images), f"{chapter}: {len(images) - len(linked)} unlinked"
     # math is rendered by a local MathJax
