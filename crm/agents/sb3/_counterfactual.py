@@ -14,6 +14,7 @@ import re
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
@@ -298,7 +299,13 @@ class CounterfactualReplayBuffer(ReplayBuffer):
             dones.reshape(-1, 1),  # with SB3's "* (1 - timeouts)" made when stored
             self._normalize_reward(rewards.reshape(-1, 1), env),
         )
-        return ReplayBufferSamples(*(self.to_torch(x) for x in data))
+        if self.device.type != "cpu":
+            return ReplayBufferSamples(*(self.to_torch(x) for x in data))
+        # the arrays are the batch's own (new, C-contiguous, writable; _normalize_* returns
+        # them or new ones): wrapped without the copy to_torch makes, the same tensors
+        return ReplayBufferSamples(*(
+            th.from_numpy(x) if x.flags.writeable and x.flags.c_contiguous else self.to_torch(x)
+            for x in data))
 
     def _column(self, name: str) -> np.ndarray:
         """SB3's array ``name``, ``(buffer_size, 1, ...)``, built from the factored rows

@@ -301,12 +301,13 @@ class FactoredRows:
 
     def rows(self, index: np.ndarray) -> tuple[np.ndarray, ...]:
         """``(obs, next_obs, actions, rewards, dones)`` of the rows ``index``, ``dones`` as
-        SB3 samples them (a real row's time-out is no terminal).
+        SB3 samples them (a real row's time-out is no terminal). Every array is new and
+        C-contiguous (the caller may keep it, or wrap it in a tensor without a copy).
         """
-        slots = self.row_key[index]
+        slots = self.row_key.take(index)
         slots >>= 1
         slots %= self.ground_capacity
-        machine = self.columns.take(self.row_conf[index], axis=0)  # (rows, 2, width)
+        machine = self.columns.take(self.row_conf.take(index, axis=0), axis=0)  # (rows, 2, m)
         obs = np.concatenate((self.ground_obs.take(slots, axis=0), machine[:, 0]), axis=1)
         next_obs = np.concatenate((self.ground_next_obs.take(slots, axis=0), machine[:, 1]),
                                   axis=1)
