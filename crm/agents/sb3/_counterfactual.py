@@ -196,8 +196,11 @@ class CounterfactualReplayBuffer(ReplayBuffer):
         store = self._store
         if store is not None:  # the usual case: a factored buffer, rows that are factored
             every = [info.get("counterfactual") for info in infos]
-            if all(r is not None and r.machine_pair is not None for r in every):
-                self._add_factored(store, obs, next_obs, action, reward, done, infos, every)
+            plan = store.step_plan(every)  # the same batches as an earlier step: no checks
+            if plan is not None or all(r is not None and r.machine_pair is not None
+                                       for r in every):
+                self._add_factored(store, obs, next_obs, action, reward, done, infos, every,
+                                   plan)
                 return
         n = self.env_count
         action = np.asarray(action).reshape(n, self.action_dim)
@@ -262,21 +265,23 @@ class CounterfactualReplayBuffer(ReplayBuffer):
 
     def _add_factored(self, store: FactoredRows, obs: np.ndarray, next_obs: np.ndarray,
                       action: np.ndarray, reward: np.ndarray, done: np.ndarray,
-                      infos: list[dict[str, Any]], every: list) -> None:
+                      infos: list[dict[str, Any]], every: list,
+                      plan: tuple | None = None) -> None:
         n = self.env_count
         dtype = store.obs_dtype
         action = np.asarray(action, dtype=store.ground_actions.dtype).reshape(n, -1)
         if self.handle_timeout_termination:
-            timeout = np.array([info.get("TimeLimit.truncated", False) for info in infos],
-                               dtype=np.float32)
+            flags = [info.get("TimeLimit.truncated", False) for info in infos]
+            timeout = (np.array(flags, dtype=np.float32) if any(flags)
+                       else store.no_timeouts(n))
         else:
-            timeout = np.zeros(n, dtype=np.float32)
+            timeout = store.no_timeouts(n)
         start = self.pos
         self.pos, total = store.add(
             start, np.asarray(obs, dtype=dtype).reshape(n, -1),
             np.asarray(next_obs, dtype=dtype).reshape(n, -1), action,
             np.asarray(reward, dtype=np.float32).reshape(n),
-            np.asarray(done, dtype=np.float32).reshape(n), timeout, every)
+            np.asarray(done, dtype=np.float32).reshape(n), timeout, every, plan)
         self.counterfactual_rows_added += total - n
         if self._columns_cache:
             self._columns_cache.clear()

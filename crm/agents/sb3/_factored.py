@@ -80,12 +80,20 @@ class FactoredRows:
         self._by_id: dict[int, tuple] = {}
         self._offsets: dict[tuple, np.ndarray] = {}
         self._plans: dict[tuple, tuple] = {}
+        #: plans (see _plan) by the identities of a step's batch arrays (see step_plan)
+        self._step_plans: dict[tuple, tuple] = {}
+        self._no_timeouts: dict[int, np.ndarray] = {}  #: see no_timeouts
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         # keyed by object ids, which mean nothing once copied or loaded
-        state["_plans"], state["_by_id"] = {}, {}
+        state["_plans"], state["_by_id"], state["_step_plans"] = {}, {}, {}
         return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.__dict__.setdefault("_step_plans", {})  # stored before they existed
+        self.__dict__.setdefault("_no_timeouts", {})
 
     # ------------------------------------------------------------------ machine columns
 
@@ -130,23 +138,58 @@ class FactoredRows:
 
     # ------------------------------------------------------------------ writing
 
+    def no_timeouts(self, n: int) -> np.ndarray:
+        """``n`` zeros (read-only) to pass as :meth:`add`'s ``timeout`` when no real
+        transition timed out (its done flags are then stored as they are).
+        """
+        zeros = self._no_timeouts.get(n)
+        if zeros is None:
+            zeros = self._no_timeouts[n] = np.zeros(n, dtype=np.float32)
+            zeros.flags.writeable = False
+        return zeros
+
+    def step_plan(self, every: list) -> tuple | None:
+        """The plan (see :meth:`_plan`) of a step whose envs' rows are ``every``, if one is
+        held for the very arrays of their batches, else ``None``.
+
+        Keyed by the identities of each env's ``machine_pair`` and ``real_pair`` (a
+        cross-product in this process hands out its cached ones); the entry keeps those
+        arrays alive, so that their ids are not reused while it is held.
+        """
+        try:
+            key = tuple([id(r.machine_pair) for r in every] + [id(r.real_pair) for r in every])
+        except AttributeError:  # an env gave no rows: add() says what is wrong
+            return None
+        entry = self._step_plans.get(key)
+        return None if entry is None else entry[0]
+
     def add(self, pos: int, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray,
             reward: np.ndarray, done: np.ndarray, timeout: np.ndarray,
-            every: list) -> tuple[int, int]:
+            every: list, plan: tuple | None = None) -> tuple[int, int]:
         """Store one vectorised step from row slot ``pos`` on; returns the next slot and the
         number of rows the step had.
 
         ``obs``, ``next_obs``, ``action``, ``reward``, ``done``, ``timeout``: the ``n`` real
         transitions; ``every``: each env's :class:`~crm.crossproduct.CounterfactualRows`
-        (factored). The rows go in the order of a full-row buffer: the ``n`` real rows, then
-        each env's counterfactual rows.
+        (factored); ``plan``: :meth:`step_plan`'s answer for ``every``, when already asked.
+        The rows go in the order of a full-row buffer: the ``n`` real rows, then each env's
+        counterfactual rows.
         """
         n = len(reward)
+        if plan is None:
+            plan = self.step_plan(every)
+        if plan is not None:
+            return self._add_planned(plan, pos, obs, next_obs, action, reward, done, timeout,
+                                     every)
         found = [self._indices(r) for r in every]
         plan = self._plans.get(tuple([id(f) for f in found]))
         if plan is None:
             plan = self._plan(found, n)
         if plan is not None:
+            if len(self._step_plans) >= 1024:  # rows from other processes: new arrays
+                self._step_plans.clear()
+            key = tuple([id(r.machine_pair) for r in every] + [id(r.real_pair) for r in every])
+            self._step_plans[key] = (plan, [(r.machine_pair, r.real_pair) for r in every])
             return self._add_planned(plan, pos, obs, next_obs, action, reward, done, timeout,
                                      every)
         g = self.ground_width
@@ -226,7 +269,8 @@ class FactoredRows:
         r = self.capacity
         end = pos + total
         # done, and for a real row not a time-out: what sampling uses
-        real_done = np.multiply(done, np.subtract(1.0, timeout, dtype=np.float32))
+        real_done = (done if timeout is self._no_timeouts.get(n)
+                     else np.multiply(done, np.subtract(1.0, timeout, dtype=np.float32)))
         if end <= r:  # the usual case: written in place
             self.row_conf[pos:end] = conf
             np.add(offsets, 2 * base, out=self.row_key[pos:end])
