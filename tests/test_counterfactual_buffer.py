@@ -99,6 +99,52 @@ def test_factored_rows_are_the_full_rows(size, n_envs):
                                                                    full.size())
 
 
+def test_reused_batches_are_stored_as_full_rows_and_samples_own_their_memory():
+    """Rows whose batch arrays are the same objects step after step (as a cross-product's
+    are: the buffer then reuses the step's plan, looked up by their identities) are stored
+    as full rows store them, mixed with rows of new arrays; a sample's tensors are its own
+    (a later sample leaves them as they were)."""
+    factored, full = pair_of_buffers(64, 2)
+    rng = np.random.default_rng(0)
+    g, width = 3, 7
+    pairs = [rng.integers(0, 3, (2, k, width - g)).astype(np.float32) for k in (2, 0, 3)]
+    reals = [rng.integers(0, 2, (2, width - g)).astype(np.float32) for _ in pairs]
+    for array in pairs + reals:
+        array.flags.writeable = False
+    for step in range(200):
+        obs = rng.normal(size=(2, width)).astype(np.float32)
+        nxt = rng.normal(size=(2, width)).astype(np.float32)
+        infos = []
+        for e in range(2):
+            j = int(rng.integers(0, 3))
+            fresh = step % 7 == 0  # now and then equal arrays that are new objects
+            pair, real = (pairs[j].copy(), reals[j].copy()) if fresh else (pairs[j], reals[j])
+            obs[e, g:], nxt[e, g:] = real
+            k = pair.shape[1]
+            rows = CounterfactualRows.of_batch(obs[e, :g].copy(), nxt[e, :g].copy(), pair,
+                                               rng.normal(size=k),
+                                               rng.integers(0, 2, k).astype(bool), real)
+            infos.append({"counterfactual": rows,
+                          "TimeLimit.truncated": bool(rng.random() < 0.2)})
+        action = rng.integers(0, 4, (2, 1))
+        done = rng.integers(0, 2, 2).astype(float)
+        for buffer in (factored, full):
+            buffer.add(obs, nxt, action, np.full(2, float(step)), done, infos)
+        if step % 25 == 24:
+            for name in FIELDS:
+                np.testing.assert_array_equal(getattr(factored, name), getattr(full, name),
+                                              err_msg=name)
+    assert factored._store is not None and factored._store._step_plans
+    for seed in range(3):
+        np.random.seed(seed)
+        a = factored.sample(32)
+        np.random.seed(seed)
+        assert same(a, full.sample(32))
+        kept = [None if x is None else x.clone() for x in a]
+        factored.sample(32)
+        assert same(a, kept)
+
+
 @pytest.mark.parametrize("size", [17, 4000])
 def test_samples_are_those_of_full_rows(size):
     """With the same random state, sample() draws the same rows and builds the same arrays."""
