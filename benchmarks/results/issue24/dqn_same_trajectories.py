@@ -1,7 +1,9 @@
-"""C-DQN vs DQN with identical trajectories: exploration fixed at 1 (every action from the
+"""Usage: python benchmarks/results/issue24/dqn_same_trajectories.py STEPS LEARNING_STARTS REPEATS
+
+C-DQN vs DQN with identical trajectories: exploration fixed at 1 (every action from the
 seeded action space, on both sides), gradient steps as usual; interleaved 1000-step chunks."""
-import sys, statistics
-sys.path.insert(0, "/work/wt-fast3/benchmarks")
+import os, sys, statistics
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
 import warnings; warnings.filterwarnings("ignore")
 import bench_sb3 as b
 steps, starts, repeats = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
