@@ -1,3 +1,7 @@
+"""Usage: python benchmarks/results/issue24/pool_pairs.py LOG [LOG...]
+
+Per-pair CPU ratios (counterfactual side with the factored buffer over the plain side, minus
+one) read from bench_sb3.py logs (their CPU times are rounded to 0.1 s), and pooled."""
 import re, statistics, sys
 def pairs(f):
     d = {}
