@@ -222,17 +222,8 @@ class FactoredRows:
             np.concatenate(dones, out=self.row_done[pos:end], casting="same_kind")
             np.add(offsets, 2 * base, out=self.row_key[pos:end])
         else:
-            columns: tuple[np.ndarray, ...] = (
-                np.concatenate(conf), np.concatenate(rewards), np.concatenate(dones),
-                offsets + 2 * base)
-            if total > r:  # keep the newest rows (from slot pos on, as SB3's arrays would)
-                columns = tuple(x[-r:] for x in columns)
-                total, end = r, pos + r
-            slots = np.arange(pos, end) % r
-            targets: tuple[np.ndarray, ...] = (self.row_conf, self.row_reward, self.row_done,
-                                               self.row_key)
-            for target, values in zip(targets, columns, strict=True):
-                target[slots] = values
+            end = self._write_wrapped(pos, (np.concatenate(conf), np.concatenate(rewards),
+                                            np.concatenate(dones), offsets + 2 * base))
         self._write_ground(base, end % r, end >= r, obs[:, :g], next_obs[:, :g], action,
                            done, timeout)
         self.serial = base + n
@@ -280,22 +271,30 @@ class FactoredRows:
             np.concatenate([reward, *[r.rewards for r in every]],
                            out=self.row_reward[pos:end], casting="same_kind")
         else:
-            columns: tuple[np.ndarray, ...] = (
+            end = self._write_wrapped(pos, (
                 conf, np.concatenate([reward, *[r.rewards for r in every]]),
-                np.concatenate([real_done, *[r.dones for r in every]]), offsets + 2 * base)
-            if total > r:  # keep the newest rows (from slot pos on, as SB3's arrays would)
-                columns = tuple(x[-r:] for x in columns)
-                total, end = r, pos + r
-            slots = np.arange(pos, end) % r
-            targets: tuple[np.ndarray, ...] = (self.row_conf, self.row_reward, self.row_done,
-                                               self.row_key)
-            for target, values in zip(targets, columns, strict=True):
-                target[slots] = values
+                np.concatenate([real_done, *[r.dones for r in every]]), offsets + 2 * base))
         g = self.ground_width
         self._write_ground(base, end % r, end >= r, obs[:, :g], next_obs[:, :g], action,
                            done, timeout)
         self.serial = base + n
         return end % r, len(offsets)
+
+    def _write_wrapped(self, pos: int, columns: tuple[np.ndarray, ...]) -> int:
+        """Write rows' ``(configuration, reward, done, key)`` columns that pass the end of the
+        ring, from slot ``pos`` on, keeping the newest ``capacity`` rows when there are more
+        (as SB3's arrays would); returns the unwrapped end slot.
+        """
+        r = self.capacity
+        if len(columns[0]) > r:
+            columns = tuple(x[-r:] for x in columns)
+        end = pos + len(columns[0])
+        slots = np.arange(pos, end) % r
+        targets: tuple[np.ndarray, ...] = (self.row_conf, self.row_reward, self.row_done,
+                                           self.row_key)
+        for target, values in zip(targets, columns, strict=True):
+            target[slots] = values
+        return end
 
     def _write_ground(self, base: int, next_pos: int, full: bool, ground: np.ndarray,
                       next_ground: np.ndarray, action: np.ndarray, done: np.ndarray,
